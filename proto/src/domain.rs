@@ -1,0 +1,229 @@
+//! Validated domain values converted from wire messages with `TryFrom`.
+//!
+//! A command that crosses the network is hostile until proven otherwise: every repeated field must
+//! have its exact length and every number must be finite. Range clamping (joint limits, velocity
+//! limits) is the world's business, since the limits live in the robot file.
+
+use crate::v1;
+use crate::{BODY_JOINTS, HAND_JOINTS};
+
+/// Why a wire message does not convert into a domain value.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DomainError {
+    /// A required sub-message is absent.
+    #[error("field `{field}` is missing")]
+    Missing {
+        /// The field's name.
+        field: &'static str,
+    },
+    /// A repeated field has the wrong number of values.
+    #[error("field `{field}` has {got} values, expected {expected}")]
+    WrongLength {
+        /// The field's name.
+        field: &'static str,
+        /// Values present.
+        got: usize,
+        /// Values required.
+        expected: usize,
+    },
+    /// A value is NaN or infinite.
+    #[error("field `{field}` has a non-finite value at index {index}")]
+    NonFinite {
+        /// The field's name.
+        field: &'static str,
+        /// Index of the first bad value (0 for scalars).
+        index: usize,
+    },
+}
+
+/// A whole-body command whose every value is finite and every array complete.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyCommand {
+    /// Base velocity forward in the heading frame (m/s).
+    pub base_vx_mps: f64,
+    /// Base velocity to the left in the heading frame (m/s).
+    pub base_vy_mps: f64,
+    /// Yaw rate about world z (rad/s).
+    pub base_yaw_rate_radps: f64,
+    /// Pelvis height above the floor (m).
+    pub base_height_m: f64,
+    /// Torso roll target (rad).
+    pub torso_roll_rad: f64,
+    /// Torso pitch target (rad).
+    pub torso_pitch_rad: f64,
+    /// Body joint position targets, SDK order (rad).
+    pub body_target_rad: [f64; BODY_JOINTS],
+    /// Body joint velocity feed-forward (rad/s).
+    pub body_velocity_radps: [f64; BODY_JOINTS],
+    /// Hand joint targets, left hand then right (rad).
+    pub hand_target_rad: [f64; HAND_JOINTS],
+}
+
+impl Default for BodyCommand {
+    fn default() -> Self {
+        Self {
+            base_vx_mps: 0.0,
+            base_vy_mps: 0.0,
+            base_yaw_rate_radps: 0.0,
+            base_height_m: 0.0,
+            torso_roll_rad: 0.0,
+            torso_pitch_rad: 0.0,
+            body_target_rad: [0.0; BODY_JOINTS],
+            body_velocity_radps: [0.0; BODY_JOINTS],
+            hand_target_rad: [0.0; HAND_JOINTS],
+        }
+    }
+}
+
+fn finite(field: &'static str, value: f64) -> Result<f64, DomainError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(DomainError::NonFinite { field, index: 0 })
+    }
+}
+
+fn fixed<const N: usize>(field: &'static str, values: &[f64], empty_is_zero: bool) -> Result<[f64; N], DomainError> {
+    if values.is_empty() && empty_is_zero {
+        return Ok([0.0; N]);
+    }
+    if values.len() != N {
+        return Err(DomainError::WrongLength { field, got: values.len(), expected: N });
+    }
+    if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+        return Err(DomainError::NonFinite { field, index });
+    }
+    let mut out = [0.0; N];
+    out.copy_from_slice(values);
+    Ok(out)
+}
+
+impl TryFrom<&v1::WholeBodyCommand> for BodyCommand {
+    type Error = DomainError;
+
+    fn try_from(wire: &v1::WholeBodyCommand) -> Result<Self, Self::Error> {
+        Ok(Self {
+            base_vx_mps: finite("base_vx_mps", wire.base_vx_mps)?,
+            base_vy_mps: finite("base_vy_mps", wire.base_vy_mps)?,
+            base_yaw_rate_radps: finite("base_yaw_rate_radps", wire.base_yaw_rate_radps)?,
+            base_height_m: finite("base_height_m", wire.base_height_m)?,
+            torso_roll_rad: finite("torso_roll_rad", wire.torso_roll_rad)?,
+            torso_pitch_rad: finite("torso_pitch_rad", wire.torso_pitch_rad)?,
+            body_target_rad: fixed("body_joint_target_rad", &wire.body_joint_target_rad, false)?,
+            body_velocity_radps: fixed("body_joint_velocity_radps", &wire.body_joint_velocity_radps, true)?,
+            hand_target_rad: fixed("hand_joint_target_rad", &wire.hand_joint_target_rad, false)?,
+        })
+    }
+}
+
+impl From<&BodyCommand> for v1::WholeBodyCommand {
+    fn from(cmd: &BodyCommand) -> Self {
+        Self {
+            base_vx_mps: cmd.base_vx_mps,
+            base_vy_mps: cmd.base_vy_mps,
+            base_yaw_rate_radps: cmd.base_yaw_rate_radps,
+            base_height_m: cmd.base_height_m,
+            torso_roll_rad: cmd.torso_roll_rad,
+            torso_pitch_rad: cmd.torso_pitch_rad,
+            body_joint_target_rad: cmd.body_target_rad.to_vec(),
+            body_joint_velocity_radps: cmd.body_velocity_radps.to_vec(),
+            hand_joint_target_rad: cmd.hand_target_rad.to_vec(),
+        }
+    }
+}
+
+/// A command from the wire whose payload is well formed. Whether the robot index, device and
+/// claim token are the right ones is the authority's check, since only it knows the claims.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotCommand {
+    /// Robot the command drives.
+    pub robot_index: u32,
+    /// Device bound to the robot.
+    pub device_id: String,
+    /// Claim token from the join.
+    pub claim_token: u64,
+    /// Gateway sequence number.
+    pub seq: u64,
+    /// Tick the command is meant for.
+    pub target_tick: u64,
+    /// Sent time on the authority's clock (gateway wall clock + its offset estimate), ns.
+    pub sent_authority_nanos: i128,
+    /// Operator enable switch.
+    pub enable: bool,
+    /// The whole-body command.
+    pub body: BodyCommand,
+}
+
+impl TryFrom<&v1::Command> for RobotCommand {
+    type Error = DomainError;
+
+    fn try_from(wire: &v1::Command) -> Result<Self, Self::Error> {
+        let body = wire.body.as_ref().ok_or(DomainError::Missing { field: "body" })?;
+        Ok(Self {
+            robot_index: wire.robot_index,
+            device_id: wire.device_id.clone(),
+            claim_token: wire.claim_token,
+            seq: wire.seq,
+            target_tick: wire.target_tick,
+            sent_authority_nanos: i128::from(wire.sent_wall_nanos) + i128::from(wire.clock_offset_nanos),
+            enable: wire.enable,
+            body: BodyCommand::try_from(body)?,
+        })
+    }
+}
+
+/// Builds a wire vector.
+pub fn vec3(x: f64, y: f64, z: f64) -> v1::Vec3 {
+    v1::Vec3 { x, y, z }
+}
+
+/// Builds a wire pose from a translation (m) and a unit quaternion (x, y, z, w).
+pub fn pose(position_m: [f64; 3], quat_xyzw: [f64; 4]) -> v1::Pose {
+    v1::Pose {
+        position_m: Some(vec3(position_m[0], position_m[1], position_m[2])),
+        orientation: Some(v1::Quat { x: quat_xyzw[0], y: quat_xyzw[1], z: quat_xyzw[2], w: quat_xyzw[3] }),
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn wire_body() -> v1::WholeBodyCommand {
+        v1::WholeBodyCommand::from(&BodyCommand::default())
+    }
+
+    #[test]
+    fn complete_command_converts() {
+        let wire = v1::Command { robot_index: 1, body: Some(wire_body()), ..Default::default() };
+        let cmd = RobotCommand::try_from(&wire).unwrap();
+        assert_eq!(cmd.robot_index, 1);
+    }
+
+    #[test]
+    fn missing_body_is_an_error_not_a_default() {
+        let wire = v1::Command::default();
+        assert_eq!(RobotCommand::try_from(&wire), Err(DomainError::Missing { field: "body" }));
+    }
+
+    #[test]
+    fn short_or_nan_arrays_are_refused() {
+        let mut body = wire_body();
+        body.body_joint_target_rad.pop();
+        assert!(matches!(BodyCommand::try_from(&body), Err(DomainError::WrongLength { got: 28, .. })));
+        let mut body = wire_body();
+        body.hand_joint_target_rad[3] = f64::INFINITY;
+        assert!(matches!(BodyCommand::try_from(&body), Err(DomainError::NonFinite { index: 3, .. })));
+        let mut body = wire_body();
+        body.base_vx_mps = f64::NAN;
+        assert!(BodyCommand::try_from(&body).is_err());
+    }
+
+    #[test]
+    fn empty_velocity_feed_forward_means_zero() {
+        let mut body = wire_body();
+        body.body_joint_velocity_radps.clear();
+        assert_eq!(BodyCommand::try_from(&body).unwrap().body_velocity_radps, [0.0; BODY_JOINTS]);
+    }
+}

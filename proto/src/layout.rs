@@ -1,0 +1,133 @@
+//! The model-facing views of robot state and command (GR00T `unitree_g1_sonic` layout).
+//!
+//! - state 46 = left leg 6 | right leg 6 | waist 3 | left arm 7 | right arm 7 | left hand 7 |
+//!   right hand 7 | projected gravity 3;
+//! - action 78 = whole-body motion command 64 | left hand 7 | right hand 7.
+//!
+//! SONIC's 64-D motion command is a learned latent; ours is explicit (see `robot.proto`):
+//! base velocity 3 | base height 1 | torso roll, pitch 2 | body joint targets 29 |
+//! body joint velocity feed-forward 29.
+
+use crate::domain::{BodyCommand, DomainError};
+use crate::{BODY_JOINTS, HAND_JOINTS};
+use std::ops::Range;
+
+/// Length of the model-facing state vector.
+pub const STATE_DIM: usize = 46;
+/// Length of the model-facing action vector.
+pub const ACTION_DIM: usize = 78;
+/// Length of the explicit whole-body motion command inside the action.
+pub const MOTION_DIM: usize = 64;
+
+/// State 46: body joints 0..29 in SDK order (legs, waist, arms).
+pub const STATE_BODY: Range<usize> = 0..29;
+/// State 46: left hand joints.
+pub const STATE_LEFT_HAND: Range<usize> = 29..36;
+/// State 46: right hand joints.
+pub const STATE_RIGHT_HAND: Range<usize> = 36..43;
+/// State 46: gravity direction in the base frame.
+pub const STATE_PROJECTED_GRAVITY: Range<usize> = 43..46;
+
+/// Motion 64: base vx, vy (m/s), yaw rate (rad/s).
+pub const MOTION_BASE_VELOCITY: Range<usize> = 0..3;
+/// Motion 64: base height (m).
+pub const MOTION_BASE_HEIGHT: usize = 3;
+/// Motion 64: torso roll, pitch (rad).
+pub const MOTION_TORSO: Range<usize> = 4..6;
+/// Motion 64: body joint position targets (rad).
+pub const MOTION_BODY_TARGET: Range<usize> = 6..35;
+/// Motion 64: body joint velocity feed-forward (rad/s).
+pub const MOTION_BODY_VELOCITY: Range<usize> = 35..64;
+/// Action 78: left hand targets.
+pub const ACTION_LEFT_HAND: Range<usize> = 64..71;
+/// Action 78: right hand targets.
+pub const ACTION_RIGHT_HAND: Range<usize> = 71..78;
+
+/// The 46-D state from body joints, hand joints and projected gravity.
+pub fn state46(
+    body_rad: &[f64; BODY_JOINTS],
+    hands_rad: &[f64; HAND_JOINTS],
+    projected_gravity: [f64; 3],
+) -> [f64; STATE_DIM] {
+    let mut out = [0.0; STATE_DIM];
+    out[STATE_BODY].copy_from_slice(body_rad);
+    out[STATE_LEFT_HAND.start..STATE_RIGHT_HAND.end].copy_from_slice(hands_rad);
+    out[STATE_PROJECTED_GRAVITY].copy_from_slice(&projected_gravity);
+    out
+}
+
+/// The 78-D action of a command.
+pub fn action78(cmd: &BodyCommand) -> [f64; ACTION_DIM] {
+    let mut out = [0.0; ACTION_DIM];
+    out[0] = cmd.base_vx_mps;
+    out[1] = cmd.base_vy_mps;
+    out[2] = cmd.base_yaw_rate_radps;
+    out[MOTION_BASE_HEIGHT] = cmd.base_height_m;
+    out[4] = cmd.torso_roll_rad;
+    out[5] = cmd.torso_pitch_rad;
+    out[MOTION_BODY_TARGET].copy_from_slice(&cmd.body_target_rad);
+    out[MOTION_BODY_VELOCITY].copy_from_slice(&cmd.body_velocity_radps);
+    out[ACTION_LEFT_HAND.start..ACTION_RIGHT_HAND.end].copy_from_slice(&cmd.hand_target_rad);
+    out
+}
+
+/// A command from a 78-D action; every value must be finite.
+pub fn command_from_action78(action: &[f64; ACTION_DIM]) -> Result<BodyCommand, DomainError> {
+    if let Some(index) = action.iter().position(|v| !v.is_finite()) {
+        return Err(DomainError::NonFinite { field: "action", index });
+    }
+    let mut cmd = BodyCommand {
+        base_vx_mps: action[0],
+        base_vy_mps: action[1],
+        base_yaw_rate_radps: action[2],
+        base_height_m: action[MOTION_BASE_HEIGHT],
+        torso_roll_rad: action[4],
+        torso_pitch_rad: action[5],
+        ..BodyCommand::default()
+    };
+    cmd.body_target_rad.copy_from_slice(&action[MOTION_BODY_TARGET]);
+    cmd.body_velocity_radps.copy_from_slice(&action[MOTION_BODY_VELOCITY]);
+    cmd.hand_target_rad.copy_from_slice(&action[ACTION_LEFT_HAND.start..ACTION_RIGHT_HAND.end]);
+    Ok(cmd)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn action78_round_trips_and_layout_is_contiguous() {
+        assert_eq!(MOTION_BODY_VELOCITY.end, MOTION_DIM);
+        assert_eq!(ACTION_RIGHT_HAND.end, ACTION_DIM);
+        assert_eq!(STATE_PROJECTED_GRAVITY.end, STATE_DIM);
+        let mut action = [0.0; ACTION_DIM];
+        for (i, v) in action.iter_mut().enumerate() {
+            *v = i as f64 * 0.01;
+        }
+        let cmd = command_from_action78(&action).expect("finite action");
+        assert_eq!(cmd.body_target_rad[0], 0.06);
+        assert_eq!(cmd.hand_target_rad[13], 0.77);
+        assert_eq!(action78(&cmd), action);
+    }
+
+    #[test]
+    fn action_with_nan_is_refused() {
+        let mut action = [0.0; ACTION_DIM];
+        action[70] = f64::NAN;
+        assert!(matches!(
+            command_from_action78(&action),
+            Err(DomainError::NonFinite { index: 70, .. })
+        ));
+    }
+
+    #[test]
+    fn state46_places_hands_after_body() {
+        let body = [1.0; BODY_JOINTS];
+        let hands = [2.0; HAND_JOINTS];
+        let s = state46(&body, &hands, [0.0, 0.0, -1.0]);
+        assert_eq!(s[28], 1.0);
+        assert_eq!(s[29], 2.0);
+        assert_eq!(s[42], 2.0);
+        assert_eq!(s[45], -1.0);
+    }
+}

@@ -1,0 +1,338 @@
+//! Every Zenoh key expression of the MATE mesh, declared once.
+//!
+//! Services build keys with the functions of [`Keys`] and classify incoming keys with [`parse`];
+//! no key string is formatted anywhere else. Each key's doc line names its payload, its one
+//! publisher and its delivery. Planes live under separate prefixes (`clock`, `robot`, `world`,
+//! `control`, `alive`, `eais`, `recording`) so that access-control rules and subscriptions can
+//! select a plane with one expression. Data keys never contain `@` (Zenoh reserves it for
+//! its own and zenoh-ext's chunks).
+
+use std::fmt;
+
+/// The root of every key of protocol version 1.
+pub const ROOT: &str = "mate/v1";
+
+/// Why an identifier or a key is refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum KeyError {
+    /// A session, worker or camera id that cannot be one key chunk.
+    #[error("invalid {what} `{value}`: use 1-64 characters of [A-Za-z0-9_.-]")]
+    InvalidId {
+        /// What the id names.
+        what: &'static str,
+        /// The refused value.
+        value: String,
+    },
+    /// A key that is not one of the mesh's.
+    #[error("`{0}` is not a mate/v1 key")]
+    Unknown(String),
+}
+
+fn valid_chunk(value: &str) -> bool {
+    !value.is_empty()
+        && value.len() <= 64
+        && value.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+}
+
+/// Checks that `value` can stand as one key chunk (no `/`, `*`, `$`, `#`, `?`, `@`).
+pub fn check_id(what: &'static str, value: &str) -> Result<(), KeyError> {
+    if valid_chunk(value) {
+        Ok(())
+    } else {
+        Err(KeyError::InvalidId { what, value: value.to_owned() })
+    }
+}
+
+/// Who holds a liveliness token under `alive/{role}/{id}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    /// The physics authority (one per session).
+    Authority,
+    /// An operator gateway (one per operator).
+    Gateway,
+    /// A renderer worker of the pool.
+    Renderer,
+    /// The recorder.
+    Recorder,
+    /// The EAIS worker.
+    Eais,
+}
+
+impl Role {
+    /// Every role, in a fixed order.
+    pub const ALL: [Role; 5] = [Role::Authority, Role::Gateway, Role::Renderer, Role::Recorder, Role::Eais];
+
+    /// The role's key chunk.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Authority => "authority",
+            Role::Gateway => "gateway",
+            Role::Renderer => "renderer",
+            Role::Recorder => "recorder",
+            Role::Eais => "eais",
+        }
+    }
+
+    fn from_chunk(chunk: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.as_str() == chunk)
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The keys of one session. Construct with [`Keys::new`], which validates the session id.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Keys {
+    prefix: String,
+    session: String,
+}
+
+impl Keys {
+    /// Keys of session `session`.
+    pub fn new(session: &str) -> Result<Self, KeyError> {
+        check_id("session id", session)?;
+        Ok(Self { prefix: format!("{ROOT}/{session}"), session: session.to_owned() })
+    }
+
+    /// The session id.
+    pub fn session(&self) -> &str {
+        &self.session
+    }
+
+    /// `mate/v1/{s}/**`: everything of the session (recorder, monitors).
+    pub fn everything(&self) -> String {
+        format!("{}/**", self.prefix)
+    }
+
+    /// `clock/tick` — `mate.v1.Tick`, authority → all, reliable, one per tick.
+    pub fn tick(&self) -> String {
+        format!("{}/clock/tick", self.prefix)
+    }
+
+    /// `robot/{r}/cmd` — `mate.v1.Command`, gateway r → authority, reliable, one per tick.
+    pub fn robot_cmd(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/cmd", self.prefix)
+    }
+
+    /// `robot/*/cmd`: every robot's commands (the authority's subscription).
+    pub fn robot_cmd_all(&self) -> String {
+        format!("{}/robot/*/cmd", self.prefix)
+    }
+
+    /// `robot/{r}/state` — `mate.v1.RobotState`, authority → all, reliable, one per tick.
+    pub fn robot_state(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/state", self.prefix)
+    }
+
+    /// `robot/*/state`: every robot's state.
+    pub fn robot_state_all(&self) -> String {
+        format!("{}/robot/*/state", self.prefix)
+    }
+
+    /// `robot/{r}/camera/{name}` — `mate.v1.CameraFrame`, renderer → gateway r and recorder.
+    pub fn camera(&self, robot: u32, camera: &str) -> Result<String, KeyError> {
+        check_id("camera name", camera)?;
+        Ok(format!("{}/robot/{robot}/camera/{camera}", self.prefix))
+    }
+
+    /// `robot/*/camera/*`: every camera stream.
+    pub fn camera_all(&self) -> String {
+        format!("{}/robot/*/camera/*", self.prefix)
+    }
+
+    /// `world/state` — `mate.v1.WorldState`, authority → all, reliable, one per tick.
+    pub fn world_state(&self) -> String {
+        format!("{}/world/state", self.prefix)
+    }
+
+    /// `world/events` — `mate.v1.Event`, authority → all, reliable.
+    pub fn world_events(&self) -> String {
+        format!("{}/world/events", self.prefix)
+    }
+
+    /// `control/claim` — queryable of the authority: `ClaimRequest` → `ClaimReply`.
+    pub fn control_claim(&self) -> String {
+        format!("{}/control/claim", self.prefix)
+    }
+
+    /// `control/leave` — queryable of the authority: `LeaveRequest` → `LeaveReply`.
+    pub fn control_leave(&self) -> String {
+        format!("{}/control/leave", self.prefix)
+    }
+
+    /// `control/episode` — queryable of the authority: `EpisodeControl` → `EpisodeControlReply`.
+    pub fn control_episode(&self) -> String {
+        format!("{}/control/episode", self.prefix)
+    }
+
+    /// `control/scene` — queryable of the authority: (empty) → `SceneDescription`.
+    pub fn control_scene(&self) -> String {
+        format!("{}/control/scene", self.prefix)
+    }
+
+    /// `control/clock` — queryable of the authority: `ClockSyncRequest` → `ClockSyncReply`.
+    pub fn control_clock(&self) -> String {
+        format!("{}/control/clock", self.prefix)
+    }
+
+    /// `alive/{role}/{id}` — liveliness token of one service instance.
+    pub fn alive(&self, role: Role, id: &str) -> Result<String, KeyError> {
+        check_id("service id", id)?;
+        Ok(format!("{}/alive/{role}/{id}", self.prefix))
+    }
+
+    /// `alive/{role}/*`: every live instance of a role.
+    pub fn alive_role(&self, role: Role) -> String {
+        format!("{}/alive/{role}/*", self.prefix)
+    }
+
+    /// `recording/{episode}/closed` — `mate.v1.EpisodeClosed`, recorder → all, reliable.
+    pub fn recording_closed(&self, episode: &str) -> Result<String, KeyError> {
+        check_id("episode id", episode)?;
+        Ok(format!("{}/recording/{episode}/closed", self.prefix))
+    }
+
+    /// `recording/*/closed`: every closed-episode notice.
+    pub fn recording_closed_all(&self) -> String {
+        format!("{}/recording/*/closed", self.prefix)
+    }
+
+    /// `eais/manifest` — `mate.v1.SamplingManifest`, EAIS worker → all, reliable.
+    pub fn eais_manifest(&self) -> String {
+        format!("{}/eais/manifest", self.prefix)
+    }
+}
+
+/// A key of the mesh, classified.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Key {
+    /// `clock/tick`.
+    Tick,
+    /// `robot/{r}/cmd`.
+    RobotCmd(u32),
+    /// `robot/{r}/state`.
+    RobotState(u32),
+    /// `robot/{r}/camera/{name}`.
+    Camera(u32, String),
+    /// `world/state`.
+    WorldState,
+    /// `world/events`.
+    WorldEvents,
+    /// `control/{name}`.
+    Control(String),
+    /// `alive/{role}/{id}`.
+    Alive(Role, String),
+    /// `recording/{episode}/closed`.
+    RecordingClosed(String),
+    /// `eais/manifest`.
+    EaisManifest,
+}
+
+/// A parsed key: its session and what it is.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ParsedKey {
+    /// Session id.
+    pub session: String,
+    /// The key's kind.
+    pub key: Key,
+}
+
+fn robot_index(chunk: &str) -> Option<u32> {
+    // Canonical decimal only: "01" or "+1" would alias robot 1 under a different key.
+    if chunk == "0" || (!chunk.starts_with('0') && chunk.bytes().all(|b| b.is_ascii_digit())) {
+        chunk.parse().ok()
+    } else {
+        None
+    }
+}
+
+/// Classifies a concrete key (no wildcards).
+pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
+    let unknown = || KeyError::Unknown(key.to_owned());
+    let rest = key.strip_prefix(ROOT).and_then(|r| r.strip_prefix('/')).ok_or_else(unknown)?;
+    let chunks: Vec<&str> = rest.split('/').collect();
+    let (session, tail) = chunks.split_first().ok_or_else(unknown)?;
+    if !valid_chunk(session) {
+        return Err(unknown());
+    }
+    let parsed = match tail {
+        ["clock", "tick"] => Key::Tick,
+        ["robot", r, "cmd"] => Key::RobotCmd(robot_index(r).ok_or_else(unknown)?),
+        ["robot", r, "state"] => Key::RobotState(robot_index(r).ok_or_else(unknown)?),
+        ["robot", r, "camera", name] if valid_chunk(name) => {
+            Key::Camera(robot_index(r).ok_or_else(unknown)?, (*name).to_owned())
+        }
+        ["world", "state"] => Key::WorldState,
+        ["world", "events"] => Key::WorldEvents,
+        ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
+        ["alive", role, id] if valid_chunk(id) => {
+            Key::Alive(Role::from_chunk(role).ok_or_else(unknown)?, (*id).to_owned())
+        }
+        ["recording", episode, "closed"] if valid_chunk(episode) => Key::RecordingClosed((*episode).to_owned()),
+        ["eais", "manifest"] => Key::EaisManifest,
+        _ => return Err(unknown()),
+    };
+    Ok(ParsedKey { session: (*session).to_owned(), key: parsed })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_builder_round_trips_through_parse() {
+        let k = Keys::new("s1").unwrap();
+        let cases = [
+            (k.tick(), Key::Tick),
+            (k.robot_cmd(3), Key::RobotCmd(3)),
+            (k.robot_state(0), Key::RobotState(0)),
+            (k.camera(1, "head_stereo").unwrap(), Key::Camera(1, "head_stereo".into())),
+            (k.world_state(), Key::WorldState),
+            (k.world_events(), Key::WorldEvents),
+            (k.control_claim(), Key::Control("claim".into())),
+            (k.control_leave(), Key::Control("leave".into())),
+            (k.control_episode(), Key::Control("episode".into())),
+            (k.control_scene(), Key::Control("scene".into())),
+            (k.control_clock(), Key::Control("clock".into())),
+            (k.alive(Role::Renderer, "r-2").unwrap(), Key::Alive(Role::Renderer, "r-2".into())),
+            (k.recording_closed("ep-1").unwrap(), Key::RecordingClosed("ep-1".into())),
+            (k.eais_manifest(), Key::EaisManifest),
+        ];
+        for (key, expected) in cases {
+            assert!(!key.contains('@'), "{key}");
+            let parsed = parse(&key).unwrap();
+            assert_eq!(parsed.session, "s1");
+            assert_eq!(parsed.key, expected, "{key}");
+        }
+    }
+
+    #[test]
+    fn hostile_ids_are_refused() {
+        for bad in ["", "a/b", "*", "**", "a@b", "$x", "a b", &"x".repeat(65)] {
+            assert!(Keys::new(bad).is_err(), "{bad:?}");
+        }
+        let k = Keys::new("s").unwrap();
+        assert!(k.camera(0, "../x").is_err());
+        assert!(k.alive(Role::Gateway, "@adv").is_err());
+    }
+
+    #[test]
+    fn non_canonical_robot_indices_do_not_parse() {
+        for key in ["mate/v1/s/robot/01/cmd", "mate/v1/s/robot/+1/cmd", "mate/v1/s/robot/x/cmd", "mate/v1/s/robot/99999999999/cmd"] {
+            assert!(parse(key).is_err(), "{key}");
+        }
+        assert_eq!(parse("mate/v1/s/robot/0/cmd").unwrap().key, Key::RobotCmd(0));
+    }
+
+    #[test]
+    fn foreign_keys_do_not_parse() {
+        for key in ["mate/v2/s/clock/tick", "other/v1/s/clock/tick", "mate/v1/s/clock", "mate/v1/s/alive/boss/x"] {
+            assert!(parse(key).is_err(), "{key}");
+        }
+    }
+}

@@ -1,0 +1,197 @@
+//! The robot description file as written on disk (serde types, one per TOML table).
+//!
+//! These mirror the file one-to-one and reject unknown keys; [`crate::RobotModel`] validates them
+//! and turns them into the typed, indexed model. The format is documented at the top of
+//! `sim-scenes/robots/g1.toml` and in the crate docs.
+
+use serde::{Deserialize, Serialize};
+
+/// The whole file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotFile {
+    /// `[robot]`: name, base link, layout, standing height.
+    pub robot: RobotSection,
+    /// `[[links]]`, in any order.
+    pub links: Vec<LinkSpec>,
+    /// `[[joints]]`; body joints in SDK order by convention (the loader indexes them by name).
+    pub joints: Vec<JointSpec>,
+    /// `[[frames]]`: fixed frames of interest.
+    #[serde(default)]
+    pub frames: Vec<FrameSpec>,
+    /// `[[cameras]]`: stereo cameras mounted on frames.
+    #[serde(default)]
+    pub cameras: Vec<CameraSpec>,
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotSection {
+    /// Model name.
+    pub name: String,
+    /// The floating-base link, root of the tree.
+    pub base_link: String,
+    /// Joint layout the file claims to follow.
+    pub layout: Layout,
+    /// Base origin height above flat ground in the default posture (m).
+    pub standing_base_height_m: f64,
+}
+
+/// Joint layouts this crate knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Layout {
+    /// Unitree G1 29-DoF body plus two Dex3-1 hands (29 + 14 revolute joints).
+    #[serde(rename = "g1_29dof_dex3")]
+    G1Dof29Dex3,
+}
+
+/// A pose: translation and optional roll-pitch-yaw (URDF convention, `Rz * Ry * Rx`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// Translation (m).
+    pub xyz_m: [f64; 3],
+    /// Roll, pitch, yaw (rad); zero when left out.
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+}
+
+/// `[[links]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinkSpec {
+    /// Unique link name.
+    pub name: String,
+    /// Mass (kg), > 0.
+    pub mass_kg: f64,
+    /// Centre of mass in the link frame (m).
+    pub com_m: [f64; 3],
+    /// Principal moments about the centre of mass (kg·m²); computed from the first collision
+    /// primitive when left out.
+    #[serde(default)]
+    pub inertia_diag_kg_m2: Option<[f64; 3]>,
+    /// Collision primitives.
+    #[serde(default)]
+    pub collisions: Vec<CollisionSpec>,
+}
+
+/// Primitive kinds of a collision shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ShapeKind {
+    /// Capsule along the shape's z: `radius_m`, `length_m` (the cylindrical part).
+    Capsule,
+    /// Cylinder along the shape's z: `radius_m`, `length_m`.
+    Cylinder,
+    /// Box: `size_m` (full edge lengths).
+    Box,
+    /// Sphere: `radius_m`.
+    Sphere,
+}
+
+/// One entry of `collisions = [...]`; which size fields are required depends on `shape`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionSpec {
+    /// Primitive kind.
+    pub shape: ShapeKind,
+    /// Radius (m): capsule, cylinder, sphere.
+    #[serde(default)]
+    pub radius_m: Option<f64>,
+    /// Length along the shape's z (m): capsule (cylindrical part), cylinder.
+    #[serde(default)]
+    pub length_m: Option<f64>,
+    /// Full edge lengths (m): box.
+    #[serde(default)]
+    pub size_m: Option<[f64; 3]>,
+    /// Translation of the shape in the link frame (m).
+    pub xyz_m: [f64; 3],
+    /// Orientation of the shape in the link frame (rad); zero when left out.
+    #[serde(default)]
+    pub rpy_rad: [f64; 3],
+}
+
+/// Joint kinds. Only revolute joints exist in the G1 layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JointKind {
+    /// One rotational degree of freedom about `axis`.
+    Revolute,
+}
+
+/// `limits = { ... }` of a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsSpec {
+    /// Lower position limit (rad).
+    pub lower_rad: f64,
+    /// Upper position limit (rad).
+    pub upper_rad: f64,
+    /// Speed limit (rad/s), symmetric.
+    pub velocity_rad_per_sec: f64,
+    /// Torque limit (N·m), symmetric.
+    pub effort_n_m: f64,
+}
+
+/// `pd_hint = { ... }` of a joint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PdHintSpec {
+    /// Stiffness (N·m/rad).
+    pub kp_n_m_per_rad: f64,
+    /// Damping (N·m·s/rad).
+    pub kd_n_m_s_per_rad: f64,
+}
+
+/// `[[joints]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointSpec {
+    /// Unique joint name (Unitree naming).
+    pub name: String,
+    /// Joint kind.
+    #[serde(rename = "type")]
+    pub kind: JointKind,
+    /// Parent link name.
+    pub parent: String,
+    /// Child link name.
+    pub child: String,
+    /// Joint frame in the parent link at q = 0.
+    pub origin: PoseSpec,
+    /// Rotation axis in the joint frame (normalised on load).
+    pub axis: [f64; 3],
+    /// Position, velocity and effort limits.
+    pub limits: LimitsSpec,
+    /// Standing posture (rad).
+    pub default_rad: f64,
+    /// PD gain hint.
+    pub pd_hint: PdHintSpec,
+}
+
+/// `[[frames]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameSpec {
+    /// Unique frame name (distinct from link names).
+    pub name: String,
+    /// Link the frame is fixed to.
+    pub parent: String,
+    /// Frame pose in the parent link.
+    pub origin: PoseSpec,
+}
+
+/// `[[cameras]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Camera name (used in camera keys).
+    pub name: String,
+    /// The `[[frames]]` entry the camera sits on (x optical axis, y left, z up).
+    pub frame: String,
+    /// Distance between the two eyes along the frame's y (m).
+    pub stereo_baseline_m: f64,
+    /// Horizontal field of view of each eye (rad).
+    pub horizontal_fov_rad: f64,
+}

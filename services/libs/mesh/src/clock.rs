@@ -1,0 +1,111 @@
+//! NTP-style clock-offset estimation between a gateway and the authority.
+//!
+//! One exchange gives four wall-clock readings: t0 (gateway sends), t1 (authority receives),
+//! t2 (authority replies), t3 (gateway receives). With symmetric paths,
+//! `offset = ((t1 - t0) + (t2 - t3)) / 2` is the authority clock minus the gateway clock and
+//! `delay = (t3 - t0) - (t2 - t1)` is the round trip without the authority's processing time.
+//! As in NTP's clock filter, the estimate is taken from the sample of least delay among the
+//! recent ones: queueing only ever adds delay, so the fastest exchange is the least biased.
+
+use std::collections::VecDeque;
+
+/// The four timestamps of one exchange (UNIX nanoseconds on the two clocks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClockSample {
+    /// Gateway send time.
+    pub t0: u64,
+    /// Authority receive time.
+    pub t1: u64,
+    /// Authority send time.
+    pub t2: u64,
+    /// Gateway receive time.
+    pub t3: u64,
+}
+
+impl ClockSample {
+    /// Authority clock minus gateway clock (ns).
+    pub fn offset_nanos(&self) -> i64 {
+        let a = self.t1 as i128 - self.t0 as i128;
+        let b = self.t2 as i128 - self.t3 as i128;
+        ((a + b) / 2) as i64
+    }
+
+    /// Round-trip network delay (ns), never negative.
+    pub fn delay_nanos(&self) -> i64 {
+        let total = self.t3 as i128 - self.t0 as i128;
+        let service = self.t2 as i128 - self.t1 as i128;
+        (total - service).max(0) as i64
+    }
+}
+
+/// The current estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClockEstimate {
+    /// Authority clock minus gateway clock (ns).
+    pub offset_nanos: i64,
+    /// Round-trip delay of the sample it comes from (ns).
+    pub delay_nanos: i64,
+    /// Samples held.
+    pub samples: usize,
+}
+
+/// Keeps the last `window` samples and estimates from the one of least delay.
+#[derive(Debug, Clone)]
+pub struct ClockFilter {
+    window: usize,
+    samples: VecDeque<ClockSample>,
+}
+
+impl ClockFilter {
+    /// A filter over the last `window` samples (at least 1).
+    pub fn new(window: usize) -> Self {
+        Self { window: window.max(1), samples: VecDeque::new() }
+    }
+
+    /// Adds a sample; samples whose clocks run backwards (t3 < t0 or t2 < t1) are refused.
+    pub fn add(&mut self, sample: ClockSample) -> bool {
+        if sample.t3 < sample.t0 || sample.t2 < sample.t1 {
+            return false;
+        }
+        if self.samples.len() == self.window {
+            self.samples.pop_front();
+        }
+        self.samples.push_back(sample);
+        true
+    }
+
+    /// The estimate, once there is a sample.
+    pub fn estimate(&self) -> Option<ClockEstimate> {
+        let best = self.samples.iter().min_by_key(|s| s.delay_nanos())?;
+        Some(ClockEstimate { offset_nanos: best.offset_nanos(), delay_nanos: best.delay_nanos(), samples: self.samples.len() })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symmetric_exchange_recovers_the_offset() {
+        // Authority is 5 ms ahead; 2 ms each way; 1 ms processing.
+        let s = ClockSample { t0: 1_000_000_000, t1: 1_007_000_000, t2: 1_008_000_000, t3: 1_005_000_000 };
+        assert_eq!(s.offset_nanos(), 5_000_000);
+        assert_eq!(s.delay_nanos(), 4_000_000);
+    }
+
+    #[test]
+    fn least_delay_sample_wins_and_window_slides() {
+        let mut f = ClockFilter::new(2);
+        assert!(f.estimate().is_none());
+        // A queued (slow, asymmetric) exchange biases the offset; a fast one does not.
+        f.add(ClockSample { t0: 0, t1: 5_000_000 + 9_000_000, t2: 5_000_000 + 9_000_000, t3: 10_000_000 });
+        f.add(ClockSample { t0: 100, t1: 5_000_100 + 500, t2: 5_000_100 + 500, t3: 1_100 });
+        let e = f.estimate().unwrap();
+        assert_eq!(e.offset_nanos, 5_000_000);
+        assert_eq!(e.delay_nanos, 1_000);
+        f.add(ClockSample { t0: 0, t1: 10, t2: 10, t3: 20 });
+        assert_eq!(f.estimate().unwrap().samples, 2);
+        assert!(!f.add(ClockSample { t0: 10, t1: 0, t2: 0, t3: 5 }));
+    }
+}

@@ -1,0 +1,78 @@
+//! The shared physics world of a MATE session and the scenes it is built from.
+//!
+//! The physics authority owns one [`World`] and drives it once per tick: apply every active
+//! robot's command (or hold), step, read back robot and world state and the events of the step.
+//! The trait is the seam where worlds of growing fidelity drop in; [`ServoWorld`] is the first
+//! one: rapier3d rigid bodies for the floor, static geometry and free objects, and robots whose
+//! floating base is a force-limited rigid body that tracks the commanded planar velocity while
+//! their 43 joints follow their targets as rate-limited servos.
+//!
+//! Every world is deterministic: the same scene, seed and command sequence give bit-identical
+//! states (rapier3d is built with `enhanced-determinism`, and randomization uses [`SplitMix64`]).
+
+mod rng;
+mod scene;
+mod servo;
+
+pub use rng::SplitMix64;
+pub use scene::{Scene, SceneError, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir};
+pub use servo::ServoWorld;
+
+use mate_proto::domain::BodyCommand;
+use mate_proto::v1;
+
+/// Why a world cannot be built or used.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// The scene is invalid.
+    #[error("invalid scene")]
+    Scene(#[from] SceneError),
+    /// A robot index outside the scene's robots.
+    #[error("robot {robot} does not exist (the scene has {count})")]
+    NoSuchRobot {
+        /// The requested robot.
+        robot: usize,
+        /// Robots in the scene.
+        count: usize,
+    },
+}
+
+/// One discrete happening of a step, in the order it was detected.
+pub type WorldEvent = v1::event::Kind;
+
+/// What the authority needs of a physics world.
+pub trait World: Send {
+    /// Robots in the world.
+    fn robot_count(&self) -> usize;
+    /// The scene the world was built from.
+    fn scene(&self) -> &Scene;
+    /// Puts the world back into the scene's initial state, randomized by `seed`.
+    fn reset(&mut self, seed: u64);
+    /// Sets robot `robot`'s command for the next step. Values are clamped to the robot's limits;
+    /// returns how many values had to be clamped.
+    fn apply(&mut self, robot: usize, command: &BodyCommand) -> Result<usize, WorldError>;
+    /// Puts robot `robot` in safe hold: zero base velocity, joints held where they are.
+    fn hold(&mut self, robot: usize) -> Result<(), WorldError>;
+    /// Advances the world by one control period of `dt_secs`.
+    fn step(&mut self, dt_secs: f64);
+    /// Robot state after the last step (tick and command fields are the authority's).
+    fn robot_state(&self, robot: usize) -> Result<v1::RobotState, WorldError>;
+    /// Every dynamic body, articulation and contact after the last step.
+    fn world_state(&self) -> v1::WorldState;
+    /// Events detected by the last step (contacts acquired and released, stages, falls).
+    fn take_events(&mut self) -> Vec<WorldEvent>;
+}
+
+/// Builds the world of task `task` (a scene under [`scene_dir`], or a path to a scene file) at
+/// its initial state for `seed`.
+pub fn open_world(task: &str, seed: u64) -> Result<Box<dyn World>, WorldError> {
+    let scene = load_scene(task)?;
+    Ok(Box::new(ServoWorld::new(scene, seed)))
+}
+
+/// SHA-256 (hex) of the scene file's bytes, as recorded in manifests.
+pub fn scene_sha256(scene: &Scene) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(scene.source_toml.as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}

@@ -1,0 +1,286 @@
+//! Scene files: one TOML file per task under `sim-scenes/`.
+//!
+//! ```toml
+//! [scene]
+//! name = "open-floor"          # must equal the file stem
+//! description = "..."
+//! duration_secs = 20.0         # episode timeout
+//!
+//! [[static]]                   # fixed geometry (axis-aligned boxes)
+//! name = "table"
+//! center_m = [1.0, 0.0, 0.375]
+//! half_extents_m = [0.4, 0.6, 0.375]
+//!
+//! [[object]]                   # free rigid objects
+//! name = "crate"
+//! half_extents_m = [0.15, 0.15, 0.15]
+//! mass_kg = 2.0
+//! position_m = [1.5, 0.5, 0.15]
+//! randomize_xy_m = 0.10        # uniform offset in x and y, seeded per episode
+//!
+//! [[robot]]                    # one per humanoid, in robot-index order
+//! role = "pusher"
+//! spawn_m = [0.0, 0.5]
+//! spawn_yaw_rad = 0.0
+//! ```
+//! Validation refuses unknown keys, non-finite or non-positive sizes and masses, duplicate names,
+//! and scenes without robots, each with the offending entry named.
+
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Why a scene does not load.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file cannot be read.
+    #[error("cannot read scene {path}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The TOML does not match the format.
+    #[error("cannot parse scene {path}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (line and column included).
+        #[source]
+        source: Box<toml::de::Error>,
+    },
+    /// The content is inconsistent.
+    #[error("invalid scene {path}: {problem}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, naming the entry.
+        problem: String,
+    },
+}
+
+/// The `[scene]` table.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneHeader {
+    /// Task name; equals the file stem.
+    pub name: String,
+    /// One-line description.
+    pub description: String,
+    /// Episode timeout (s).
+    pub duration_secs: f64,
+}
+
+/// A fixed axis-aligned box.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneStatic {
+    /// Unique name.
+    pub name: String,
+    /// Box centre in the world (m).
+    pub center_m: [f64; 3],
+    /// Half extents (m).
+    pub half_extents_m: [f64; 3],
+}
+
+/// A free box-shaped object.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneObject {
+    /// Unique name.
+    pub name: String,
+    /// Half extents (m).
+    pub half_extents_m: [f64; 3],
+    /// Mass (kg).
+    pub mass_kg: f64,
+    /// Initial centre in the world (m).
+    pub position_m: [f64; 3],
+    /// Uniform placement randomization in x and y (m), seeded per episode.
+    #[serde(default)]
+    pub randomize_xy_m: f64,
+    /// Coulomb friction coefficient.
+    #[serde(default = "default_friction")]
+    pub friction: f64,
+}
+
+fn default_friction() -> f64 {
+    0.8
+}
+
+/// A robot spawn and its task role.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneRobot {
+    /// Task role ("partner", "focal", ...).
+    pub role: String,
+    /// Spawn position on the floor (m).
+    pub spawn_m: [f64; 2],
+    /// Spawn heading (rad).
+    #[serde(default)]
+    pub spawn_yaw_rad: f64,
+}
+
+/// A validated scene.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Header.
+    pub scene: SceneHeader,
+    /// Fixed geometry.
+    #[serde(default, rename = "static")]
+    pub statics: Vec<SceneStatic>,
+    /// Free objects.
+    #[serde(default, rename = "object")]
+    pub objects: Vec<SceneObject>,
+    /// Robots, in robot-index order.
+    #[serde(rename = "robot")]
+    pub robots: Vec<SceneRobot>,
+    /// The file's text, for manifests and attachments.
+    #[serde(skip)]
+    pub source_toml: String,
+}
+
+impl Scene {
+    /// Parses and validates a scene's text; `path` is used in messages and to check the name.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, SceneError> {
+        let mut scene: Scene = toml::from_str(text)
+            .map_err(|source| SceneError::Parse { path: path.to_owned(), source: Box::new(source) })?;
+        scene.source_toml = text.to_owned();
+        scene.validate(path)?;
+        Ok(scene)
+    }
+
+    fn validate(&self, path: &Path) -> Result<(), SceneError> {
+        let invalid = |problem: String| SceneError::Invalid { path: path.to_owned(), problem };
+        if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
+            if stem != self.scene.name {
+                return Err(invalid(format!("scene name `{}` differs from the file name `{stem}`", self.scene.name)));
+            }
+        }
+        if mate_keyspace_safe(&self.scene.name).is_err() {
+            return Err(invalid(format!("scene name `{}` must be 1-64 characters of [A-Za-z0-9_.-]", self.scene.name)));
+        }
+        if !(self.scene.duration_secs.is_finite() && self.scene.duration_secs > 0.0) {
+            return Err(invalid("duration_secs must be positive".into()));
+        }
+        if self.robots.is_empty() {
+            return Err(invalid("a scene needs at least one [[robot]]".into()));
+        }
+        let mut names = std::collections::BTreeSet::new();
+        for s in &self.statics {
+            check_vec(&s.center_m, false).map_err(|p| invalid(format!("static `{}`: center_m {p}", s.name)))?;
+            check_vec(&s.half_extents_m, true).map_err(|p| invalid(format!("static `{}`: half_extents_m {p}", s.name)))?;
+            if !names.insert(s.name.as_str()) {
+                return Err(invalid(format!("duplicate name `{}`", s.name)));
+            }
+        }
+        for o in &self.objects {
+            check_vec(&o.position_m, false).map_err(|p| invalid(format!("object `{}`: position_m {p}", o.name)))?;
+            check_vec(&o.half_extents_m, true).map_err(|p| invalid(format!("object `{}`: half_extents_m {p}", o.name)))?;
+            if !(o.mass_kg.is_finite() && o.mass_kg > 0.0) {
+                return Err(invalid(format!("object `{}`: mass_kg must be positive", o.name)));
+            }
+            if !(o.randomize_xy_m.is_finite() && o.randomize_xy_m >= 0.0) || !(o.friction.is_finite() && o.friction >= 0.0) {
+                return Err(invalid(format!("object `{}`: randomize_xy_m and friction must be >= 0", o.name)));
+            }
+            if !names.insert(o.name.as_str()) {
+                return Err(invalid(format!("duplicate name `{}`", o.name)));
+            }
+        }
+        for (i, r) in self.robots.iter().enumerate() {
+            if r.spawn_m.iter().chain([&r.spawn_yaw_rad]).any(|v| !v.is_finite()) {
+                return Err(invalid(format!("robot {i}: spawn values must be finite")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The robots' roles, in robot order.
+    pub fn roles(&self) -> Vec<String> {
+        self.robots.iter().map(|r| r.role.clone()).collect()
+    }
+}
+
+fn mate_keyspace_safe(name: &str) -> Result<(), ()> {
+    let ok = !name.is_empty()
+        && name.len() <= 64
+        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+    if ok { Ok(()) } else { Err(()) }
+}
+
+fn check_vec(v: &[f64; 3], positive: bool) -> Result<(), &'static str> {
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err("must be finite");
+    }
+    if positive && v.iter().any(|x| *x <= 0.0) {
+        return Err("must be positive");
+    }
+    Ok(())
+}
+
+/// The folder holding scene files: `$MATE_SCENES` if set, else the repository's `sim-scenes/`
+/// (as built), else `/usr/share/mate/sim-scenes` (container images).
+pub fn scene_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("MATE_SCENES") {
+        return PathBuf::from(dir);
+    }
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../sim-scenes");
+    if repo.is_dir() {
+        return repo;
+    }
+    PathBuf::from("/usr/share/mate/sim-scenes")
+}
+
+/// Loads the scene of task `task` (a file stem under [`scene_dir`]) or a path to a `.toml` file.
+pub fn load_scene(task: &str) -> Result<Scene, SceneError> {
+    let path = if task.ends_with(".toml") { PathBuf::from(task) } else { scene_dir().join(format!("{task}.toml")) };
+    let text = std::fs::read_to_string(&path).map_err(|source| SceneError::Read { path: path.clone(), source })?;
+    Scene::from_toml_str(&text, &path)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_scene_file_loads() {
+        let mut count = 0;
+        for entry in std::fs::read_dir(scene_dir()).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                Scene::from_toml_str(&text, &path).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+                count += 1;
+            }
+        }
+        assert!(count >= 1);
+    }
+
+    fn parse(text: &str) -> Result<Scene, SceneError> {
+        Scene::from_toml_str(text, Path::new("t.toml"))
+    }
+
+    const MINIMAL: &str = "[scene]\nname = \"t\"\ndescription = \"d\"\nduration_secs = 1.0\n[[robot]]\nrole = \"a\"\nspawn_m = [0.0, 0.0]\n";
+
+    #[test]
+    fn minimal_scene_parses() {
+        assert_eq!(parse(MINIMAL).unwrap().robots.len(), 1);
+    }
+
+    #[test]
+    fn errors_name_the_problem() {
+        let err = parse(&MINIMAL.replace("role", "rolle")).unwrap_err();
+        assert!(matches!(err, SceneError::Parse { .. }), "{err}");
+        let bad_mass = format!("{MINIMAL}[[object]]\nname = \"o\"\nhalf_extents_m = [0.1, 0.1, 0.1]\nmass_kg = -1.0\nposition_m = [0.0, 0.0, 0.1]\n");
+        let err = parse(&bad_mass).unwrap_err().to_string();
+        assert!(err.contains("object `o`: mass_kg"), "{err}");
+        let err = parse(&MINIMAL.replace("name = \"t\"", "name = \"other\"")).unwrap_err().to_string();
+        assert!(err.contains("differs from the file name"), "{err}");
+        let dup = format!("{MINIMAL}[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n");
+        assert!(parse(&dup).unwrap_err().to_string().contains("duplicate name `x`"));
+        let nan = MINIMAL.replace("[0.0, 0.0]", "[nan, 0.0]");
+        assert!(parse(&nan).unwrap_err().to_string().contains("finite"));
+    }
+}
