@@ -1,0 +1,208 @@
+//! The authority's control plane: claim, leave, scene and clock-sync queryables answered here;
+//! episode control forwarded to the tick loop, which owns the world.
+
+use crate::AuthorityConfig;
+use crate::claims::{ClaimError, Claims};
+use mate_keyspace::Keys;
+use mate_mesh::{MeshError, Served, Shutdown, query_payload, reply, reply_error, serve, wall_nanos};
+use mate_proto::v1;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use tokio::sync::{mpsc, oneshot};
+
+/// An episode-control request and where to send its answer.
+pub(crate) type ControlRequest = (v1::EpisodeControl, oneshot::Sender<v1::EpisodeControlReply>);
+
+/// State the control plane and the tick loop share. Locks are held for a few statements, never
+/// across an await.
+pub(crate) struct Shared {
+    pub session_id: String,
+    pub period_nanos: u64,
+    claims: Mutex<Claims>,
+    scene: Mutex<v1::SceneDescription>,
+    /// Current tick and its wall time, for clock-sync replies.
+    pub tick: AtomicU64,
+    pub tick_wall_nanos: AtomicU64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // A panic while holding one of these locks leaves plain data behind; keep serving.
+    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+impl Shared {
+    pub fn new(config: &AuthorityConfig, world: &dyn mate_world::World) -> Arc<Self> {
+        Arc::new(Self {
+            session_id: config.session.clone(),
+            period_nanos: config.period().as_nanos() as u64,
+            claims: Mutex::new(Claims::new(wall_nanos())),
+            scene: Mutex::new(scene_description(world.scene())),
+            tick: AtomicU64::new(0),
+            tick_wall_nanos: AtomicU64::new(0),
+        })
+    }
+
+    pub fn claims(&self) -> MutexGuard<'_, Claims> {
+        lock(&self.claims)
+    }
+
+    pub fn set_scene(&self, scene: &mate_world::Scene) {
+        *lock(&self.scene) = scene_description(scene);
+    }
+
+    fn robot_count(&self) -> u32 {
+        lock(&self.scene).robot_count
+    }
+
+    fn role(&self, robot: u32) -> String {
+        lock(&self.scene).roles.get(robot as usize).cloned().unwrap_or_default()
+    }
+}
+
+/// The scene as published on `control/scene`.
+pub(crate) fn scene_description(scene: &mate_world::Scene) -> v1::SceneDescription {
+    v1::SceneDescription {
+        task: scene.scene.name.clone(),
+        scene_toml: scene.source_toml.clone(),
+        scene_sha256: mate_world::scene_sha256(scene),
+        robot_count: scene.robots.len() as u32,
+        roles: scene.roles(),
+        static_boxes: scene
+            .statics
+            .iter()
+            .map(|s| v1::StaticBox {
+                name: s.name.clone(),
+                center_x_m: s.center_m[0],
+                center_y_m: s.center_m[1],
+                center_z_m: s.center_m[2],
+                half_x_m: s.half_extents_m[0],
+                half_y_m: s.half_extents_m[1],
+                half_z_m: s.half_extents_m[2],
+            })
+            .collect(),
+    }
+}
+
+pub(crate) struct Control {
+    shared: Arc<Shared>,
+    claim: Served,
+    leave: Served,
+    scene: Served,
+    clock: Served,
+    episode: Served,
+    episode_tx: mpsc::Sender<ControlRequest>,
+}
+
+impl Control {
+    pub async fn declare(session: &mate_mesh::Session, keys: &Keys, shared: Arc<Shared>, episode_tx: mpsc::Sender<ControlRequest>) -> Result<Self, MeshError> {
+        Ok(Self {
+            claim: serve(session, keys.control_claim(), 64).await?,
+            leave: serve(session, keys.control_leave(), 64).await?,
+            scene: serve(session, keys.control_scene(), 64).await?,
+            clock: serve(session, keys.control_clock(), 256).await?,
+            episode: serve(session, keys.control_episode(), 16).await?,
+            shared,
+            episode_tx,
+        })
+    }
+
+    /// Answers control queries until shutdown. Failed replies are logged: the asker times out.
+    pub async fn serve(mut self, shutdown: Shutdown) {
+        loop {
+            let result = tokio::select! {
+                _ = shutdown.wait() => return,
+                Some(q) = self.clock.rx.recv() => self.on_clock(&q).await,
+                Some(q) = self.claim.rx.recv() => self.on_claim(&q).await,
+                Some(q) = self.leave.rx.recv() => self.on_leave(&q).await,
+                Some(q) = self.scene.rx.recv() => self.on_scene(&q).await,
+                Some(q) = self.episode.rx.recv() => self.on_episode(q).await,
+            };
+            if let Err(err) = result {
+                tracing::warn!(error = %err, "control reply failed");
+            }
+        }
+    }
+
+    async fn on_clock(&self, query: &zenoh::query::Query) -> Result<(), MeshError> {
+        let received = wall_nanos();
+        let Ok(req) = query_payload::<v1::ClockSyncRequest>(query) else {
+            return reply_error(query, "malformed ClockSyncRequest").await;
+        };
+        let answer = v1::ClockSyncReply {
+            client_send_nanos: req.client_send_nanos,
+            server_receive_nanos: received,
+            current_tick: self.shared.tick.load(Ordering::Acquire),
+            current_tick_wall_nanos: self.shared.tick_wall_nanos.load(Ordering::Acquire),
+            period_nanos: self.shared.period_nanos,
+            server_send_nanos: wall_nanos(),
+        };
+        reply(query, &answer).await
+    }
+
+    async fn on_claim(&self, query: &zenoh::query::Query) -> Result<(), MeshError> {
+        let Ok(req) = query_payload::<v1::ClaimRequest>(query) else {
+            return reply_error(query, "malformed ClaimRequest").await;
+        };
+        let session_ok = if req.session == self.shared.session_id {
+            Ok(())
+        } else {
+            Err(ClaimError::WrongSession { got: req.session.clone(), ours: self.shared.session_id.clone() })
+        };
+        let count = self.shared.robot_count();
+        let result = self.shared.claims().claim(session_ok, req.robot_index, count, &req.device_id, &req.operator);
+        let answer = match result {
+            Ok(token) => {
+                tracing::info!(robot = req.robot_index, device = %req.device_id, "claim accepted");
+                v1::ClaimReply {
+                    accepted: true,
+                    claim_token: token,
+                    robot_index: req.robot_index,
+                    robot_count: count,
+                    role: self.shared.role(req.robot_index),
+                    reason: String::new(),
+                }
+            }
+            Err(err) => {
+                tracing::warn!(robot = req.robot_index, device = %req.device_id, reason = %err, "claim refused");
+                v1::ClaimReply { accepted: false, reason: err.to_string(), robot_index: req.robot_index, robot_count: count, ..Default::default() }
+            }
+        };
+        reply(query, &answer).await
+    }
+
+    async fn on_leave(&self, query: &zenoh::query::Query) -> Result<(), MeshError> {
+        let Ok(req) = query_payload::<v1::LeaveRequest>(query) else {
+            return reply_error(query, "malformed LeaveRequest").await;
+        };
+        let ok = self.shared.claims().leave(req.robot_index, &req.device_id, req.claim_token);
+        let reason = if ok { String::new() } else { "no such claim".to_owned() };
+        reply(query, &v1::LeaveReply { ok, reason }).await
+    }
+
+    async fn on_scene(&self, query: &zenoh::query::Query) -> Result<(), MeshError> {
+        let description = lock(&self.shared.scene).clone();
+        reply(query, &description).await
+    }
+
+    /// Forwards to the tick loop and answers from a task of its own, so that clock-sync replies
+    /// are not delayed while the world is rebuilt for a new episode.
+    async fn on_episode(&self, query: zenoh::query::Query) -> Result<(), MeshError> {
+        let Ok(req) = query_payload::<v1::EpisodeControl>(&query) else {
+            return reply_error(&query, "malformed EpisodeControl").await;
+        };
+        let (tx, rx) = oneshot::channel();
+        if self.episode_tx.send((req, tx)).await.is_err() {
+            return reply_error(&query, "authority is shutting down").await;
+        }
+        tokio::spawn(async move {
+            let result = match rx.await {
+                Ok(answer) => reply(&query, &answer).await,
+                Err(_) => reply_error(&query, "authority is shutting down").await,
+            };
+            if let Err(err) = result {
+                tracing::warn!(error = %err, "episode control reply failed");
+            }
+        });
+        Ok(())
+    }
+}

@@ -1,0 +1,354 @@
+//! The tick loop: episodes, pacing, and publication of everything the world does.
+
+use crate::control::{ControlRequest, Shared};
+use crate::inbox::Inbox;
+use crate::{AuthorityConfig, AuthorityError, mode_of};
+use mate_keyspace::{Key, Keys};
+use mate_mesh::{Publisher, Received, Shutdown, Subscription, subscribe, wall_nanos};
+use mate_proto::v1;
+use mate_world::World;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+use tokio::sync::mpsc;
+use tokio::time::Instant;
+
+struct Running {
+    episode_id: String,
+    mode: v1::TickMode,
+    planned_ticks: u64,
+    tick: u64,
+    started: Instant,
+    stop: Option<(v1::EpisodeOutcome, String)>,
+}
+
+pub(crate) struct Ticker {
+    config: AuthorityConfig,
+    world: Box<dyn World>,
+    task: String,
+    shared: Arc<Shared>,
+    control_rx: mpsc::Receiver<ControlRequest>,
+    commands: Subscription,
+    inbox: Inbox,
+    tick_pub: Publisher<v1::Tick>,
+    world_pub: Publisher<v1::WorldState>,
+    event_pub: Publisher<v1::Event>,
+    robot_pubs: Vec<Publisher<v1::RobotState>>,
+    episode: Option<Running>,
+    episode_counter: u64,
+}
+
+impl Ticker {
+    pub async fn declare(
+        session: &mate_mesh::Session,
+        keys: &Keys,
+        config: &AuthorityConfig,
+        world: Box<dyn World>,
+        shared: Arc<Shared>,
+        control_rx: mpsc::Receiver<ControlRequest>,
+    ) -> Result<Self, AuthorityError> {
+        let mut robot_pubs = Vec::new();
+        for r in 0..world.robot_count() as u32 {
+            robot_pubs.push(Publisher::declare(session, keys.robot_state(r)).await?);
+        }
+        let stale_limit_ticks = (config.stale_limit_secs / config.period_secs).floor() as u64;
+        Ok(Self {
+            task: config.task.clone(),
+            config: config.clone(),
+            inbox: Inbox::new(world.robot_count(), stale_limit_ticks),
+            world,
+            shared,
+            control_rx,
+            // Deep enough for 8 robots' commands over a 1 s stall of the loop.
+            commands: subscribe(session, keys.robot_cmd_all(), 4096).await?,
+            tick_pub: Publisher::declare(session, keys.tick()).await?,
+            world_pub: Publisher::declare(session, keys.world_state()).await?,
+            event_pub: Publisher::declare(session, keys.world_events()).await?,
+            robot_pubs,
+            episode: None,
+            episode_counter: 0,
+        })
+    }
+
+    pub async fn run(&mut self, shutdown: Shutdown) -> Result<(), AuthorityError> {
+        loop {
+            if self.episode.is_some() {
+                self.tick_once(&shutdown).await?;
+                continue;
+            }
+            tokio::select! {
+                _ = shutdown.wait() => return Ok(()),
+                Some(request) = self.control_rx.recv() => self.on_control(request).await?,
+                Some(sample) = self.commands.rx.recv() => self.offer(sample),
+            }
+        }
+    }
+
+    fn offer(&mut self, sample: Received) {
+        let next_tick = self.episode.as_ref().map_or(1, |e| e.tick + 1);
+        let key_robot = match mate_keyspace::parse(&sample.key) {
+            Ok(parsed) => match parsed.key {
+                Key::RobotCmd(r) => Some(r),
+                _ => None,
+            },
+            Err(_) => None,
+        };
+        let decoded = sample.decode::<v1::Command>().ok();
+        let claims = self.shared.claims();
+        if let Err(why) = self.inbox.offer(key_robot, decoded, &claims, next_tick) {
+            tracing::debug!(key = %sample.key, reason = why.label(), "command rejected");
+        }
+    }
+
+    async fn on_control(&mut self, (request, answer): ControlRequest) -> Result<(), AuthorityError> {
+        use v1::episode_control::Action;
+        let reply = match request.action {
+            Some(Action::Start(start)) => match self.start(start).await {
+                Ok(id) => v1::EpisodeControlReply { ok: true, episode_id: id, reason: String::new() },
+                Err(reason) => v1::EpisodeControlReply { ok: false, reason, episode_id: String::new() },
+            },
+            Some(Action::Stop(stop)) => match &mut self.episode {
+                Some(ep) => {
+                    let reason = if stop.reason.is_empty() { "stopped on request".to_owned() } else { stop.reason };
+                    ep.stop = Some((v1::EpisodeOutcome::Stopped, reason));
+                    v1::EpisodeControlReply { ok: true, episode_id: ep.episode_id.clone(), reason: String::new() }
+                }
+                None => v1::EpisodeControlReply { ok: false, reason: "no episode is running".into(), episode_id: String::new() },
+            },
+            Some(Action::Reset(reset)) => {
+                if self.episode.is_some() {
+                    v1::EpisodeControlReply { ok: false, reason: "an episode is running: stop it first".into(), episode_id: String::new() }
+                } else {
+                    self.world.reset(reset.seed);
+                    v1::EpisodeControlReply { ok: true, reason: String::new(), episode_id: String::new() }
+                }
+            }
+            None => v1::EpisodeControlReply { ok: false, reason: "empty EpisodeControl".into(), episode_id: String::new() },
+        };
+        // The asker may have timed out; nothing to do then.
+        let _ = answer.send(reply);
+        Ok(())
+    }
+
+    async fn start(&mut self, start: v1::EpisodeStart) -> Result<String, String> {
+        if let Some(ep) = &self.episode {
+            return Err(format!("episode {} is running", ep.episode_id));
+        }
+        let task = if start.task.is_empty() { self.task.clone() } else { start.task.clone() };
+        if task != self.task {
+            let world = mate_world::open_world(&task, start.seed).map_err(|e| format!("{e}: {}", error_chain(&e)))?;
+            if world.robot_count() != self.world.robot_count() {
+                return Err(format!(
+                    "task {task} has {} robots; this authority was started with {} (restart it with --task {task})",
+                    world.robot_count(),
+                    self.world.robot_count()
+                ));
+            }
+            self.world = world;
+            self.task = task.clone();
+            self.shared.set_scene(self.world.scene());
+        }
+        self.world.reset(start.seed);
+        self.episode_counter += 1;
+        let episode_id = if start.episode_id.is_empty() {
+            format!("{task}-s{}-{}-{}", start.seed, wall_nanos() / 1_000_000, self.episode_counter)
+        } else {
+            mate_keyspace::check_id("episode id", &start.episode_id).map_err(|e| e.to_string())?;
+            start.episode_id.clone()
+        };
+        let planned_ticks = if start.ticks > 0 {
+            start.ticks
+        } else {
+            (self.world.scene().scene.duration_secs / self.config.period_secs).ceil() as u64
+        };
+        let mode = mode_of(start.mode);
+        self.inbox.start_episode();
+        let robots = {
+            let claims = self.shared.claims();
+            let roles = self.world.scene().roles();
+            (0..self.world.robot_count() as u32)
+                .map(|r| v1::RobotAssignment {
+                    robot_index: r,
+                    device_id: claims.get(r).map(|c| c.device_id.clone()).unwrap_or_default(),
+                    role: roles.get(r as usize).cloned().unwrap_or_default(),
+                })
+                .collect()
+        };
+        let started = v1::EpisodeStarted {
+            episode_id: episode_id.clone(),
+            task: task.clone(),
+            seed: start.seed,
+            mode: mode as i32,
+            period_nanos: self.shared.period_nanos,
+            planned_ticks,
+            robots,
+            scene_sha256: mate_world::scene_sha256(self.world.scene()),
+            start_wall_nanos: wall_nanos(),
+        };
+        self.episode = Some(Running { episode_id: episode_id.clone(), mode, planned_ticks, tick: 0, started: Instant::now(), stop: None });
+        tracing::info!(episode = %episode_id, ?mode, planned_ticks, "episode started");
+        if let Err(err) = self.publish_event(0, v1::event::Kind::EpisodeStarted(started)).await {
+            return Err(format!("cannot publish the start event: {err}"));
+        }
+        if let Err(err) = self.publish_tick(0, &[]).await {
+            return Err(format!("cannot publish tick 0: {err}"));
+        }
+        Ok(episode_id)
+    }
+
+    /// One step: gather commands for the next tick, apply, step, publish; ends the episode when
+    /// its planned ticks are done or a stop was asked for.
+    async fn tick_once(&mut self, shutdown: &Shutdown) -> Result<(), AuthorityError> {
+        let Some(ep) = self.episode.as_ref() else { return Ok(()) };
+        let next = ep.tick + 1;
+        let (mode, started) = (ep.mode, ep.started);
+        let period = self.config.period();
+        let deadline = match mode {
+            v1::TickMode::Realtime => started + period.mul_f64(next as f64),
+            v1::TickMode::Batch => Instant::now(),
+            _ => Instant::now() + Duration::from_secs_f64(self.config.lockstep_timeout_secs),
+        };
+        loop {
+            while let Ok(sample) = self.commands.rx.try_recv() {
+                self.offer(sample);
+            }
+            if self.episode.as_ref().is_some_and(|e| e.stop.is_some()) {
+                break;
+            }
+            let ready = match mode {
+                v1::TickMode::Batch => true,
+                v1::TickMode::Lockstep => {
+                    let claims = self.shared.claims();
+                    claims.robots().all(|r| self.inbox.ready_for(r, next))
+                }
+                _ => false,
+            };
+            if ready {
+                break;
+            }
+            tokio::select! {
+                biased;
+                _ = shutdown.wait() => {
+                    if let Some(ep) = &mut self.episode {
+                        ep.stop = Some((v1::EpisodeOutcome::Stopped, "authority shutting down".into()));
+                    }
+                    break;
+                }
+                Some(sample) = self.commands.rx.recv() => self.offer(sample),
+                Some(request) = self.control_rx.recv() => self.on_control(request).await?,
+                _ = tokio::time::sleep_until(deadline) => break,
+            }
+        }
+        if let Some((outcome, reason)) = self.episode.as_mut().and_then(|e| e.stop.take()) {
+            return self.end(outcome, reason).await;
+        }
+        let mut events = Vec::new();
+        let now = wall_nanos();
+        let mut statuses = Vec::with_capacity(self.world.robot_count());
+        for r in 0..self.world.robot_count() as u32 {
+            let claimed = self.shared.claims().get(r).is_some();
+            let selection = self.inbox.select(r, next, claimed);
+            let mut age_nanos = 0;
+            match (&selection.command, selection.status) {
+                (Some(command), _) => {
+                    // Clamp counts are visible in the applied command recorded with the state.
+                    let _clamped = self.world.apply(r as usize, command)?;
+                    if let Some(sent) = selection.sent_authority_nanos {
+                        age_nanos = (i128::from(now) - sent).clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+                        self.inbox.record_age(r, age_nanos);
+                    }
+                }
+                (None, v1::CommandStatus::SafeHold) => self.world.hold(r as usize)?,
+                (None, _) => {}
+            }
+            if let Some(entered) = selection.hold_change {
+                let reason = if entered { "no fresh command within the stale limit, or operator disabled" } else { "fresh enable" };
+                tracing::warn!(robot = r, entered, "safe hold");
+                events.push(v1::event::Kind::SafeHold(v1::SafeHold { robot_index: r, entered, reason: reason.into() }));
+            }
+            statuses.push((selection.status, selection.seq, age_nanos));
+        }
+        self.world.step(self.config.period_secs);
+        events.extend(self.world.take_events());
+        if let Some(ep) = &mut self.episode {
+            ep.tick = next;
+        }
+        for event in events {
+            self.publish_event(next, event).await?;
+        }
+        self.publish_tick(next, &statuses).await?;
+        let done = self.episode.as_ref().is_some_and(|e| e.tick >= e.planned_ticks);
+        if done {
+            self.end(v1::EpisodeOutcome::Completed, "planned ticks done".into()).await?;
+        }
+        Ok(())
+    }
+
+    fn sim_time_nanos(&self, tick: u64) -> u64 {
+        tick * self.shared.period_nanos
+    }
+
+    async fn publish_event(&self, tick: u64, kind: v1::event::Kind) -> Result<(), AuthorityError> {
+        let episode_id = self.episode.as_ref().map(|e| e.episode_id.clone()).unwrap_or_default();
+        let event = v1::Event { tick, sim_time_nanos: self.sim_time_nanos(tick), episode_id, kind: Some(kind) };
+        Ok(self.event_pub.put(&event).await?)
+    }
+
+    /// Publishes robot states, world state, then the tick: a tick message means "everything of
+    /// this tick is out".
+    async fn publish_tick(&self, tick: u64, statuses: &[(v1::CommandStatus, u64, i64)]) -> Result<(), AuthorityError> {
+        let sim_time_nanos = self.sim_time_nanos(tick);
+        for (r, publisher) in self.robot_pubs.iter().enumerate() {
+            let mut state = self.world.robot_state(r)?;
+            state.tick = tick;
+            if let Some(&(status, seq, age)) = statuses.get(r) {
+                state.command_status = status as i32;
+                state.applied_command_seq = seq;
+                state.command_age_nanos = age;
+            } else {
+                state.command_status = v1::CommandStatus::SafeHold as i32;
+            }
+            publisher.put(&state).await?;
+        }
+        let mut world = self.world.world_state();
+        world.tick = tick;
+        world.sim_time_nanos = sim_time_nanos;
+        self.world_pub.put_encoded(mate_codec::encode(&world)).await?;
+        let wall = wall_nanos();
+        let (episode_id, mode) = self.episode.as_ref().map(|e| (e.episode_id.clone(), e.mode as i32)).unwrap_or_default();
+        self.shared.tick.store(tick, Ordering::Release);
+        self.shared.tick_wall_nanos.store(wall, Ordering::Release);
+        let msg = v1::Tick { seq: tick, sim_time_nanos, wall_time_nanos: wall, period_nanos: self.shared.period_nanos, episode_id, mode };
+        Ok(self.tick_pub.put(&msg).await?)
+    }
+
+    async fn end(&mut self, outcome: v1::EpisodeOutcome, reason: String) -> Result<(), AuthorityError> {
+        let Some(ep) = self.episode.as_ref() else { return Ok(()) };
+        let command_stats = (0..self.world.robot_count() as u32)
+            .map(|r| self.inbox.counters(r).map(|c| c.to_wire()).unwrap_or_default())
+            .collect();
+        let ended = v1::EpisodeEnded {
+            episode_id: ep.episode_id.clone(),
+            outcome: outcome as i32,
+            reason,
+            last_tick: ep.tick,
+            command_stats,
+            end_wall_nanos: wall_nanos(),
+        };
+        let tick = ep.tick;
+        tracing::info!(episode = %ended.episode_id, last_tick = tick, ?outcome, rejected = ?self.inbox.rejections(), "episode ended");
+        self.publish_event(tick, v1::event::Kind::EpisodeEnded(ended)).await?;
+        self.episode = None;
+        Ok(())
+    }
+}
+
+fn error_chain(err: &dyn std::error::Error) -> String {
+    let mut out = Vec::new();
+    let mut source = err.source();
+    while let Some(e) = source {
+        out.push(e.to_string());
+        source = e.source();
+    }
+    out.join(": ")
+}

@@ -1,0 +1,409 @@
+//! Commands on their way into the world: validation, alignment to ticks, the watchdog.
+//!
+//! Every command is checked before it is buffered: decodable, addressed to the robot of its key,
+//! from the device and token of the robot's claim, finite and complete, newer than the last one.
+//! Anything else is rejected and counted by reason. Accepted commands wait in a per-robot buffer
+//! keyed by target tick. When the authority steps from tick `n-1` to `n` it [`Inbox::select`]s, per
+//! robot: the command aimed at `n` (fresh), else the newest one whose tick passed while it travelled
+//! (late), else the previous command is held. A robot without a fresh command for longer than the
+//! stale limit goes into safe hold; it leaves it only on an enabled command with a sequence number
+//! newer than any seen before the hold, so nothing from before a gap is ever applied.
+
+use crate::claims::Claims;
+use mate_proto::domain::{BodyCommand, RobotCommand};
+use mate_proto::v1;
+use std::collections::BTreeMap;
+
+/// How far ahead of the current tick a command may aim (ticks); beyond is refused.
+pub const MAX_LEAD_TICKS: u64 = 250;
+
+/// Why a command was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Rejection {
+    /// Not a decodable `mate.v1.Command`.
+    Malformed,
+    /// The payload names another robot than its key, or the key is not a robot's.
+    KeyMismatch,
+    /// The robot index is outside the scene.
+    UnknownRobot,
+    /// Nobody claimed the robot.
+    NotClaimed,
+    /// The device id is not the claim's.
+    WrongDevice,
+    /// The claim token is not the current one (an old connection).
+    WrongToken,
+    /// Missing field, wrong length, NaN or infinity.
+    Invalid,
+    /// The sequence number is not newer than the last accepted (duplicate or replay).
+    Replayed,
+    /// The target tick is too far in the future.
+    TooFarAhead,
+}
+
+impl Rejection {
+    /// Stable label for logs and manifests.
+    pub fn label(self) -> &'static str {
+        match self {
+            Rejection::Malformed => "malformed",
+            Rejection::KeyMismatch => "key_mismatch",
+            Rejection::UnknownRobot => "unknown_robot",
+            Rejection::NotClaimed => "not_claimed",
+            Rejection::WrongDevice => "wrong_device",
+            Rejection::WrongToken => "wrong_token",
+            Rejection::Invalid => "invalid",
+            Rejection::Replayed => "replayed",
+            Rejection::TooFarAhead => "too_far_ahead",
+        }
+    }
+}
+
+/// What [`Inbox::select`] decided for one robot and one tick.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Selection {
+    /// How the command was obtained.
+    pub status: v1::CommandStatus,
+    /// The command to apply, when there is a new one.
+    pub command: Option<BodyCommand>,
+    /// Seq of the command in force (0 = none yet).
+    pub seq: u64,
+    /// Sent time (authority clock) of the command applied now, if any.
+    pub sent_authority_nanos: Option<i128>,
+    /// `Some(true)` when the robot enters safe hold at this tick, `Some(false)` when it leaves it.
+    pub hold_change: Option<bool>,
+}
+
+#[derive(Debug, Default)]
+struct RobotInbox {
+    pending: BTreeMap<u64, RobotCommand>,
+    last_seq: u64,
+    applied_seq: u64,
+    last_fresh_tick: u64,
+    safe_hold: bool,
+    hold_seq: u64,
+    stats: Counters,
+}
+
+/// Per-robot counters of one episode.
+#[derive(Debug, Default, Clone)]
+pub struct Counters {
+    /// Commands applied (fresh or late).
+    pub applied: u64,
+    /// Commands that arrived after their tick.
+    pub late: u64,
+    /// Late commands never applied.
+    pub stale_dropped: u64,
+    /// Commands rejected, attributed to this robot.
+    pub rejected: u64,
+    /// Ticks in safe hold.
+    pub safe_hold_ticks: u64,
+    /// Ticks holding the previous command.
+    pub held_ticks: u64,
+    /// Ages of applied commands (ns).
+    pub ages_nanos: Vec<i64>,
+}
+
+impl Counters {
+    /// The wire form, with age percentiles.
+    pub fn to_wire(&self) -> v1::CommandStats {
+        let mut ages = self.ages_nanos.clone();
+        ages.sort_unstable();
+        let pct = |p: f64| -> i64 {
+            if ages.is_empty() {
+                0
+            } else {
+                ages[((ages.len() - 1) as f64 * p).round() as usize]
+            }
+        };
+        v1::CommandStats {
+            applied: self.applied,
+            late: self.late,
+            stale_dropped: self.stale_dropped,
+            rejected: self.rejected,
+            safe_hold_ticks: self.safe_hold_ticks,
+            held_ticks: self.held_ticks,
+            age_p50_nanos: pct(0.5),
+            age_p99_nanos: pct(0.99),
+            age_max_nanos: ages.last().copied().unwrap_or(0),
+        }
+    }
+}
+
+/// The command buffers of every robot of the world.
+#[derive(Debug)]
+pub struct Inbox {
+    robots: Vec<RobotInbox>,
+    rejected: BTreeMap<Rejection, u64>,
+    stale_limit_ticks: u64,
+}
+
+impl Inbox {
+    /// Buffers for `robots` robots; a robot without a fresh command for more than
+    /// `stale_limit_ticks` ticks goes into safe hold.
+    pub fn new(robots: usize, stale_limit_ticks: u64) -> Self {
+        Self {
+            robots: (0..robots).map(|_| RobotInbox::default()).collect(),
+            rejected: BTreeMap::new(),
+            stale_limit_ticks: stale_limit_ticks.max(1),
+        }
+    }
+
+    /// Starts an episode at tick 0: counters and buffers are cleared, every robot gets a full
+    /// stale limit of grace, and nothing buffered before the start is applied. Sequence numbers are
+    /// kept so that replays of earlier commands stay refused.
+    pub fn start_episode(&mut self) {
+        for r in &mut self.robots {
+            r.pending.clear();
+            r.last_fresh_tick = 0;
+            r.safe_hold = false;
+            r.hold_seq = r.last_seq;
+            r.applied_seq = 0;
+            r.stats = Counters::default();
+        }
+        self.rejected.clear();
+    }
+
+    fn reject(&mut self, robot: Option<u32>, why: Rejection) -> Rejection {
+        *self.rejected.entry(why).or_default() += 1;
+        if let Some(r) = robot.and_then(|r| self.robots.get_mut(r as usize)) {
+            r.stats.rejected += 1;
+        }
+        why
+    }
+
+    /// Checks one command put on robot `key_robot`'s key and buffers it. `decoded` is the codec's
+    /// result; `next_tick` is the tick the world will step to next.
+    pub fn offer(&mut self, key_robot: Option<u32>, decoded: Option<v1::Command>, claims: &Claims, next_tick: u64) -> Result<(), Rejection> {
+        let Some(wire) = decoded else { return Err(self.reject(key_robot, Rejection::Malformed)) };
+        let Some(robot) = key_robot.filter(|r| *r == wire.robot_index) else {
+            return Err(self.reject(None, Rejection::KeyMismatch));
+        };
+        if robot as usize >= self.robots.len() {
+            return Err(self.reject(None, Rejection::UnknownRobot));
+        }
+        let Some(claim) = claims.get(robot) else { return Err(self.reject(Some(robot), Rejection::NotClaimed)) };
+        if claim.device_id != wire.device_id {
+            return Err(self.reject(Some(robot), Rejection::WrongDevice));
+        }
+        if claim.token != wire.claim_token {
+            return Err(self.reject(Some(robot), Rejection::WrongToken));
+        }
+        let Ok(command) = RobotCommand::try_from(&wire) else { return Err(self.reject(Some(robot), Rejection::Invalid)) };
+        let slot = &self.robots[robot as usize];
+        if command.seq <= slot.last_seq {
+            return Err(self.reject(Some(robot), Rejection::Replayed));
+        }
+        if command.target_tick > next_tick + MAX_LEAD_TICKS {
+            return Err(self.reject(Some(robot), Rejection::TooFarAhead));
+        }
+        let slot = &mut self.robots[robot as usize];
+        slot.last_seq = command.seq;
+        if command.target_tick < next_tick {
+            slot.stats.late += 1;
+        }
+        // A newer command for the same tick replaces the older one, which then never applies.
+        if slot.pending.insert(command.target_tick, command).is_some() {
+            slot.stats.stale_dropped += 1;
+        }
+        Ok(())
+    }
+
+    /// Whether robot `robot` has its command for `tick` or need not be waited for (in safe hold).
+    pub fn ready_for(&self, robot: u32, tick: u64) -> bool {
+        self.robots.get(robot as usize).is_none_or(|r| r.safe_hold || r.pending.keys().any(|t| *t >= tick))
+    }
+
+    /// Decides robot `robot`'s command for the step to `tick` (see the module documentation).
+    pub fn select(&mut self, robot: u32, tick: u64, claimed: bool) -> Selection {
+        let stale_limit = self.stale_limit_ticks;
+        let Some(slot) = self.robots.get_mut(robot as usize) else {
+            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: 0, sent_authority_nanos: None, hold_change: None };
+        };
+        // Commands whose tick has passed: the newest may still apply (late), the rest never will.
+        let mut late: Option<RobotCommand> = None;
+        while let Some(entry) = slot.pending.first_entry() {
+            if *entry.key() >= tick {
+                break;
+            }
+            if late.replace(entry.remove()).is_some() {
+                slot.stats.stale_dropped += 1;
+            }
+        }
+        let (candidate, status) = match slot.pending.remove(&tick) {
+            Some(cmd) => {
+                if late.take().is_some() {
+                    slot.stats.stale_dropped += 1;
+                }
+                (Some(cmd), v1::CommandStatus::Fresh)
+            }
+            None => (late.take(), v1::CommandStatus::Late),
+        };
+        let mut hold_change = None;
+        if !claimed {
+            slot.stats.safe_hold_ticks += 1;
+            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change };
+        }
+        if slot.safe_hold {
+            match candidate {
+                Some(cmd) if cmd.enable && cmd.seq > slot.hold_seq => {
+                    slot.safe_hold = false;
+                    hold_change = Some(false);
+                    return Self::accept(slot, cmd, status, tick, hold_change);
+                }
+                Some(_) => slot.stats.stale_dropped += 1,
+                None => {}
+            }
+            slot.stats.safe_hold_ticks += 1;
+            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change };
+        }
+        match candidate {
+            Some(cmd) if cmd.enable => Self::accept(slot, cmd, status, tick, hold_change),
+            other => {
+                // No usable command: disabled by the operator, or nothing new.
+                let disabled = other.is_some();
+                if disabled || tick.saturating_sub(slot.last_fresh_tick) > stale_limit {
+                    slot.safe_hold = true;
+                    slot.hold_seq = slot.last_seq;
+                    slot.pending.clear();
+                    slot.stats.safe_hold_ticks += 1;
+                    return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change: Some(true) };
+                }
+                slot.stats.held_ticks += 1;
+                Selection { status: v1::CommandStatus::Held, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change }
+            }
+        }
+    }
+
+    fn accept(slot: &mut RobotInbox, cmd: RobotCommand, status: v1::CommandStatus, tick: u64, hold_change: Option<bool>) -> Selection {
+        slot.stats.applied += 1;
+        slot.last_fresh_tick = tick;
+        slot.applied_seq = cmd.seq;
+        Selection { status, seq: cmd.seq, sent_authority_nanos: Some(cmd.sent_authority_nanos), command: Some(cmd.body), hold_change }
+    }
+
+    /// Records the age of the command applied to `robot`.
+    pub fn record_age(&mut self, robot: u32, age_nanos: i64) {
+        if let Some(r) = self.robots.get_mut(robot as usize) {
+            r.stats.ages_nanos.push(age_nanos);
+        }
+    }
+
+    /// Per-robot counters.
+    pub fn counters(&self, robot: u32) -> Option<&Counters> {
+        self.robots.get(robot as usize).map(|r| &r.stats)
+    }
+
+    /// Rejections by reason since the episode started.
+    pub fn rejections(&self) -> &BTreeMap<Rejection, u64> {
+        &self.rejected
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn setup() -> (Inbox, Claims, u64) {
+        let mut claims = Claims::new(9);
+        let token = claims.claim(Ok(()), 0, 2, "dev0", "op").unwrap();
+        let mut inbox = Inbox::new(2, 12);
+        inbox.start_episode();
+        (inbox, claims, token)
+    }
+
+    fn cmd(seq: u64, target: u64, token: u64) -> v1::Command {
+        v1::Command {
+            robot_index: 0,
+            device_id: "dev0".into(),
+            seq,
+            target_tick: target,
+            enable: true,
+            claim_token: token,
+            body: Some(v1::WholeBodyCommand::from(&BodyCommand::default())),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn hostile_commands_are_rejected_by_reason() {
+        let (mut inbox, claims, token) = setup();
+        assert_eq!(inbox.offer(Some(0), None, &claims, 1), Err(Rejection::Malformed));
+        assert_eq!(inbox.offer(Some(1), Some(cmd(1, 1, token)), &claims, 1), Err(Rejection::KeyMismatch));
+        let mut other = cmd(1, 1, token);
+        other.robot_index = 7;
+        assert_eq!(inbox.offer(Some(7), Some(other), &claims, 1), Err(Rejection::UnknownRobot));
+        let mut wrong_dev = cmd(1, 1, token);
+        wrong_dev.device_id = "evil".into();
+        assert_eq!(inbox.offer(Some(0), Some(wrong_dev), &claims, 1), Err(Rejection::WrongDevice));
+        assert_eq!(inbox.offer(Some(0), Some(cmd(1, 1, token ^ 2)), &claims, 1), Err(Rejection::WrongToken));
+        let mut nan = cmd(1, 1, token);
+        nan.body.as_mut().unwrap().body_joint_target_rad[4] = f64::NAN;
+        assert_eq!(inbox.offer(Some(0), Some(nan), &claims, 1), Err(Rejection::Invalid));
+        inbox.offer(Some(0), Some(cmd(5, 1, token)), &claims, 1).unwrap();
+        assert_eq!(inbox.offer(Some(0), Some(cmd(5, 2, token)), &claims, 1), Err(Rejection::Replayed));
+        assert_eq!(inbox.offer(Some(0), Some(cmd(6, 10_000, token)), &claims, 1), Err(Rejection::TooFarAhead));
+        let mut unclaimed = cmd(1, 1, token);
+        unclaimed.robot_index = 1;
+        assert_eq!(inbox.offer(Some(1), Some(unclaimed), &claims, 1), Err(Rejection::NotClaimed));
+        assert_eq!(inbox.rejections().values().sum::<u64>(), 10);
+        assert_eq!(inbox.counters(0).unwrap().rejected, 6);
+    }
+
+    #[test]
+    fn fresh_then_held_then_late() {
+        let (mut inbox, claims, token) = setup();
+        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        assert!(inbox.ready_for(0, 1));
+        assert_eq!(inbox.select(0, 1, true).status, v1::CommandStatus::Fresh);
+        assert!(!inbox.ready_for(0, 2));
+        assert_eq!(inbox.select(0, 2, true).status, v1::CommandStatus::Held);
+        // The command for tick 3 arrives while the world is already stepping to 4.
+        inbox.offer(Some(0), Some(cmd(2, 3, token)), &claims, 4).unwrap();
+        let s = inbox.select(0, 4, true);
+        assert_eq!((s.status, s.seq), (v1::CommandStatus::Late, 2));
+        let c = inbox.counters(0).unwrap();
+        assert_eq!((c.applied, c.late, c.held_ticks), (2, 1, 1));
+    }
+
+    #[test]
+    fn watchdog_holds_and_only_a_newer_enabled_command_releases() {
+        let (mut inbox, claims, token) = setup();
+        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        inbox.select(0, 1, true);
+        for t in 2..=13 {
+            assert_eq!(inbox.select(0, t, true).status, v1::CommandStatus::Held, "tick {t}");
+        }
+        let s = inbox.select(0, 14, true);
+        assert_eq!((s.status, s.hold_change), (v1::CommandStatus::SafeHold, Some(true)));
+        // A disabled command does not release the hold.
+        let mut disabled = cmd(2, 15, token);
+        disabled.enable = false;
+        inbox.offer(Some(0), Some(disabled), &claims, 15).unwrap();
+        assert_eq!(inbox.select(0, 15, true).status, v1::CommandStatus::SafeHold);
+        inbox.offer(Some(0), Some(cmd(3, 16, token)), &claims, 16).unwrap();
+        let s = inbox.select(0, 16, true);
+        assert_eq!((s.status, s.hold_change), (v1::CommandStatus::Fresh, Some(false)));
+    }
+
+    #[test]
+    fn commands_buffered_before_a_hold_never_apply() {
+        let (mut inbox, claims, token) = setup();
+        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        inbox.select(0, 1, true);
+        // A command aimed far ahead is buffered, then the stream stops.
+        inbox.offer(Some(0), Some(cmd(2, 40, token)), &claims, 2).unwrap();
+        let mut entered = false;
+        for t in 2..40 {
+            entered |= inbox.select(0, t, true).hold_change == Some(true);
+        }
+        assert!(entered);
+        assert_eq!(inbox.select(0, 40, true).status, v1::CommandStatus::SafeHold);
+    }
+
+    #[test]
+    fn unclaimed_robots_are_held_and_not_waited_for() {
+        let (mut inbox, _claims, _token) = setup();
+        assert_eq!(inbox.select(1, 1, false).status, v1::CommandStatus::SafeHold);
+        assert!(!inbox.ready_for(0, 1));
+    }
+}
