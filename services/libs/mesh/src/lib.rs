@@ -183,6 +183,31 @@ pub async fn subscribe(session: &Session, key: String, capacity: usize) -> Resul
     Ok(Subscription { rx, stats, _subscriber: subscriber })
 }
 
+/// A latest-value subscription: a ring of one, for streams where only the newest sample matters
+/// (a renderer wants the current world, not a backlog).
+pub struct Latest {
+    /// The newest sample, `None` until the first arrives.
+    pub rx: tokio::sync::watch::Receiver<Option<Received>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+/// Subscribes to `key`, keeping only the newest sample.
+pub async fn subscribe_latest(session: &Session, key: String) -> Result<Latest, MeshError> {
+    let (tx, rx) = tokio::sync::watch::channel(None);
+    let subscriber = session
+        .declare_subscriber(key)
+        .callback(move |sample| {
+            tx.send_replace(Some(Received {
+                key: sample.key_expr().as_str().to_owned(),
+                payload: sample.payload().to_bytes().into_owned(),
+                encoding: sample.encoding().clone(),
+            }));
+        })
+        .await
+        .map_err(zerr("declare subscriber"))?;
+    Ok(Latest { rx, _subscriber: subscriber })
+}
+
 /// A queryable whose queries arrive on a bounded channel, to be answered from a task.
 pub struct Served {
     /// The queries, in arrival order.

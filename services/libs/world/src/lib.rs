@@ -41,7 +41,7 @@ pub enum WorldError {
 pub type WorldEvent = v1::event::Kind;
 
 /// What the authority needs of a physics world.
-pub trait World: Send {
+pub trait World: Send + Sync {
     /// Robots in the world.
     fn robot_count(&self) -> usize;
     /// The scene the world was built from.

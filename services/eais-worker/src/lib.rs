@@ -1,0 +1,156 @@
+//! The EAIS worker: sampling manifests from recorded episodes.
+//!
+//! [`run`] listens for `EpisodeClosed` notices, reads each closed episode file
+//! ([`signals::read_episode`]), recomputes the dataset's manifest over every episode closed so far
+//! with [`mate_eais::compute_manifest`] (the dataset-level scales of spec §2 change with every
+//! episode, so the whole plan is recomputed), writes `manifest.json` and the uniform ablation
+//! `manifest-uniform.json` next to the episodes, and publishes the manifest on `eais/manifest`.
+//! [`manifest_for_files`] is the same computation for offline datasets (`mate eais`).
+
+pub mod signals;
+
+use mate_eais::{EpisodeSignals, Manifest, Params};
+use mate_keyspace::{Keys, Role};
+use mate_mesh::{MeshConfig, MeshError, Publisher, Shutdown, subscribe};
+use mate_proto::v1;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// EAIS worker settings.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EaisWorkerConfig {
+    /// Session id.
+    pub session: String,
+    /// Instance id.
+    pub id: String,
+    /// Dataset name in published manifests.
+    pub dataset: String,
+    /// Where manifests are written (default: the folder of the episodes).
+    pub out_dir: Option<PathBuf>,
+    /// How to join the mesh.
+    pub mesh: MeshConfig,
+}
+
+impl Default for EaisWorkerConfig {
+    fn default() -> Self {
+        Self { session: "default".into(), id: "eais-0".into(), dataset: "default".into(), out_dir: None, mesh: MeshConfig::default() }
+    }
+}
+
+/// Why a manifest could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum EaisWorkerError {
+    /// A Zenoh operation failed.
+    #[error("mesh failure")]
+    Mesh(#[from] MeshError),
+    /// An episode file could not be read.
+    #[error("cannot read an episode")]
+    Signals(#[from] signals::SignalsError),
+    /// The EAIS computation refused the data.
+    #[error("EAIS failed")]
+    Eais(#[from] mate_eais::EaisError),
+    /// A manifest could not be written.
+    #[error("cannot write {path}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A folder could not be listed.
+    #[error("cannot list {path}")]
+    List {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Episode files named by `inputs`: files as given, folders expanded to their `*.mcap` files,
+/// sorted by name so that a dataset's manifest does not depend on listing order.
+pub fn episode_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EaisWorkerError> {
+    let mut files = Vec::new();
+    for input in inputs {
+        if input.is_dir() {
+            let entries = std::fs::read_dir(input).map_err(|source| EaisWorkerError::List { path: input.clone(), source })?;
+            let mut found: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+                .collect();
+            found.sort();
+            files.extend(found);
+        } else {
+            files.push(input.clone());
+        }
+    }
+    Ok(files)
+}
+
+/// The EAIS and uniform manifests of the episodes in `files`.
+pub fn manifest_for_files(files: &[PathBuf], params: &Params) -> Result<(Manifest, Manifest), EaisWorkerError> {
+    let episodes: Vec<EpisodeSignals> = files
+        .iter()
+        .map(|f| signals::read_episode(f).map(|e| e.signals))
+        .collect::<Result<_, _>>()?;
+    Ok((mate_eais::compute_manifest(&episodes, params)?, mate_eais::uniform_manifest(&episodes, params)?))
+}
+
+/// Writes `manifest` as pretty JSON.
+pub fn write_manifest(path: &Path, manifest: &Manifest) -> Result<(), EaisWorkerError> {
+    let json = serde_json::to_string_pretty(manifest).map_err(|e| EaisWorkerError::Write { path: path.to_owned(), source: std::io::Error::other(e) })?;
+    std::fs::write(path, json).map_err(|source| EaisWorkerError::Write { path: path.to_owned(), source })
+}
+
+/// Runs the worker until `shutdown`. A manifest that fails is logged; the worker goes on.
+pub async fn run(config: EaisWorkerConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<(), EaisWorkerError> {
+    let keys = Keys::new(&config.session).map_err(MeshError::from)?;
+    let mut closed = subscribe(&session, keys.recording_closed_all(), 1024).await?;
+    let publisher: Publisher<v1::SamplingManifest> = Publisher::declare(&session, keys.eais_manifest()).await?;
+    let _alive = mate_mesh::declare_alive(&session, &keys, Role::Eais, &config.id).await?;
+    let mut files: Vec<PathBuf> = Vec::new();
+    tracing::info!(dataset = %config.dataset, "EAIS worker ready");
+    loop {
+        let sample = tokio::select! {
+            _ = shutdown.wait() => return Ok(()),
+            Some(sample) = closed.rx.recv() => sample,
+        };
+        let Ok(notice) = sample.decode::<v1::EpisodeClosed>() else { continue };
+        let path = PathBuf::from(&notice.path);
+        if !path.is_file() {
+            tracing::warn!(path = %notice.path, "closed episode is not readable from this host; skipped");
+            continue;
+        }
+        if !files.contains(&path) {
+            files.push(path.clone());
+            files.sort();
+        }
+        let out_dir = config.out_dir.clone().unwrap_or_else(|| path.parent().map(Path::to_owned).unwrap_or_default());
+        let batch = files.clone();
+        // The computation is CPU work: keep it off the runtime's reactor threads.
+        let result = tokio::task::spawn_blocking(move || -> Result<Manifest, EaisWorkerError> {
+            let (eais, uniform) = manifest_for_files(&batch, &Params::default())?;
+            write_manifest(&out_dir.join("manifest.json"), &eais)?;
+            write_manifest(&out_dir.join("manifest-uniform.json"), &uniform)?;
+            Ok(eais)
+        })
+        .await;
+        match result {
+            Ok(Ok(manifest)) => {
+                let message = v1::SamplingManifest {
+                    dataset: config.dataset.clone(),
+                    episodes: manifest.episodes.iter().map(|e| e.episode.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect(),
+                    manifest_json: serde_json::to_string(&manifest).unwrap_or_default(),
+                    kind: "eais".into(),
+                };
+                tracing::info!(episodes = files.len(), "manifest updated");
+                publisher.put(&message).await?;
+            }
+            Ok(Err(err)) => tracing::error!(error = %err, cause = ?std::error::Error::source(&err).map(ToString::to_string), "manifest failed"),
+            Err(err) => tracing::error!(error = %err, "manifest task failed"),
+        }
+    }
+}

@@ -1,0 +1,84 @@
+//! `mate inspect`: what an episode file holds.
+
+use anyhow::Context;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Channels, counts and the episode manifest of one MCAP file.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Inspection {
+    /// The file.
+    pub path: String,
+    /// Whether the file has its summary (false: cut short, read up to the damage).
+    pub finalized: bool,
+    /// Messages per topic, with the topic's schema.
+    pub channels: BTreeMap<String, ChannelInfo>,
+    /// Metadata records by name.
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
+    /// Attachment names.
+    pub attachments: Vec<String>,
+    /// First and last log time (ns of sim time).
+    pub log_time_range_nanos: Option<(u64, u64)>,
+}
+
+/// One channel.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ChannelInfo {
+    /// Schema name.
+    pub schema: String,
+    /// Messages.
+    pub messages: u64,
+}
+
+/// Reads `path`.
+pub fn inspect(path: &Path) -> anyhow::Result<Inspection> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut channels: BTreeMap<String, ChannelInfo> = BTreeMap::new();
+    let mut range: Option<(u64, u64)> = None;
+    let stream = mcap::MessageStream::new_with_options(&bytes, enumset::enum_set!(mcap::read::Options::IgnoreEndMagic))
+        .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    for message in stream {
+        let Ok(message) = message else { break };
+        let schema = message.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        channels.entry(message.channel.topic.clone()).or_insert(ChannelInfo { schema, messages: 0 }).messages += 1;
+        let t = message.log_time;
+        range = Some(range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
+    }
+    let summary = mcap::Summary::read(&bytes).ok().flatten();
+    let mut metadata = BTreeMap::new();
+    let mut attachments = Vec::new();
+    if let Some(summary) = &summary {
+        for index in &summary.metadata_indexes {
+            if let Ok(m) = mcap::read::metadata(&bytes, index) {
+                metadata.insert(m.name.clone(), m.metadata.clone());
+            }
+        }
+        for index in &summary.attachment_indexes {
+            attachments.push(index.name.clone());
+        }
+    }
+    Ok(Inspection { path: path.display().to_string(), finalized: summary.is_some(), channels, metadata, attachments, log_time_range_nanos: range })
+}
+
+impl std::fmt::Display for Inspection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "{} ({})", self.path, if self.finalized { "finalized" } else { "NOT finalized: read up to the last complete chunk" })?;
+        if let Some((a, b)) = self.log_time_range_nanos {
+            writeln!(f, "sim time {:.3} s .. {:.3} s", a as f64 / 1e9, b as f64 / 1e9)?;
+        }
+        writeln!(f, "channels:")?;
+        for (topic, c) in &self.channels {
+            writeln!(f, "  {topic:<40} {:<24} {:>8}", c.schema, c.messages)?;
+        }
+        for (name, m) in &self.metadata {
+            writeln!(f, "metadata {name}:")?;
+            for (k, v) in m {
+                writeln!(f, "  {k:<26} {v}")?;
+            }
+        }
+        for a in &self.attachments {
+            writeln!(f, "attachment {a}")?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,362 @@
+//! `mate`: every MATE service as a subcommand, the all-in-one mesh, and the offline tools.
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use mate::inproc::{InProcessMesh, MeshPlan};
+use mate::orchestrate::{EpisodeRequest, run_episode};
+use mate_keyspace::Keys;
+use mate_mesh::{MeshConfig, Mode, Shutdown};
+use mate_proto::v1;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "mate", version, about = "MATE mesh: multi-humanoid collaboration data collection")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// How a process joins the mesh.
+#[derive(Args, Clone, Debug)]
+struct MeshArgs {
+    /// Session id.
+    #[arg(long, default_value = "default", global = true)]
+    session: String,
+    /// Zenoh mode.
+    #[arg(long, default_value = "peer")]
+    mode: Mode,
+    /// Endpoint to connect to (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Zenoh JSON5 configuration file (TLS, access control).
+    #[arg(long)]
+    zenoh_config: Option<PathBuf>,
+    /// Zenoh config override KEY:VALUE (repeatable), VALUE in JSON5.
+    #[arg(long)]
+    cfg: Vec<String>,
+}
+
+impl MeshArgs {
+    fn config(&self) -> MeshConfig {
+        MeshConfig {
+            mode: self.mode,
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            scouting: false,
+            zenoh_config: self.zenoh_config.clone(),
+            cfg: self.cfg.clone(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PaceArg {
+    Realtime,
+    Lockstep,
+    Batch,
+}
+
+impl From<PaceArg> for v1::TickMode {
+    fn from(p: PaceArg) -> Self {
+        match p {
+            PaceArg::Realtime => v1::TickMode::Realtime,
+            PaceArg::Lockstep => v1::TickMode::Lockstep,
+            PaceArg::Batch => v1::TickMode::Batch,
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scripted two-robot episode on the embedded mesh and record it.
+    Demo {
+        /// Folder for the episode file (and the EAIS manifest).
+        #[arg(long, default_value = "episodes")]
+        out: PathBuf,
+        /// Seed of the scene randomization and the scripted operators.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Task (a scene under sim-scenes/).
+        #[arg(long, default_value = "open-floor")]
+        task: String,
+        /// Ticks to run (50 per second of sim time).
+        #[arg(long, default_value_t = 500)]
+        ticks: u64,
+        /// Pacing.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        pace: PaceArg,
+    },
+    /// Run the whole mesh in one process until Ctrl-C (listen with --listen to let others join).
+    Up {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Recording folder.
+        #[arg(long, default_value = "episodes")]
+        out: PathBuf,
+        /// Task the authority starts with.
+        #[arg(long, default_value = "open-floor")]
+        task: String,
+        /// Scripted gateways for these robot indices (e.g. --gateway 0 --gateway 1).
+        #[arg(long)]
+        gateway: Vec<u32>,
+        /// Renderer workers.
+        #[arg(long, default_value_t = 1)]
+        renderers: usize,
+    },
+    /// Start one episode on a running mesh and wait until it is recorded.
+    Episode {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Task; empty = the authority's.
+        #[arg(long, default_value = "")]
+        task: String,
+        #[arg(long, default_value_t = 500)]
+        ticks: u64,
+        #[arg(long, value_enum, default_value = "lockstep")]
+        pace: PaceArg,
+        /// Gateways that must be connected first.
+        #[arg(long, default_value_t = 2)]
+        gateways: usize,
+    },
+    /// The physics authority.
+    Authority {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// TOML config (mate_authority::AuthorityConfig); flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        task: Option<String>,
+    },
+    /// An operator gateway driving one robot with a scripted operator.
+    Gateway {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        #[arg(long)]
+        robot: u32,
+        #[arg(long)]
+        device: Option<String>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// The recorder.
+    Recorder {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        #[arg(long, default_value = "episodes")]
+        out: PathBuf,
+    },
+    /// A renderer worker.
+    Renderer {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        #[arg(long, default_value = "renderer-0")]
+        id: String,
+    },
+    /// The EAIS worker.
+    EaisWorker {
+        #[command(flatten)]
+        mesh: MeshArgs,
+    },
+    /// A Zenoh router (for sites that connect as clients).
+    Router {
+        #[command(flatten)]
+        mesh: MeshArgs,
+    },
+    /// Print what an episode file holds.
+    Inspect {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compute the EAIS sampling manifest of recorded episodes.
+    Eais {
+        /// Episode files or folders of them.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+        #[arg(short, long, default_value = "manifest.json")]
+        output: PathBuf,
+        /// Also write the uniform-ablation manifest here.
+        #[arg(long)]
+        uniform: Option<PathBuf>,
+    },
+    /// Benchmarks of the mesh against raw baselines measured in the same run.
+    Bench {
+        #[arg(long, default_value_t = 500)]
+        ticks: u64,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+}
+
+fn init_tracing(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("MATE_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}
+
+/// First Ctrl-C or SIGTERM drains; a second Ctrl-C aborts.
+fn drain_on_signals(shutdown: Shutdown) {
+    tokio::spawn(async move {
+        #[cfg(unix)]
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(err) => {
+                tracing::warn!(error = %err, "no SIGTERM handler");
+                return;
+            }
+        };
+        #[cfg(unix)]
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+        #[cfg(not(unix))]
+        let _ = tokio::signal::ctrl_c().await;
+        tracing::info!("draining; press Ctrl-C again to abort");
+        shutdown.trigger();
+        let _ = tokio::signal::ctrl_c().await;
+        std::process::exit(130);
+    });
+}
+
+async fn open(mesh: &MeshArgs) -> anyhow::Result<mate_mesh::Session> {
+    mesh.config().open().await.context("cannot join the mesh")
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Demo { out, seed, task, ticks, pace } => {
+            init_tracing("warn");
+            let session = MeshConfig::embedded().open().await?;
+            let plan = MeshPlan { session: "demo".into(), task: task.clone(), out_dir: Some(out), gateways: vec![0, 1], seed, renderers: 1, eais: true };
+            let mesh = InProcessMesh::start(&session, &plan);
+            drain_on_signals(mesh.shutdown_signal());
+            let request = EpisodeRequest { task, seed, ticks, mode: pace.into(), gateways: 2, wait_manifest: true };
+            let result = run_episode(&session, &Keys::new("demo")?, &request).await;
+            let stopped = mesh.stop().await;
+            let result = result?;
+            stopped?;
+            println!("{result}");
+            if !result.closed.complete {
+                anyhow::bail!("the recording is incomplete");
+            }
+        }
+        Command::Up { mesh, out, task, gateway, renderers } => {
+            init_tracing("info");
+            let session = open(&mesh).await?;
+            let plan = MeshPlan { session: mesh.session.clone(), task, out_dir: Some(out), gateways: gateway, seed: 0, renderers, eais: true };
+            let running = InProcessMesh::start(&session, &plan);
+            let shutdown = running.shutdown_signal();
+            drain_on_signals(shutdown.clone());
+            shutdown.wait().await;
+            running.stop().await?;
+        }
+        Command::Episode { mesh, seed, task, ticks, pace, gateways } => {
+            init_tracing("warn");
+            let session = open(&mesh).await?;
+            let request = EpisodeRequest { task, seed, ticks, mode: pace.into(), gateways, wait_manifest: false };
+            let result = run_episode(&session, &Keys::new(&mesh.session)?, &request).await?;
+            println!("{result}");
+            if !result.closed.complete {
+                anyhow::bail!("the recording is incomplete");
+            }
+        }
+        Command::Authority { mesh, config, task } => {
+            init_tracing("info");
+            let mut cfg: mate_authority::AuthorityConfig = match config {
+                Some(path) => toml::from_str(&std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?)
+                    .with_context(|| format!("invalid config {}", path.display()))?,
+                None => mate_authority::AuthorityConfig::default(),
+            };
+            cfg.session = mesh.session.clone();
+            if let Some(task) = task {
+                cfg.task = task;
+            }
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            mate_authority::run(cfg, session, shutdown).await?;
+        }
+        Command::Gateway { mesh, robot, device, seed } => {
+            init_tracing("info");
+            let cfg = mate_gateway::GatewayConfig {
+                session: mesh.session.clone(),
+                robot,
+                device_id: device.unwrap_or_else(|| format!("scripted-{robot}")),
+                seed,
+                ..Default::default()
+            };
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            let report = mate_gateway::run(cfg, session, shutdown).await?;
+            tracing::info!(?report, "gateway stopped");
+        }
+        Command::Recorder { mesh, out } => {
+            init_tracing("info");
+            let cfg = mate_recorder::RecorderConfig { session: mesh.session.clone(), out_dir: out, ..Default::default() };
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            mate_recorder::run(cfg, session, shutdown).await?;
+        }
+        Command::Renderer { mesh, id } => {
+            init_tracing("info");
+            let cfg = mate_renderer::RendererConfig { session: mesh.session.clone(), id, ..Default::default() };
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            mate_renderer::run(cfg, session, shutdown).await?;
+        }
+        Command::EaisWorker { mesh } => {
+            init_tracing("info");
+            let cfg = mate_eais_worker::EaisWorkerConfig { session: mesh.session.clone(), ..Default::default() };
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            mate_eais_worker::run(cfg, session, shutdown).await?;
+        }
+        Command::Router { mut mesh } => {
+            init_tracing("info");
+            mesh.mode = Mode::Router;
+            let session = open(&mesh).await?;
+            let shutdown = Shutdown::new();
+            drain_on_signals(shutdown.clone());
+            tracing::info!(listen = ?mesh.listen, "router up");
+            shutdown.wait().await;
+            session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        Command::Inspect { file, json } => {
+            let inspection = mate::inspect::inspect(&file)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&inspection)?);
+            } else {
+                print!("{inspection}");
+            }
+        }
+        Command::Eais { inputs, output, uniform } => {
+            let files = mate_eais_worker::episode_files(&inputs)?;
+            anyhow::ensure!(!files.is_empty(), "no episode files in {inputs:?}");
+            let (eais, flat) = mate_eais_worker::manifest_for_files(&files, &mate_eais::Params::default())?;
+            mate_eais_worker::write_manifest(&output, &eais)?;
+            if let Some(path) = uniform {
+                mate_eais_worker::write_manifest(&path, &flat)?;
+            }
+            let windows: usize = eais.episodes.iter().map(|e| e.windows.len()).sum();
+            println!("{}: {} episodes, {} robot entries, {} weighted windows", output.display(), files.len(), eais.episodes.len(), windows);
+        }
+        Command::Bench { ticks, repeats } => {
+            init_tracing("warn");
+            let report = mate::bench::run(&mate::bench::BenchOptions { ticks, repeats, latency_samples: 2000 }).await?;
+            print!("{report}");
+        }
+    }
+    Ok(())
+}
