@@ -83,12 +83,20 @@ fn finite(field: &'static str, value: f64) -> Result<f64, DomainError> {
     }
 }
 
-fn fixed<const N: usize>(field: &'static str, values: &[f64], empty_is_zero: bool) -> Result<[f64; N], DomainError> {
+fn fixed<const N: usize>(
+    field: &'static str,
+    values: &[f64],
+    empty_is_zero: bool,
+) -> Result<[f64; N], DomainError> {
     if values.is_empty() && empty_is_zero {
         return Ok([0.0; N]);
     }
     if values.len() != N {
-        return Err(DomainError::WrongLength { field, got: values.len(), expected: N });
+        return Err(DomainError::WrongLength {
+            field,
+            got: values.len(),
+            expected: N,
+        });
     }
     if let Some(index) = values.iter().position(|v| !v.is_finite()) {
         return Err(DomainError::NonFinite { field, index });
@@ -110,7 +118,11 @@ impl TryFrom<&v1::WholeBodyCommand> for BodyCommand {
             torso_roll_rad: finite("torso_roll_rad", wire.torso_roll_rad)?,
             torso_pitch_rad: finite("torso_pitch_rad", wire.torso_pitch_rad)?,
             body_target_rad: fixed("body_joint_target_rad", &wire.body_joint_target_rad, false)?,
-            body_velocity_radps: fixed("body_joint_velocity_radps", &wire.body_joint_velocity_radps, true)?,
+            body_velocity_radps: fixed(
+                "body_joint_velocity_radps",
+                &wire.body_joint_velocity_radps,
+                true,
+            )?,
             hand_target_rad: fixed("hand_joint_target_rad", &wire.hand_joint_target_rad, false)?,
         })
     }
@@ -158,14 +170,18 @@ impl TryFrom<&v1::Command> for RobotCommand {
     type Error = DomainError;
 
     fn try_from(wire: &v1::Command) -> Result<Self, Self::Error> {
-        let body = wire.body.as_ref().ok_or(DomainError::Missing { field: "body" })?;
+        let body = wire
+            .body
+            .as_ref()
+            .ok_or(DomainError::Missing { field: "body" })?;
         Ok(Self {
             robot_index: wire.robot_index,
             device_id: wire.device_id.clone(),
             claim_token: wire.claim_token,
             seq: wire.seq,
             target_tick: wire.target_tick,
-            sent_authority_nanos: i128::from(wire.sent_wall_nanos) + i128::from(wire.clock_offset_nanos),
+            sent_authority_nanos: i128::from(wire.sent_wall_nanos)
+                + i128::from(wire.clock_offset_nanos),
             enable: wire.enable,
             body: BodyCommand::try_from(body)?,
         })
@@ -181,7 +197,12 @@ pub fn vec3(x: f64, y: f64, z: f64) -> v1::Vec3 {
 pub fn pose(position_m: [f64; 3], quat_xyzw: [f64; 4]) -> v1::Pose {
     v1::Pose {
         position_m: Some(vec3(position_m[0], position_m[1], position_m[2])),
-        orientation: Some(v1::Quat { x: quat_xyzw[0], y: quat_xyzw[1], z: quat_xyzw[2], w: quat_xyzw[3] }),
+        orientation: Some(v1::Quat {
+            x: quat_xyzw[0],
+            y: quat_xyzw[1],
+            z: quat_xyzw[2],
+            w: quat_xyzw[3],
+        }),
     }
 }
 
@@ -196,7 +217,11 @@ mod tests {
 
     #[test]
     fn complete_command_converts() {
-        let wire = v1::Command { robot_index: 1, body: Some(wire_body()), ..Default::default() };
+        let wire = v1::Command {
+            robot_index: 1,
+            body: Some(wire_body()),
+            ..Default::default()
+        };
         let cmd = RobotCommand::try_from(&wire).unwrap();
         assert_eq!(cmd.robot_index, 1);
     }
@@ -204,17 +229,26 @@ mod tests {
     #[test]
     fn missing_body_is_an_error_not_a_default() {
         let wire = v1::Command::default();
-        assert_eq!(RobotCommand::try_from(&wire), Err(DomainError::Missing { field: "body" }));
+        assert_eq!(
+            RobotCommand::try_from(&wire),
+            Err(DomainError::Missing { field: "body" })
+        );
     }
 
     #[test]
     fn short_or_nan_arrays_are_refused() {
         let mut body = wire_body();
         body.body_joint_target_rad.pop();
-        assert!(matches!(BodyCommand::try_from(&body), Err(DomainError::WrongLength { got: 28, .. })));
+        assert!(matches!(
+            BodyCommand::try_from(&body),
+            Err(DomainError::WrongLength { got: 28, .. })
+        ));
         let mut body = wire_body();
         body.hand_joint_target_rad[3] = f64::INFINITY;
-        assert!(matches!(BodyCommand::try_from(&body), Err(DomainError::NonFinite { index: 3, .. })));
+        assert!(matches!(
+            BodyCommand::try_from(&body),
+            Err(DomainError::NonFinite { index: 3, .. })
+        ));
         let mut body = wire_body();
         body.base_vx_mps = f64::NAN;
         assert!(BodyCommand::try_from(&body).is_err());
@@ -224,6 +258,9 @@ mod tests {
     fn empty_velocity_feed_forward_means_zero() {
         let mut body = wire_body();
         body.body_joint_velocity_radps.clear();
-        assert_eq!(BodyCommand::try_from(&body).unwrap().body_velocity_radps, [0.0; BODY_JOINTS]);
+        assert_eq!(
+            BodyCommand::try_from(&body).unwrap().body_velocity_radps,
+            [0.0; BODY_JOINTS]
+        );
     }
 }

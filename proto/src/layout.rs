@@ -74,7 +74,10 @@ pub fn action78(cmd: &BodyCommand) -> [f64; ACTION_DIM] {
 /// A command from a 78-D action; every value must be finite.
 pub fn command_from_action78(action: &[f64; ACTION_DIM]) -> Result<BodyCommand, DomainError> {
     if let Some(index) = action.iter().position(|v| !v.is_finite()) {
-        return Err(DomainError::NonFinite { field: "action", index });
+        return Err(DomainError::NonFinite {
+            field: "action",
+            index,
+        });
     }
     let mut cmd = BodyCommand {
         base_vx_mps: action[0],
@@ -85,9 +88,12 @@ pub fn command_from_action78(action: &[f64; ACTION_DIM]) -> Result<BodyCommand, 
         torso_pitch_rad: action[5],
         ..BodyCommand::default()
     };
-    cmd.body_target_rad.copy_from_slice(&action[MOTION_BODY_TARGET]);
-    cmd.body_velocity_radps.copy_from_slice(&action[MOTION_BODY_VELOCITY]);
-    cmd.hand_target_rad.copy_from_slice(&action[ACTION_LEFT_HAND.start..ACTION_RIGHT_HAND.end]);
+    cmd.body_target_rad
+        .copy_from_slice(&action[MOTION_BODY_TARGET]);
+    cmd.body_velocity_radps
+        .copy_from_slice(&action[MOTION_BODY_VELOCITY]);
+    cmd.hand_target_rad
+        .copy_from_slice(&action[ACTION_LEFT_HAND.start..ACTION_RIGHT_HAND.end]);
     Ok(cmd)
 }
 

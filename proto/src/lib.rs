@@ -17,7 +17,8 @@ pub mod v1 {
 
 /// The serialized `google.protobuf.FileDescriptorSet` of every `mate.v1` file (with imports),
 /// embedded in MCAP files as the schema of every protobuf channel.
-pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/mate_v1_descriptor.bin"));
+pub const FILE_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/mate_v1_descriptor.bin"));
 
 /// Number of body joints of a G1-class humanoid (Unitree SDK order).
 pub const BODY_JOINTS: usize = 29;

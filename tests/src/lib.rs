@@ -1,1 +1,84 @@
-//! placeholder
+//! Helpers of the end-to-end tests: run a whole mesh in-process, read recordings back.
+
+use mate::inproc::{InProcessMesh, MeshPlan};
+use mate::orchestrate::{EpisodeRequest, EpisodeResult, run_episode};
+use mate_keyspace::Keys;
+use mate_mesh::MeshConfig;
+use mate_proto::v1;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// A fresh folder under the system temp dir.
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "mate-e2e-{tag}-{}-{}",
+        std::process::id(),
+        mate_mesh::wall_nanos()
+    ));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
+
+/// Runs `future` with a deadline: every end-to-end await is bounded.
+pub async fn within<T>(secs: u64, future: impl std::future::Future<Output = T>) -> T {
+    tokio::time::timeout(Duration::from_secs(secs), future)
+        .await
+        .expect("timed out")
+}
+
+/// Runs one scripted two-robot episode on an embedded session, as `mate demo` does.
+pub async fn demo_episode(
+    out: &Path,
+    seed: u64,
+    ticks: u64,
+    mode: v1::TickMode,
+) -> anyhow::Result<EpisodeResult> {
+    let session = MeshConfig::embedded().open().await?;
+    let plan = MeshPlan {
+        session: "e2e".into(),
+        task: "open-floor".into(),
+        out_dir: Some(out.to_owned()),
+        gateways: vec![0, 1],
+        seed,
+        renderers: 1,
+        eais: false,
+    };
+    let mesh = InProcessMesh::start(&session, &plan);
+    let request = EpisodeRequest {
+        task: String::new(),
+        seed,
+        ticks,
+        mode,
+        gateways: 2,
+        wait_manifest: false,
+    };
+    let result = run_episode(&session, &Keys::new("e2e")?, &request).await;
+    mesh.stop().await?;
+    let _ = session.close().await;
+    result
+}
+
+/// Every message of `schema` in an episode file, as (log time, payload), in file order.
+pub fn messages(path: &Path, schema: &str) -> Vec<(u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).expect("read episode");
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, enumset::EnumSet::empty()).expect("mcap");
+    stream
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.schema.as_ref().is_some_and(|s| s.name == schema))
+        .map(|m| (m.log_time, m.data.into_owned()))
+        .collect()
+}
+
+/// The world-state payloads of an episode file, in tick order.
+pub fn world_states(path: &Path) -> Vec<Vec<u8>> {
+    messages(path, "mate.v1.WorldState")
+        .into_iter()
+        .map(|(_, p)| p)
+        .collect()
+}
+
+/// Path of the repository root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}

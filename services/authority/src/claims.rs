@@ -68,11 +68,21 @@ pub struct Claims {
 impl Claims {
     /// No claims; tokens derive from `token_seed` so that they are not guessable across runs.
     pub fn new(token_seed: u64) -> Self {
-        Self { by_robot: BTreeMap::new(), next_token: token_seed | 1 }
+        Self {
+            by_robot: BTreeMap::new(),
+            next_token: token_seed | 1,
+        }
     }
 
     /// Binds `device` to `robot`, returning the new token.
-    pub fn claim(&mut self, session_ok: Result<(), ClaimError>, robot: u32, count: u32, device: &str, operator: &str) -> Result<u64, ClaimError> {
+    pub fn claim(
+        &mut self,
+        session_ok: Result<(), ClaimError>,
+        robot: u32,
+        count: u32,
+        device: &str,
+        operator: &str,
+    ) -> Result<u64, ClaimError> {
         session_ok?;
         if robot >= count {
             return Err(ClaimError::NoSuchRobot { robot, count });
@@ -80,13 +90,23 @@ impl Claims {
         if device.is_empty() || device.len() > 128 || device.chars().any(char::is_control) {
             return Err(ClaimError::BadDevice);
         }
-        if let Some(existing) = self.by_robot.get(&robot) {
-            if existing.device_id != device {
-                return Err(ClaimError::RobotTaken { robot, device: existing.device_id.clone() });
-            }
+        if let Some(existing) = self.by_robot.get(&robot)
+            && existing.device_id != device
+        {
+            return Err(ClaimError::RobotTaken {
+                robot,
+                device: existing.device_id.clone(),
+            });
         }
-        if let Some((&other, _)) = self.by_robot.iter().find(|(r, c)| **r != robot && c.device_id == device) {
-            return Err(ClaimError::DeviceBusy { device: device.to_owned(), robot: other });
+        if let Some((&other, _)) = self
+            .by_robot
+            .iter()
+            .find(|(r, c)| **r != robot && c.device_id == device)
+        {
+            return Err(ClaimError::DeviceBusy {
+                device: device.to_owned(),
+                robot: other,
+            });
         }
         // A splitmix step keeps tokens distinct and unpredictable without a RNG dependency.
         self.next_token = self.next_token.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -94,7 +114,14 @@ impl Claims {
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         let token = (z ^ (z >> 31)) | 1;
-        self.by_robot.insert(robot, Claim { device_id: device.to_owned(), operator: operator.to_owned(), token });
+        self.by_robot.insert(
+            robot,
+            Claim {
+                device_id: device.to_owned(),
+                operator: operator.to_owned(),
+                token,
+            },
+        );
         Ok(token)
     }
 
@@ -129,16 +156,34 @@ mod tests {
     fn conflicting_device_or_robot_is_refused_and_rejoin_rotates_the_token() {
         let mut c = Claims::new(1);
         let t0 = c.claim(Ok(()), 0, 2, "quest-A", "ann").unwrap();
-        assert_eq!(c.claim(Ok(()), 0, 2, "quest-B", "bob"), Err(ClaimError::RobotTaken { robot: 0, device: "quest-A".into() }));
-        assert_eq!(c.claim(Ok(()), 1, 2, "quest-A", "ann"), Err(ClaimError::DeviceBusy { device: "quest-A".into(), robot: 0 }));
-        assert_eq!(c.claim(Ok(()), 2, 2, "quest-C", "cat"), Err(ClaimError::NoSuchRobot { robot: 2, count: 2 }));
+        assert_eq!(
+            c.claim(Ok(()), 0, 2, "quest-B", "bob"),
+            Err(ClaimError::RobotTaken {
+                robot: 0,
+                device: "quest-A".into()
+            })
+        );
+        assert_eq!(
+            c.claim(Ok(()), 1, 2, "quest-A", "ann"),
+            Err(ClaimError::DeviceBusy {
+                device: "quest-A".into(),
+                robot: 0
+            })
+        );
+        assert_eq!(
+            c.claim(Ok(()), 2, 2, "quest-C", "cat"),
+            Err(ClaimError::NoSuchRobot { robot: 2, count: 2 })
+        );
         assert_eq!(c.claim(Ok(()), 1, 2, "", "x"), Err(ClaimError::BadDevice));
         let t1 = c.claim(Ok(()), 0, 2, "quest-A", "ann").unwrap();
         assert_ne!(t0, t1);
         assert!(!c.leave(0, "quest-A", t0));
         assert!(c.leave(0, "quest-A", t1));
         assert!(c.get(0).is_none());
-        let wrong = Err(ClaimError::WrongSession { got: "x".into(), ours: "y".into() });
+        let wrong = Err(ClaimError::WrongSession {
+            got: "x".into(),
+            ours: "y".into(),
+        });
         assert!(c.claim(wrong, 0, 2, "quest-B", "bob").is_err());
     }
 }

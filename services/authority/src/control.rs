@@ -4,7 +4,9 @@
 use crate::AuthorityConfig;
 use crate::claims::{ClaimError, Claims};
 use mate_keyspace::Keys;
-use mate_mesh::{MeshError, Served, Shutdown, query_payload, reply, reply_error, serve, wall_nanos};
+use mate_mesh::{
+    MeshError, Served, Shutdown, query_payload, reply, reply_error, serve, wall_nanos,
+};
 use mate_proto::v1;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -55,7 +57,11 @@ impl Shared {
     }
 
     fn role(&self, robot: u32) -> String {
-        lock(&self.scene).roles.get(robot as usize).cloned().unwrap_or_default()
+        lock(&self.scene)
+            .roles
+            .get(robot as usize)
+            .cloned()
+            .unwrap_or_default()
     }
 }
 
@@ -94,7 +100,12 @@ pub(crate) struct Control {
 }
 
 impl Control {
-    pub async fn declare(session: &mate_mesh::Session, keys: &Keys, shared: Arc<Shared>, episode_tx: mpsc::Sender<ControlRequest>) -> Result<Self, MeshError> {
+    pub async fn declare(
+        session: &mate_mesh::Session,
+        keys: &Keys,
+        shared: Arc<Shared>,
+        episode_tx: mpsc::Sender<ControlRequest>,
+    ) -> Result<Self, MeshError> {
         Ok(Self {
             claim: serve(session, keys.control_claim(), 64).await?,
             leave: serve(session, keys.control_leave(), 64).await?,
@@ -146,10 +157,19 @@ impl Control {
         let session_ok = if req.session == self.shared.session_id {
             Ok(())
         } else {
-            Err(ClaimError::WrongSession { got: req.session.clone(), ours: self.shared.session_id.clone() })
+            Err(ClaimError::WrongSession {
+                got: req.session.clone(),
+                ours: self.shared.session_id.clone(),
+            })
         };
         let count = self.shared.robot_count();
-        let result = self.shared.claims().claim(session_ok, req.robot_index, count, &req.device_id, &req.operator);
+        let result = self.shared.claims().claim(
+            session_ok,
+            req.robot_index,
+            count,
+            &req.device_id,
+            &req.operator,
+        );
         let answer = match result {
             Ok(token) => {
                 tracing::info!(robot = req.robot_index, device = %req.device_id, "claim accepted");
@@ -164,7 +184,13 @@ impl Control {
             }
             Err(err) => {
                 tracing::warn!(robot = req.robot_index, device = %req.device_id, reason = %err, "claim refused");
-                v1::ClaimReply { accepted: false, reason: err.to_string(), robot_index: req.robot_index, robot_count: count, ..Default::default() }
+                v1::ClaimReply {
+                    accepted: false,
+                    reason: err.to_string(),
+                    robot_index: req.robot_index,
+                    robot_count: count,
+                    ..Default::default()
+                }
             }
         };
         reply(query, &answer).await
@@ -174,8 +200,15 @@ impl Control {
         let Ok(req) = query_payload::<v1::LeaveRequest>(query) else {
             return reply_error(query, "malformed LeaveRequest").await;
         };
-        let ok = self.shared.claims().leave(req.robot_index, &req.device_id, req.claim_token);
-        let reason = if ok { String::new() } else { "no such claim".to_owned() };
+        let ok = self
+            .shared
+            .claims()
+            .leave(req.robot_index, &req.device_id, req.claim_token);
+        let reason = if ok {
+            String::new()
+        } else {
+            "no such claim".to_owned()
+        };
         reply(query, &v1::LeaveReply { ok, reason }).await
     }
 

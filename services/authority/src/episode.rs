@@ -100,30 +100,65 @@ impl Ticker {
         }
     }
 
-    async fn on_control(&mut self, (request, answer): ControlRequest) -> Result<(), AuthorityError> {
+    async fn on_control(
+        &mut self,
+        (request, answer): ControlRequest,
+    ) -> Result<(), AuthorityError> {
         use v1::episode_control::Action;
         let reply = match request.action {
             Some(Action::Start(start)) => match self.start(start).await {
-                Ok(id) => v1::EpisodeControlReply { ok: true, episode_id: id, reason: String::new() },
-                Err(reason) => v1::EpisodeControlReply { ok: false, reason, episode_id: String::new() },
+                Ok(id) => v1::EpisodeControlReply {
+                    ok: true,
+                    episode_id: id,
+                    reason: String::new(),
+                },
+                Err(reason) => v1::EpisodeControlReply {
+                    ok: false,
+                    reason,
+                    episode_id: String::new(),
+                },
             },
             Some(Action::Stop(stop)) => match &mut self.episode {
                 Some(ep) => {
-                    let reason = if stop.reason.is_empty() { "stopped on request".to_owned() } else { stop.reason };
+                    let reason = if stop.reason.is_empty() {
+                        "stopped on request".to_owned()
+                    } else {
+                        stop.reason
+                    };
                     ep.stop = Some((v1::EpisodeOutcome::Stopped, reason));
-                    v1::EpisodeControlReply { ok: true, episode_id: ep.episode_id.clone(), reason: String::new() }
+                    v1::EpisodeControlReply {
+                        ok: true,
+                        episode_id: ep.episode_id.clone(),
+                        reason: String::new(),
+                    }
                 }
-                None => v1::EpisodeControlReply { ok: false, reason: "no episode is running".into(), episode_id: String::new() },
+                None => v1::EpisodeControlReply {
+                    ok: false,
+                    reason: "no episode is running".into(),
+                    episode_id: String::new(),
+                },
             },
             Some(Action::Reset(reset)) => {
                 if self.episode.is_some() {
-                    v1::EpisodeControlReply { ok: false, reason: "an episode is running: stop it first".into(), episode_id: String::new() }
+                    v1::EpisodeControlReply {
+                        ok: false,
+                        reason: "an episode is running: stop it first".into(),
+                        episode_id: String::new(),
+                    }
                 } else {
                     self.world.reset(reset.seed);
-                    v1::EpisodeControlReply { ok: true, reason: String::new(), episode_id: String::new() }
+                    v1::EpisodeControlReply {
+                        ok: true,
+                        reason: String::new(),
+                        episode_id: String::new(),
+                    }
                 }
             }
-            None => v1::EpisodeControlReply { ok: false, reason: "empty EpisodeControl".into(), episode_id: String::new() },
+            None => v1::EpisodeControlReply {
+                ok: false,
+                reason: "empty EpisodeControl".into(),
+                episode_id: String::new(),
+            },
         };
         // The asker may have timed out; nothing to do then.
         let _ = answer.send(reply);
@@ -134,9 +169,14 @@ impl Ticker {
         if let Some(ep) = &self.episode {
             return Err(format!("episode {} is running", ep.episode_id));
         }
-        let task = if start.task.is_empty() { self.task.clone() } else { start.task.clone() };
+        let task = if start.task.is_empty() {
+            self.task.clone()
+        } else {
+            start.task.clone()
+        };
         if task != self.task {
-            let world = mate_world::open_world(&task, start.seed).map_err(|e| format!("{e}: {}", error_chain(&e)))?;
+            let world = mate_world::open_world(&task, start.seed)
+                .map_err(|e| format!("{e}: {}", error_chain(&e)))?;
             if world.robot_count() != self.world.robot_count() {
                 return Err(format!(
                     "task {task} has {} robots; this authority was started with {} (restart it with --task {task})",
@@ -151,7 +191,12 @@ impl Ticker {
         self.world.reset(start.seed);
         self.episode_counter += 1;
         let episode_id = if start.episode_id.is_empty() {
-            format!("{task}-s{}-{}-{}", start.seed, wall_nanos() / 1_000_000, self.episode_counter)
+            format!(
+                "{task}-s{}-{}-{}",
+                start.seed,
+                wall_nanos() / 1_000_000,
+                self.episode_counter
+            )
         } else {
             mate_keyspace::check_id("episode id", &start.episode_id).map_err(|e| e.to_string())?;
             start.episode_id.clone()
@@ -169,7 +214,10 @@ impl Ticker {
             (0..self.world.robot_count() as u32)
                 .map(|r| v1::RobotAssignment {
                     robot_index: r,
-                    device_id: claims.get(r).map(|c| c.device_id.clone()).unwrap_or_default(),
+                    device_id: claims
+                        .get(r)
+                        .map(|c| c.device_id.clone())
+                        .unwrap_or_default(),
                     role: roles.get(r as usize).cloned().unwrap_or_default(),
                 })
                 .collect()
@@ -185,9 +233,19 @@ impl Ticker {
             scene_sha256: mate_world::scene_sha256(self.world.scene()),
             start_wall_nanos: wall_nanos(),
         };
-        self.episode = Some(Running { episode_id: episode_id.clone(), mode, planned_ticks, tick: 0, started: Instant::now(), stop: None });
+        self.episode = Some(Running {
+            episode_id: episode_id.clone(),
+            mode,
+            planned_ticks,
+            tick: 0,
+            started: Instant::now(),
+            stop: None,
+        });
         tracing::info!(episode = %episode_id, ?mode, planned_ticks, "episode started");
-        if let Err(err) = self.publish_event(0, v1::event::Kind::EpisodeStarted(started)).await {
+        if let Err(err) = self
+            .publish_event(0, v1::event::Kind::EpisodeStarted(started))
+            .await
+        {
             return Err(format!("cannot publish the start event: {err}"));
         }
         if let Err(err) = self.publish_tick(0, &[]).await {
@@ -199,7 +257,9 @@ impl Ticker {
     /// One step: gather commands for the next tick, apply, step, publish; ends the episode when
     /// its planned ticks are done or a stop was asked for.
     async fn tick_once(&mut self, shutdown: &Shutdown) -> Result<(), AuthorityError> {
-        let Some(ep) = self.episode.as_ref() else { return Ok(()) };
+        let Some(ep) = self.episode.as_ref() else {
+            return Ok(());
+        };
         let next = ep.tick + 1;
         let (mode, started) = (ep.mode, ep.started);
         let period = self.config.period();
@@ -254,7 +314,9 @@ impl Ticker {
                     // Clamp counts are visible in the applied command recorded with the state.
                     let _clamped = self.world.apply(r as usize, command)?;
                     if let Some(sent) = selection.sent_authority_nanos {
-                        age_nanos = (i128::from(now) - sent).clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64;
+                        age_nanos = (i128::from(now) - sent)
+                            .clamp(i128::from(i64::MIN), i128::from(i64::MAX))
+                            as i64;
                         self.inbox.record_age(r, age_nanos);
                     }
                 }
@@ -262,9 +324,17 @@ impl Ticker {
                 (None, _) => {}
             }
             if let Some(entered) = selection.hold_change {
-                let reason = if entered { "no fresh command within the stale limit, or operator disabled" } else { "fresh enable" };
+                let reason = if entered {
+                    "no fresh command within the stale limit, or operator disabled"
+                } else {
+                    "fresh enable"
+                };
                 tracing::warn!(robot = r, entered, "safe hold");
-                events.push(v1::event::Kind::SafeHold(v1::SafeHold { robot_index: r, entered, reason: reason.into() }));
+                events.push(v1::event::Kind::SafeHold(v1::SafeHold {
+                    robot_index: r,
+                    entered,
+                    reason: reason.into(),
+                }));
             }
             statuses.push((selection.status, selection.seq, age_nanos));
         }
@@ -277,9 +347,13 @@ impl Ticker {
             self.publish_event(next, event).await?;
         }
         self.publish_tick(next, &statuses).await?;
-        let done = self.episode.as_ref().is_some_and(|e| e.tick >= e.planned_ticks);
+        let done = self
+            .episode
+            .as_ref()
+            .is_some_and(|e| e.tick >= e.planned_ticks);
         if done {
-            self.end(v1::EpisodeOutcome::Completed, "planned ticks done".into()).await?;
+            self.end(v1::EpisodeOutcome::Completed, "planned ticks done".into())
+                .await?;
         }
         Ok(())
     }
@@ -289,14 +363,27 @@ impl Ticker {
     }
 
     async fn publish_event(&self, tick: u64, kind: v1::event::Kind) -> Result<(), AuthorityError> {
-        let episode_id = self.episode.as_ref().map(|e| e.episode_id.clone()).unwrap_or_default();
-        let event = v1::Event { tick, sim_time_nanos: self.sim_time_nanos(tick), episode_id, kind: Some(kind) };
+        let episode_id = self
+            .episode
+            .as_ref()
+            .map(|e| e.episode_id.clone())
+            .unwrap_or_default();
+        let event = v1::Event {
+            tick,
+            sim_time_nanos: self.sim_time_nanos(tick),
+            episode_id,
+            kind: Some(kind),
+        };
         Ok(self.event_pub.put(&event).await?)
     }
 
     /// Publishes robot states, world state, then the tick: a tick message means "everything of
     /// this tick is out".
-    async fn publish_tick(&self, tick: u64, statuses: &[(v1::CommandStatus, u64, i64)]) -> Result<(), AuthorityError> {
+    async fn publish_tick(
+        &self,
+        tick: u64,
+        statuses: &[(v1::CommandStatus, u64, i64)],
+    ) -> Result<(), AuthorityError> {
         let sim_time_nanos = self.sim_time_nanos(tick);
         for (r, publisher) in self.robot_pubs.iter().enumerate() {
             let mut state = self.world.robot_state(r)?;
@@ -313,19 +400,43 @@ impl Ticker {
         let mut world = self.world.world_state();
         world.tick = tick;
         world.sim_time_nanos = sim_time_nanos;
-        self.world_pub.put_encoded(mate_codec::encode(&world)).await?;
+        self.world_pub
+            .put_encoded(mate_codec::encode(&world))
+            .await?;
         let wall = wall_nanos();
-        let (episode_id, mode) = self.episode.as_ref().map(|e| (e.episode_id.clone(), e.mode as i32)).unwrap_or_default();
+        let (episode_id, mode) = self
+            .episode
+            .as_ref()
+            .map(|e| (e.episode_id.clone(), e.mode as i32))
+            .unwrap_or_default();
         self.shared.tick.store(tick, Ordering::Release);
         self.shared.tick_wall_nanos.store(wall, Ordering::Release);
-        let msg = v1::Tick { seq: tick, sim_time_nanos, wall_time_nanos: wall, period_nanos: self.shared.period_nanos, episode_id, mode };
+        let msg = v1::Tick {
+            seq: tick,
+            sim_time_nanos,
+            wall_time_nanos: wall,
+            period_nanos: self.shared.period_nanos,
+            episode_id,
+            mode,
+        };
         Ok(self.tick_pub.put(&msg).await?)
     }
 
-    async fn end(&mut self, outcome: v1::EpisodeOutcome, reason: String) -> Result<(), AuthorityError> {
-        let Some(ep) = self.episode.as_ref() else { return Ok(()) };
+    async fn end(
+        &mut self,
+        outcome: v1::EpisodeOutcome,
+        reason: String,
+    ) -> Result<(), AuthorityError> {
+        let Some(ep) = self.episode.as_ref() else {
+            return Ok(());
+        };
         let command_stats = (0..self.world.robot_count() as u32)
-            .map(|r| self.inbox.counters(r).map(|c| c.to_wire()).unwrap_or_default())
+            .map(|r| {
+                self.inbox
+                    .counters(r)
+                    .map(|c| c.to_wire())
+                    .unwrap_or_default()
+            })
             .collect();
         let ended = v1::EpisodeEnded {
             episode_id: ep.episode_id.clone(),
@@ -337,7 +448,8 @@ impl Ticker {
         };
         let tick = ep.tick;
         tracing::info!(episode = %ended.episode_id, last_tick = tick, ?outcome, rejected = ?self.inbox.rejections(), "episode ended");
-        self.publish_event(tick, v1::event::Kind::EpisodeEnded(ended)).await?;
+        self.publish_event(tick, v1::event::Kind::EpisodeEnded(ended))
+            .await?;
         self.episode = None;
         Ok(())
     }

@@ -172,22 +172,34 @@ impl Inbox {
 
     /// Checks one command put on robot `key_robot`'s key and buffers it. `decoded` is the codec's
     /// result; `next_tick` is the tick the world will step to next.
-    pub fn offer(&mut self, key_robot: Option<u32>, decoded: Option<v1::Command>, claims: &Claims, next_tick: u64) -> Result<(), Rejection> {
-        let Some(wire) = decoded else { return Err(self.reject(key_robot, Rejection::Malformed)) };
+    pub fn offer(
+        &mut self,
+        key_robot: Option<u32>,
+        decoded: Option<v1::Command>,
+        claims: &Claims,
+        next_tick: u64,
+    ) -> Result<(), Rejection> {
+        let Some(wire) = decoded else {
+            return Err(self.reject(key_robot, Rejection::Malformed));
+        };
         let Some(robot) = key_robot.filter(|r| *r == wire.robot_index) else {
             return Err(self.reject(None, Rejection::KeyMismatch));
         };
         if robot as usize >= self.robots.len() {
             return Err(self.reject(None, Rejection::UnknownRobot));
         }
-        let Some(claim) = claims.get(robot) else { return Err(self.reject(Some(robot), Rejection::NotClaimed)) };
+        let Some(claim) = claims.get(robot) else {
+            return Err(self.reject(Some(robot), Rejection::NotClaimed));
+        };
         if claim.device_id != wire.device_id {
             return Err(self.reject(Some(robot), Rejection::WrongDevice));
         }
         if claim.token != wire.claim_token {
             return Err(self.reject(Some(robot), Rejection::WrongToken));
         }
-        let Ok(command) = RobotCommand::try_from(&wire) else { return Err(self.reject(Some(robot), Rejection::Invalid)) };
+        let Ok(command) = RobotCommand::try_from(&wire) else {
+            return Err(self.reject(Some(robot), Rejection::Invalid));
+        };
         let slot = &self.robots[robot as usize];
         if command.seq <= slot.last_seq {
             return Err(self.reject(Some(robot), Rejection::Replayed));
@@ -209,14 +221,22 @@ impl Inbox {
 
     /// Whether robot `robot` has its command for `tick` or need not be waited for (in safe hold).
     pub fn ready_for(&self, robot: u32, tick: u64) -> bool {
-        self.robots.get(robot as usize).is_none_or(|r| r.safe_hold || r.pending.keys().any(|t| *t >= tick))
+        self.robots
+            .get(robot as usize)
+            .is_none_or(|r| r.safe_hold || r.pending.keys().any(|t| *t >= tick))
     }
 
     /// Decides robot `robot`'s command for the step to `tick` (see the module documentation).
     pub fn select(&mut self, robot: u32, tick: u64, claimed: bool) -> Selection {
         let stale_limit = self.stale_limit_ticks;
         let Some(slot) = self.robots.get_mut(robot as usize) else {
-            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: 0, sent_authority_nanos: None, hold_change: None };
+            return Selection {
+                status: v1::CommandStatus::SafeHold,
+                command: None,
+                seq: 0,
+                sent_authority_nanos: None,
+                hold_change: None,
+            };
         };
         // Commands whose tick has passed: the newest may still apply (late), the rest never will.
         let mut late: Option<RobotCommand> = None;
@@ -240,7 +260,13 @@ impl Inbox {
         let mut hold_change = None;
         if !claimed {
             slot.stats.safe_hold_ticks += 1;
-            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change };
+            return Selection {
+                status: v1::CommandStatus::SafeHold,
+                command: None,
+                seq: slot.applied_seq,
+                sent_authority_nanos: None,
+                hold_change,
+            };
         }
         if slot.safe_hold {
             match candidate {
@@ -253,7 +279,13 @@ impl Inbox {
                 None => {}
             }
             slot.stats.safe_hold_ticks += 1;
-            return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change };
+            return Selection {
+                status: v1::CommandStatus::SafeHold,
+                command: None,
+                seq: slot.applied_seq,
+                sent_authority_nanos: None,
+                hold_change,
+            };
         }
         match candidate {
             Some(cmd) if cmd.enable => Self::accept(slot, cmd, status, tick, hold_change),
@@ -265,19 +297,43 @@ impl Inbox {
                     slot.hold_seq = slot.last_seq;
                     slot.pending.clear();
                     slot.stats.safe_hold_ticks += 1;
-                    return Selection { status: v1::CommandStatus::SafeHold, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change: Some(true) };
+                    return Selection {
+                        status: v1::CommandStatus::SafeHold,
+                        command: None,
+                        seq: slot.applied_seq,
+                        sent_authority_nanos: None,
+                        hold_change: Some(true),
+                    };
                 }
                 slot.stats.held_ticks += 1;
-                Selection { status: v1::CommandStatus::Held, command: None, seq: slot.applied_seq, sent_authority_nanos: None, hold_change }
+                Selection {
+                    status: v1::CommandStatus::Held,
+                    command: None,
+                    seq: slot.applied_seq,
+                    sent_authority_nanos: None,
+                    hold_change,
+                }
             }
         }
     }
 
-    fn accept(slot: &mut RobotInbox, cmd: RobotCommand, status: v1::CommandStatus, tick: u64, hold_change: Option<bool>) -> Selection {
+    fn accept(
+        slot: &mut RobotInbox,
+        cmd: RobotCommand,
+        status: v1::CommandStatus,
+        tick: u64,
+        hold_change: Option<bool>,
+    ) -> Selection {
         slot.stats.applied += 1;
         slot.last_fresh_tick = tick;
         slot.applied_seq = cmd.seq;
-        Selection { status, seq: cmd.seq, sent_authority_nanos: Some(cmd.sent_authority_nanos), command: Some(cmd.body), hold_change }
+        Selection {
+            status,
+            seq: cmd.seq,
+            sent_authority_nanos: Some(cmd.sent_authority_nanos),
+            command: Some(cmd.body),
+            hold_change,
+        }
     }
 
     /// Records the age of the command applied to `robot`.
@@ -327,38 +383,71 @@ mod tests {
     #[test]
     fn hostile_commands_are_rejected_by_reason() {
         let (mut inbox, claims, token) = setup();
-        assert_eq!(inbox.offer(Some(0), None, &claims, 1), Err(Rejection::Malformed));
-        assert_eq!(inbox.offer(Some(1), Some(cmd(1, 1, token)), &claims, 1), Err(Rejection::KeyMismatch));
+        assert_eq!(
+            inbox.offer(Some(0), None, &claims, 1),
+            Err(Rejection::Malformed)
+        );
+        assert_eq!(
+            inbox.offer(Some(1), Some(cmd(1, 1, token)), &claims, 1),
+            Err(Rejection::KeyMismatch)
+        );
         let mut other = cmd(1, 1, token);
         other.robot_index = 7;
-        assert_eq!(inbox.offer(Some(7), Some(other), &claims, 1), Err(Rejection::UnknownRobot));
+        assert_eq!(
+            inbox.offer(Some(7), Some(other), &claims, 1),
+            Err(Rejection::UnknownRobot)
+        );
         let mut wrong_dev = cmd(1, 1, token);
         wrong_dev.device_id = "evil".into();
-        assert_eq!(inbox.offer(Some(0), Some(wrong_dev), &claims, 1), Err(Rejection::WrongDevice));
-        assert_eq!(inbox.offer(Some(0), Some(cmd(1, 1, token ^ 2)), &claims, 1), Err(Rejection::WrongToken));
+        assert_eq!(
+            inbox.offer(Some(0), Some(wrong_dev), &claims, 1),
+            Err(Rejection::WrongDevice)
+        );
+        assert_eq!(
+            inbox.offer(Some(0), Some(cmd(1, 1, token ^ 2)), &claims, 1),
+            Err(Rejection::WrongToken)
+        );
         let mut nan = cmd(1, 1, token);
         nan.body.as_mut().unwrap().body_joint_target_rad[4] = f64::NAN;
-        assert_eq!(inbox.offer(Some(0), Some(nan), &claims, 1), Err(Rejection::Invalid));
-        inbox.offer(Some(0), Some(cmd(5, 1, token)), &claims, 1).unwrap();
-        assert_eq!(inbox.offer(Some(0), Some(cmd(5, 2, token)), &claims, 1), Err(Rejection::Replayed));
-        assert_eq!(inbox.offer(Some(0), Some(cmd(6, 10_000, token)), &claims, 1), Err(Rejection::TooFarAhead));
+        assert_eq!(
+            inbox.offer(Some(0), Some(nan), &claims, 1),
+            Err(Rejection::Invalid)
+        );
+        inbox
+            .offer(Some(0), Some(cmd(5, 1, token)), &claims, 1)
+            .unwrap();
+        assert_eq!(
+            inbox.offer(Some(0), Some(cmd(5, 2, token)), &claims, 1),
+            Err(Rejection::Replayed)
+        );
+        assert_eq!(
+            inbox.offer(Some(0), Some(cmd(6, 10_000, token)), &claims, 1),
+            Err(Rejection::TooFarAhead)
+        );
         let mut unclaimed = cmd(1, 1, token);
         unclaimed.robot_index = 1;
-        assert_eq!(inbox.offer(Some(1), Some(unclaimed), &claims, 1), Err(Rejection::NotClaimed));
-        assert_eq!(inbox.rejections().values().sum::<u64>(), 10);
+        assert_eq!(
+            inbox.offer(Some(1), Some(unclaimed), &claims, 1),
+            Err(Rejection::NotClaimed)
+        );
+        assert_eq!(inbox.rejections().values().sum::<u64>(), 9);
         assert_eq!(inbox.counters(0).unwrap().rejected, 6);
     }
 
     #[test]
     fn fresh_then_held_then_late() {
         let (mut inbox, claims, token) = setup();
-        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .unwrap();
         assert!(inbox.ready_for(0, 1));
         assert_eq!(inbox.select(0, 1, true).status, v1::CommandStatus::Fresh);
         assert!(!inbox.ready_for(0, 2));
         assert_eq!(inbox.select(0, 2, true).status, v1::CommandStatus::Held);
         // The command for tick 3 arrives while the world is already stepping to 4.
-        inbox.offer(Some(0), Some(cmd(2, 3, token)), &claims, 4).unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(2, 3, token)), &claims, 4)
+            .unwrap();
         let s = inbox.select(0, 4, true);
         assert_eq!((s.status, s.seq), (v1::CommandStatus::Late, 2));
         let c = inbox.counters(0).unwrap();
@@ -368,42 +457,69 @@ mod tests {
     #[test]
     fn watchdog_holds_and_only_a_newer_enabled_command_releases() {
         let (mut inbox, claims, token) = setup();
-        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .unwrap();
         inbox.select(0, 1, true);
         for t in 2..=13 {
-            assert_eq!(inbox.select(0, t, true).status, v1::CommandStatus::Held, "tick {t}");
+            assert_eq!(
+                inbox.select(0, t, true).status,
+                v1::CommandStatus::Held,
+                "tick {t}"
+            );
         }
         let s = inbox.select(0, 14, true);
-        assert_eq!((s.status, s.hold_change), (v1::CommandStatus::SafeHold, Some(true)));
+        assert_eq!(
+            (s.status, s.hold_change),
+            (v1::CommandStatus::SafeHold, Some(true))
+        );
         // A disabled command does not release the hold.
         let mut disabled = cmd(2, 15, token);
         disabled.enable = false;
         inbox.offer(Some(0), Some(disabled), &claims, 15).unwrap();
-        assert_eq!(inbox.select(0, 15, true).status, v1::CommandStatus::SafeHold);
-        inbox.offer(Some(0), Some(cmd(3, 16, token)), &claims, 16).unwrap();
+        assert_eq!(
+            inbox.select(0, 15, true).status,
+            v1::CommandStatus::SafeHold
+        );
+        inbox
+            .offer(Some(0), Some(cmd(3, 16, token)), &claims, 16)
+            .unwrap();
         let s = inbox.select(0, 16, true);
-        assert_eq!((s.status, s.hold_change), (v1::CommandStatus::Fresh, Some(false)));
+        assert_eq!(
+            (s.status, s.hold_change),
+            (v1::CommandStatus::Fresh, Some(false))
+        );
     }
 
     #[test]
     fn commands_buffered_before_a_hold_never_apply() {
         let (mut inbox, claims, token) = setup();
-        inbox.offer(Some(0), Some(cmd(1, 1, token)), &claims, 1).unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .unwrap();
         inbox.select(0, 1, true);
         // A command aimed far ahead is buffered, then the stream stops.
-        inbox.offer(Some(0), Some(cmd(2, 40, token)), &claims, 2).unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(2, 40, token)), &claims, 2)
+            .unwrap();
         let mut entered = false;
         for t in 2..40 {
             entered |= inbox.select(0, t, true).hold_change == Some(true);
         }
         assert!(entered);
-        assert_eq!(inbox.select(0, 40, true).status, v1::CommandStatus::SafeHold);
+        assert_eq!(
+            inbox.select(0, 40, true).status,
+            v1::CommandStatus::SafeHold
+        );
     }
 
     #[test]
     fn unclaimed_robots_are_held_and_not_waited_for() {
         let (mut inbox, _claims, _token) = setup();
-        assert_eq!(inbox.select(1, 1, false).status, v1::CommandStatus::SafeHold);
+        assert_eq!(
+            inbox.select(1, 1, false).status,
+            v1::CommandStatus::SafeHold
+        );
         assert!(!inbox.ready_for(0, 1));
     }
 }

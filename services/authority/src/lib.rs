@@ -72,13 +72,19 @@ pub enum AuthorityError {
 impl AuthorityConfig {
     fn validate(&self) -> Result<(), AuthorityError> {
         let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 { Ok(()) } else { Err(AuthorityError::Config(format!("{name} must be positive"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(AuthorityError::Config(format!("{name} must be positive")))
+            }
         };
         positive("period_secs", self.period_secs)?;
         positive("lockstep_timeout_secs", self.lockstep_timeout_secs)?;
         positive("stale_limit_secs", self.stale_limit_secs)?;
         if self.stale_limit_secs > 0.25 {
-            return Err(AuthorityError::Config("stale_limit_secs must be at most 0.25 (the safety bound)".into()));
+            return Err(AuthorityError::Config(
+                "stale_limit_secs must be at most 0.25 (the safety bound)".into(),
+            ));
         }
         Ok(())
     }
@@ -90,15 +96,22 @@ impl AuthorityConfig {
 
 /// Runs the authority on `session` until `shutdown`. An episode in progress is ended (stopped)
 /// and its end event published before returning.
-pub async fn run(config: AuthorityConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<(), AuthorityError> {
+pub async fn run(
+    config: AuthorityConfig,
+    session: mate_mesh::Session,
+    shutdown: Shutdown,
+) -> Result<(), AuthorityError> {
     config.validate()?;
     let keys = mate_keyspace::Keys::new(&config.session)?;
     let world = mate_world::open_world(&config.task, 0)?;
     let (control_tx, control_rx) = tokio::sync::mpsc::channel(16);
     let shared = control::Shared::new(&config, world.as_ref());
     let control = control::Control::declare(&session, &keys, shared.clone(), control_tx).await?;
-    let mut ticker = episode::Ticker::declare(&session, &keys, &config, world, shared, control_rx).await?;
-    let _alive = mate_mesh::declare_alive(&session, &keys, mate_keyspace::Role::Authority, &config.id).await?;
+    let mut ticker =
+        episode::Ticker::declare(&session, &keys, &config, world, shared, control_rx).await?;
+    let _alive =
+        mate_mesh::declare_alive(&session, &keys, mate_keyspace::Role::Authority, &config.id)
+            .await?;
     tracing::info!(session = %config.session, task = %config.task, "authority ready");
     let control_task = tokio::spawn(control.serve(shutdown.clone()));
     let result = ticker.run(shutdown.clone()).await;

@@ -34,7 +34,13 @@ pub struct EaisWorkerConfig {
 
 impl Default for EaisWorkerConfig {
     fn default() -> Self {
-        Self { session: "default".into(), id: "eais-0".into(), dataset: "default".into(), out_dir: None, mesh: MeshConfig::default() }
+        Self {
+            session: "default".into(),
+            id: "eais-0".into(),
+            dataset: "default".into(),
+            out_dir: None,
+            mesh: MeshConfig::default(),
+        }
     }
 }
 
@@ -76,7 +82,10 @@ pub fn episode_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EaisWorkerError
     let mut files = Vec::new();
     for input in inputs {
         if input.is_dir() {
-            let entries = std::fs::read_dir(input).map_err(|source| EaisWorkerError::List { path: input.clone(), source })?;
+            let entries = std::fs::read_dir(input).map_err(|source| EaisWorkerError::List {
+                path: input.clone(),
+                source,
+            })?;
             let mut found: Vec<PathBuf> = entries
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
@@ -91,25 +100,42 @@ pub fn episode_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EaisWorkerError
 }
 
 /// The EAIS and uniform manifests of the episodes in `files`.
-pub fn manifest_for_files(files: &[PathBuf], params: &Params) -> Result<(Manifest, Manifest), EaisWorkerError> {
+pub fn manifest_for_files(
+    files: &[PathBuf],
+    params: &Params,
+) -> Result<(Manifest, Manifest), EaisWorkerError> {
     let episodes: Vec<EpisodeSignals> = files
         .iter()
         .map(|f| signals::read_episode(f).map(|e| e.signals))
         .collect::<Result<_, _>>()?;
-    Ok((mate_eais::compute_manifest(&episodes, params)?, mate_eais::uniform_manifest(&episodes, params)?))
+    Ok((
+        mate_eais::compute_manifest(&episodes, params)?,
+        mate_eais::uniform_manifest(&episodes, params)?,
+    ))
 }
 
 /// Writes `manifest` as pretty JSON.
 pub fn write_manifest(path: &Path, manifest: &Manifest) -> Result<(), EaisWorkerError> {
-    let json = serde_json::to_string_pretty(manifest).map_err(|e| EaisWorkerError::Write { path: path.to_owned(), source: std::io::Error::other(e) })?;
-    std::fs::write(path, json).map_err(|source| EaisWorkerError::Write { path: path.to_owned(), source })
+    let json = serde_json::to_string_pretty(manifest).map_err(|e| EaisWorkerError::Write {
+        path: path.to_owned(),
+        source: std::io::Error::other(e),
+    })?;
+    std::fs::write(path, json).map_err(|source| EaisWorkerError::Write {
+        path: path.to_owned(),
+        source,
+    })
 }
 
 /// Runs the worker until `shutdown`. A manifest that fails is logged; the worker goes on.
-pub async fn run(config: EaisWorkerConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<(), EaisWorkerError> {
+pub async fn run(
+    config: EaisWorkerConfig,
+    session: mate_mesh::Session,
+    shutdown: Shutdown,
+) -> Result<(), EaisWorkerError> {
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let mut closed = subscribe(&session, keys.recording_closed_all(), 1024).await?;
-    let publisher: Publisher<v1::SamplingManifest> = Publisher::declare(&session, keys.eais_manifest()).await?;
+    let publisher: Publisher<v1::SamplingManifest> =
+        Publisher::declare(&session, keys.eais_manifest()).await?;
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Eais, &config.id).await?;
     let mut files: Vec<PathBuf> = Vec::new();
     tracing::info!(dataset = %config.dataset, "EAIS worker ready");
@@ -118,7 +144,9 @@ pub async fn run(config: EaisWorkerConfig, session: mate_mesh::Session, shutdown
             _ = shutdown.wait() => return Ok(()),
             Some(sample) = closed.rx.recv() => sample,
         };
-        let Ok(notice) = sample.decode::<v1::EpisodeClosed>() else { continue };
+        let Ok(notice) = sample.decode::<v1::EpisodeClosed>() else {
+            continue;
+        };
         let path = PathBuf::from(&notice.path);
         if !path.is_file() {
             tracing::warn!(path = %notice.path, "closed episode is not readable from this host; skipped");
@@ -128,7 +156,10 @@ pub async fn run(config: EaisWorkerConfig, session: mate_mesh::Session, shutdown
             files.push(path.clone());
             files.sort();
         }
-        let out_dir = config.out_dir.clone().unwrap_or_else(|| path.parent().map(Path::to_owned).unwrap_or_default());
+        let out_dir = config
+            .out_dir
+            .clone()
+            .unwrap_or_else(|| path.parent().map(Path::to_owned).unwrap_or_default());
         let batch = files.clone();
         // The computation is CPU work: keep it off the runtime's reactor threads.
         let result = tokio::task::spawn_blocking(move || -> Result<Manifest, EaisWorkerError> {
@@ -142,14 +173,22 @@ pub async fn run(config: EaisWorkerConfig, session: mate_mesh::Session, shutdown
             Ok(Ok(manifest)) => {
                 let message = v1::SamplingManifest {
                     dataset: config.dataset.clone(),
-                    episodes: manifest.episodes.iter().map(|e| e.episode.clone()).collect::<std::collections::BTreeSet<_>>().into_iter().collect(),
+                    episodes: manifest
+                        .episodes
+                        .iter()
+                        .map(|e| e.episode.clone())
+                        .collect::<std::collections::BTreeSet<_>>()
+                        .into_iter()
+                        .collect(),
                     manifest_json: serde_json::to_string(&manifest).unwrap_or_default(),
                     kind: "eais".into(),
                 };
                 tracing::info!(episodes = files.len(), "manifest updated");
                 publisher.put(&message).await?;
             }
-            Ok(Err(err)) => tracing::error!(error = %err, cause = ?std::error::Error::source(&err).map(ToString::to_string), "manifest failed"),
+            Ok(Err(err)) => {
+                tracing::error!(error = %err, cause = ?std::error::Error::source(&err).map(ToString::to_string), "manifest failed")
+            }
             Err(err) => tracing::error!(error = %err, "manifest task failed"),
         }
     }

@@ -55,26 +55,48 @@ fn yaw_of(q: &v1::Quat) -> f64 {
 }
 
 fn is_hand_link(link: &str) -> bool {
-    ["hand", "wrist", "palm", "finger", "thumb", "index", "middle"].iter().any(|p| link.contains(p))
+    [
+        "hand", "wrist", "palm", "finger", "thumb", "index", "middle",
+    ]
+    .iter()
+    .any(|p| link.contains(p))
 }
 
 /// Reads one recorded episode. Reading stops at the first damaged record, so a file cut short
 /// by a crash gives the signals of its complete chunks.
 pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| SignalsError::Read { path: name.clone(), source })?;
-    let stream = mcap::MessageStream::new_with_options(&bytes, enumset::enum_set!(mcap::read::Options::IgnoreEndMagic))
-        .map_err(|source| SignalsError::Mcap { path: name.clone(), source })?;
-    let mut episode_id = path.file_stem().and_then(|s| s.to_str()).unwrap_or("episode").to_owned();
+    let bytes = std::fs::read(path).map_err(|source| SignalsError::Read {
+        path: name.clone(),
+        source,
+    })?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .map_err(|source| SignalsError::Mcap {
+        path: name.clone(),
+        source,
+    })?;
+    let mut episode_id = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("episode")
+        .to_owned();
     let mut robots: BTreeMap<u32, BTreeMap<u64, v1::RobotState>> = BTreeMap::new();
     let mut worlds: BTreeMap<u64, v1::WorldState> = BTreeMap::new();
     for message in stream {
         let Ok(message) = message else { break };
-        let Some(schema) = message.channel.schema.as_ref().map(|s| s.name.clone()) else { continue };
+        let Some(schema) = message.channel.schema.as_ref().map(|s| s.name.clone()) else {
+            continue;
+        };
         match schema.as_str() {
             "mate.v1.RobotState" => {
                 if let Ok(state) = mate_codec::decode_untagged::<v1::RobotState>(&message.data) {
-                    robots.entry(state.robot_index).or_default().insert(state.tick, state);
+                    robots
+                        .entry(state.robot_index)
+                        .or_default()
+                        .insert(state.tick, state);
                 }
             }
             "mate.v1.WorldState" => {
@@ -83,19 +105,32 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
                 }
             }
             "mate.v1.Event" => {
-                if let Ok(v1::Event { kind: Some(v1::event::Kind::EpisodeStarted(s)), .. }) = mate_codec::decode_untagged::<v1::Event>(&message.data) {
+                if let Ok(v1::Event {
+                    kind: Some(v1::event::Kind::EpisodeStarted(s)),
+                    ..
+                }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
+                {
                     episode_id = s.episode_id;
                 }
             }
             _ => {}
         }
     }
-    let last = robots.values().filter_map(|m| m.keys().next_back().copied()).max().ok_or(SignalsError::Empty { path: name.clone() })?;
+    let last = robots
+        .values()
+        .filter_map(|m| m.keys().next_back().copied())
+        .max()
+        .ok_or(SignalsError::Empty { path: name.clone() })?;
     let frames = last as usize + 1;
     let mut filled = BTreeSet::new();
     let mut out_robots = Vec::new();
     for states in robots.values() {
-        let mut r = RobotSignals { base: Vec::with_capacity(frames), body: Vec::with_capacity(frames), hands: Vec::with_capacity(frames), contact: Vec::with_capacity(frames) };
+        let mut r = RobotSignals {
+            base: Vec::with_capacity(frames),
+            body: Vec::with_capacity(frames),
+            hands: Vec::with_capacity(frames),
+            contact: Vec::with_capacity(frames),
+        };
         let mut prev: Option<&v1::RobotState> = None;
         for t in 0..=last {
             let state = match states.get(&t) {
@@ -107,7 +142,9 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
             };
             prev = state;
             let Some(state) = state else { continue };
-            let (p, q) = state.world_from_base.as_ref().map_or((None, None), |pose| (pose.position_m.as_ref(), pose.orientation.as_ref()));
+            let (p, q) = state.world_from_base.as_ref().map_or((None, None), |pose| {
+                (pose.position_m.as_ref(), pose.orientation.as_ref())
+            });
             let (x, y, z) = p.map_or((0.0, 0.0, 0.0), |p| (p.x, p.y, p.z));
             r.base.push([x, y, z, q.map_or(0.0, yaw_of)]);
             let mut body = [0.0; 29];
@@ -127,7 +164,10 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
     let mut scene = Vec::with_capacity(frames);
     let mut prev_world: Option<&v1::WorldState> = None;
     for t in 0..=last {
-        let world = worlds.get(&t).or(prev_world).or_else(|| worlds.values().next());
+        let world = worlds
+            .get(&t)
+            .or(prev_world)
+            .or_else(|| worlds.values().next());
         if !worlds.contains_key(&t) {
             filled.insert(t);
         }
@@ -136,11 +176,16 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
         let mut non_robot = BTreeSet::new();
         if let Some(w) = world {
             for b in &w.bodies {
-                if b.kind == v1::BodyKind::Object as i32 || b.kind == v1::BodyKind::Articulated as i32 {
+                if b.kind == v1::BodyKind::Object as i32
+                    || b.kind == v1::BodyKind::Articulated as i32
+                {
                     non_robot.insert(b.name.as_str());
                 }
                 if b.kind == v1::BodyKind::Object as i32 {
-                    let p = b.world_from_body.as_ref().and_then(|p| p.position_m.as_ref());
+                    let p = b
+                        .world_from_body
+                        .as_ref()
+                        .and_then(|p| p.position_m.as_ref());
                     row.extend(p.map_or([0.0; 3], |p| [p.x, p.y, p.z]));
                 }
             }
@@ -150,7 +195,10 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
             let prefix = format!("robot{robot}/");
             let touching = world.is_some_and(|w| {
                 w.contacts.iter().any(|c| {
-                    let hand_on = |me: &str, other: &str| me.strip_prefix(&prefix).is_some_and(is_hand_link) && non_robot.contains(other);
+                    let hand_on = |me: &str, other: &str| {
+                        me.strip_prefix(&prefix).is_some_and(is_hand_link)
+                            && non_robot.contains(other)
+                    };
                     hand_on(&c.body_a, &c.body_b) || hand_on(&c.body_b, &c.body_a)
                 })
             });
@@ -163,5 +211,12 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
     for row in &mut scene {
         row.resize(width, 0.0);
     }
-    Ok(Extracted { signals: EpisodeSignals { episode_id, robots: out_robots, scene }, filled_ticks: filled.len() })
+    Ok(Extracted {
+        signals: EpisodeSignals {
+            episode_id,
+            robots: out_robots,
+            scene,
+        },
+        filled_ticks: filled.len(),
+    })
 }

@@ -83,32 +83,65 @@ pub struct GatewayReport {
 }
 
 /// One clock-sync exchange.
-async fn clock_exchange(session: &mate_mesh::Session, keys: &Keys) -> Result<ClockSample, MeshError> {
+async fn clock_exchange(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+) -> Result<ClockSample, MeshError> {
     let t0 = wall_nanos();
-    let reply: v1::ClockSyncReply =
-        query(session, &keys.control_clock(), &v1::ClockSyncRequest { client_send_nanos: t0 }, Duration::from_secs(2)).await?;
+    let reply: v1::ClockSyncReply = query(
+        session,
+        &keys.control_clock(),
+        &v1::ClockSyncRequest {
+            client_send_nanos: t0,
+        },
+        Duration::from_secs(2),
+    )
+    .await?;
     let t3 = wall_nanos();
-    Ok(ClockSample { t0, t1: reply.server_receive_nanos, t2: reply.server_send_nanos, t3 })
+    Ok(ClockSample {
+        t0,
+        t1: reply.server_receive_nanos,
+        t2: reply.server_send_nanos,
+        t3,
+    })
 }
 
 /// Claims robot `config.robot` for `config.device_id`; a refusal is an error carrying the reason.
-pub async fn claim(session: &mate_mesh::Session, keys: &Keys, config: &GatewayConfig) -> Result<v1::ClaimReply, GatewayError> {
+pub async fn claim(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    config: &GatewayConfig,
+) -> Result<v1::ClaimReply, GatewayError> {
     let request = v1::ClaimRequest {
         robot_index: config.robot,
         device_id: config.device_id.clone(),
         operator: config.operator.clone(),
         session: config.session.clone(),
     };
-    let reply: v1::ClaimReply = query(session, &keys.control_claim(), &request, Duration::from_secs(5)).await?;
+    let reply: v1::ClaimReply = query(
+        session,
+        &keys.control_claim(),
+        &request,
+        Duration::from_secs(5),
+    )
+    .await?;
     if reply.accepted {
         Ok(reply)
     } else {
-        Err(GatewayError::Refused { robot: config.robot, device: config.device_id.clone(), reason: reply.reason })
+        Err(GatewayError::Refused {
+            robot: config.robot,
+            device: config.device_id.clone(),
+            reason: reply.reason,
+        })
     }
 }
 
 /// Runs the gateway with the scripted operator of its robot's role until `shutdown`.
-pub async fn run(config: GatewayConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<GatewayReport, GatewayError> {
+pub async fn run(
+    config: GatewayConfig,
+    session: mate_mesh::Session,
+    shutdown: Shutdown,
+) -> Result<GatewayReport, GatewayError> {
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let timeout = Duration::from_secs_f64(config.connect_timeout_secs);
     mate_mesh::wait_for_alive(&session, &keys, Role::Authority, 1, timeout).await?;
@@ -117,13 +150,39 @@ pub async fn run(config: GatewayConfig, session: mate_mesh::Session, shutdown: S
         filter.add(clock_exchange(&session, &keys).await?);
     }
     let claimed = claim(&session, &keys, &config).await?;
-    let scene: v1::SceneDescription = query(&session, &keys.control_scene(), &v1::SceneDescription::default(), Duration::from_secs(5)).await?;
+    let scene: v1::SceneDescription = query(
+        &session,
+        &keys.control_scene(),
+        &v1::SceneDescription::default(),
+        Duration::from_secs(5),
+    )
+    .await?;
     let period_secs = 0.02;
     let source = operator::Scripted::new(&claimed.role, config.seed, config.robot, period_secs);
     tracing::info!(robot = config.robot, device = %config.device_id, role = %claimed.role, task = %scene.task, "claimed");
-    let report = drive(&session, &keys, &config, claimed.claim_token, filter, Box::new(source), shutdown).await;
-    let leave = v1::LeaveRequest { robot_index: config.robot, device_id: config.device_id.clone(), claim_token: claimed.claim_token };
-    if let Err(err) = query::<_, v1::LeaveReply>(&session, &keys.control_leave(), &leave, Duration::from_secs(1)).await {
+    let report = drive(
+        &session,
+        &keys,
+        &config,
+        claimed.claim_token,
+        filter,
+        Box::new(source),
+        shutdown,
+    )
+    .await;
+    let leave = v1::LeaveRequest {
+        robot_index: config.robot,
+        device_id: config.device_id.clone(),
+        claim_token: claimed.claim_token,
+    };
+    if let Err(err) = query::<_, v1::LeaveReply>(
+        &session,
+        &keys.control_leave(),
+        &leave,
+        Duration::from_secs(1),
+    )
+    .await
+    {
         tracing::debug!(error = %err, "leave not acknowledged");
     }
     report
@@ -141,7 +200,8 @@ pub async fn drive(
 ) -> Result<GatewayReport, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
     let _alive = mate_mesh::declare_alive(session, keys, Role::Gateway, &alive_id).await?;
-    let publisher: Publisher<v1::Command> = Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
+    let publisher: Publisher<v1::Command> =
+        Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
     let mut ticks = subscribe(session, keys.tick(), 256).await?;
     let mut states = subscribe(session, keys.robot_state(config.robot), 256).await?;
     // Clock refresh runs beside the command loop so that a slow exchange never delays a command.

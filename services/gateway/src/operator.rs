@@ -44,7 +44,10 @@ impl Scripted {
 impl OperatorSource for Scripted {
     fn command(&mut self, target_tick: u64, _state: Option<&v1::RobotState>) -> BodyCommand {
         let t = target_tick as f64 * self.period_secs;
-        let mut cmd = BodyCommand { base_height_m: 0.65, ..BodyCommand::default() };
+        let mut cmd = BodyCommand {
+            base_height_m: 0.65,
+            ..BodyCommand::default()
+        };
         let moving = t > self.pause_secs;
         match self.role.as_str() {
             "pusher" => {
@@ -66,7 +69,11 @@ impl OperatorSource for Scripted {
         cmd.body_target_rad[22] = -swing;
         cmd.body_target_rad[18] = 0.6;
         cmd.body_target_rad[25] = 0.6;
-        let grip = if (t / 2.0).floor() as u64 % 2 == 1 { 1.2 } else { 0.0 };
+        let grip = if (t / 2.0).floor() as u64 % 2 == 1 {
+            1.2
+        } else {
+            0.0
+        };
         for j in 0..mate_proto::HAND_JOINTS {
             cmd.hand_target_rad[j] = grip;
         }

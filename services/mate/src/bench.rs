@@ -31,16 +31,26 @@ pub struct BenchOptions {
 
 fn median(values: &mut [f64]) -> f64 {
     values.sort_by(f64::total_cmp);
-    if values.is_empty() { f64::NAN } else { values[values.len() / 2] }
+    if values.is_empty() {
+        f64::NAN
+    } else {
+        values[values.len() / 2]
+    }
 }
 
 fn percentile(values: &mut [f64], p: f64) -> f64 {
     values.sort_by(f64::total_cmp);
-    if values.is_empty() { f64::NAN } else { values[((values.len() - 1) as f64 * p).round() as usize] }
+    if values.is_empty() {
+        f64::NAN
+    } else {
+        values[((values.len() - 1) as f64 * p).round() as usize]
+    }
 }
 
 fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 /// Two sessions joined over loopback TCP.
@@ -79,13 +89,22 @@ async fn raw_latency(samples: usize) -> anyhow::Result<(f64, f64)> {
     for _ in 0..samples {
         let mut payload = vec![0u8; 512];
         payload[..8].copy_from_slice(&wall_nanos().to_le_bytes());
-        publisher.put(payload).await.map_err(|e| anyhow::anyhow!("{e}"))?;
-        let one = tokio::time::timeout(Duration::from_secs(2), rx.recv()).await.context("raw sample lost")?.context("closed")?;
+        publisher
+            .put(payload)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let one = tokio::time::timeout(Duration::from_secs(2), rx.recv())
+            .await
+            .context("raw sample lost")?
+            .context("closed")?;
         lat.push(one as f64 / 1e3);
     }
     let _ = a.close().await;
     let _ = b.close().await;
-    Ok((percentile(&mut lat.clone(), 0.5), percentile(&mut lat, 0.99)))
+    Ok((
+        percentile(&mut lat.clone(), 0.5),
+        percentile(&mut lat, 0.99),
+    ))
 }
 
 /// Command ages (µs, p50 and p99 over both robots) of a lockstep episode with remote gateways.
@@ -93,25 +112,60 @@ async fn command_latency(ticks: u64) -> anyhow::Result<(f64, f64)> {
     let (a, b) = session_pair().await?;
     let out = tempdir()?;
     let session = "bench".to_owned();
-    let here = MeshPlan { session: session.clone(), task: "open-floor".into(), out_dir: Some(out.clone()), gateways: vec![], seed: 1, renderers: 0, eais: false };
-    let remote = MeshPlan { gateways: vec![0, 1], out_dir: None, ..here.clone() };
+    let here = MeshPlan {
+        session: session.clone(),
+        task: "open-floor".into(),
+        out_dir: Some(out.clone()),
+        gateways: vec![],
+        seed: 1,
+        renderers: 0,
+        eais: false,
+    };
+    let remote = MeshPlan {
+        gateways: vec![0, 1],
+        out_dir: None,
+        ..here.clone()
+    };
     let mesh_a = InProcessMesh::start(&a, &here);
     let mesh_b = InProcessMesh::start_gateways(&b, &remote);
     let keys = Keys::new(&session)?;
-    let request = EpisodeRequest { task: String::new(), seed: 1, ticks, mode: v1::TickMode::Lockstep, gateways: 2, wait_manifest: false };
+    let request = EpisodeRequest {
+        task: String::new(),
+        seed: 1,
+        ticks,
+        mode: v1::TickMode::Lockstep,
+        gateways: 2,
+        wait_manifest: false,
+    };
     let result = run_episode(&a, &keys, &request).await?;
     mesh_b.stop().await?;
     mesh_a.stop().await?;
     let _ = std::fs::remove_dir_all(&out);
     let _ = a.close().await;
     let _ = b.close().await;
-    let p50 = median(&mut result.ended.command_stats.iter().map(|s| s.age_p50_nanos as f64 / 1e3).collect::<Vec<_>>());
-    let p99 = result.ended.command_stats.iter().map(|s| s.age_p99_nanos as f64 / 1e3).fold(0.0, f64::max);
+    let p50 = median(
+        &mut result
+            .ended
+            .command_stats
+            .iter()
+            .map(|s| s.age_p50_nanos as f64 / 1e3)
+            .collect::<Vec<_>>(),
+    );
+    let p99 = result
+        .ended
+        .command_stats
+        .iter()
+        .map(|s| s.age_p99_nanos as f64 / 1e3)
+        .fold(0.0, f64::max);
     Ok((p50, p99))
 }
 
 fn tempdir() -> anyhow::Result<std::path::PathBuf> {
-    let dir = std::env::temp_dir().join(format!("mate-bench-{}-{}", std::process::id(), wall_nanos()));
+    let dir = std::env::temp_dir().join(format!(
+        "mate-bench-{}-{}",
+        std::process::id(),
+        wall_nanos()
+    ));
     std::fs::create_dir_all(&dir)?;
     Ok(dir)
 }
@@ -121,10 +175,25 @@ async fn batch_ticks_per_sec(task: &str, ticks: u64) -> anyhow::Result<f64> {
     let session_cfg = MeshConfig::embedded();
     let session = session_cfg.open().await?;
     let out = tempdir()?;
-    let plan = MeshPlan { session: "bench".into(), task: task.into(), out_dir: Some(out.clone()), gateways: vec![], seed: 1, renderers: 0, eais: false };
+    let plan = MeshPlan {
+        session: "bench".into(),
+        task: task.into(),
+        out_dir: Some(out.clone()),
+        gateways: vec![],
+        seed: 1,
+        renderers: 0,
+        eais: false,
+    };
     let mesh = InProcessMesh::start(&session, &plan);
     let keys = Keys::new("bench")?;
-    let request = EpisodeRequest { task: String::new(), seed: 1, ticks, mode: v1::TickMode::Batch, gateways: 0, wait_manifest: false };
+    let request = EpisodeRequest {
+        task: String::new(),
+        seed: 1,
+        ticks,
+        mode: v1::TickMode::Batch,
+        gateways: 0,
+        wait_manifest: false,
+    };
     let began = Instant::now();
     let result = run_episode(&session, &keys, &request).await?;
     let wall = began.elapsed().as_secs_f64();
@@ -178,15 +247,33 @@ pub async fn run(options: &BenchOptions) -> anyhow::Result<String> {
     }
     let mut out = String::new();
     use std::fmt::Write as _;
-    let _ = writeln!(out, "mate bench: medians of {} runs, {} ticks per episode, this machine", options.repeats, options.ticks);
+    let _ = writeln!(
+        out,
+        "mate bench: medians of {} runs, {} ticks per episode, this machine",
+        options.repeats, options.ticks
+    );
     let _ = writeln!(out, "latency (loopback TCP, two sessions)");
-    let _ = writeln!(out, "  raw zenoh put -> subscriber, 512 B   p50 {:>8.1} us   p99 {:>8.1} us", median(&mut raw50), median(&mut raw99));
+    let _ = writeln!(
+        out,
+        "  raw zenoh put -> subscriber, 512 B   p50 {:>8.1} us   p99 {:>8.1} us",
+        median(&mut raw50),
+        median(&mut raw99)
+    );
     let (c50, c99, r50) = (median(&mut cmd50), median(&mut cmd99), median(&mut raw50));
-    let _ = writeln!(out, "  command publish -> applied (lockstep) p50 {c50:>8.1} us   p99 {c99:>8.1} us   ({:.1}x raw p50)", c50 / r50);
-    let _ = writeln!(out, "batch ticks/s (authority + recorder, embedded session) vs world alone");
+    let _ = writeln!(
+        out,
+        "  command publish -> applied (lockstep) p50 {c50:>8.1} us   p99 {c99:>8.1} us   ({:.1}x raw p50)",
+        c50 / r50
+    );
+    let _ = writeln!(
+        out,
+        "batch ticks/s (authority + recorder, embedded session) vs world alone"
+    );
     for (i, task) in tasks.iter().enumerate() {
         let (m, p) = (median(&mut batch[i]), median(&mut physics[i]));
-        let robots = mate_world::load_scene(task).map(|s| s.robots.len()).unwrap_or(0);
+        let robots = mate_world::load_scene(task)
+            .map(|s| s.robots.len())
+            .unwrap_or(0);
         let overhead_us = 1e6 / m - 1e6 / p;
         let _ = writeln!(
             out,

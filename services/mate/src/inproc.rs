@@ -40,33 +40,68 @@ impl InProcessMesh {
     pub fn start(session: &mate_mesh::Session, plan: &MeshPlan) -> Self {
         let shutdown = Shutdown::new();
         let mut services: Vec<(&'static str, JoinHandle<anyhow::Result<()>>)> = Vec::new();
-        let authority = AuthorityConfig { session: plan.session.clone(), task: plan.task.clone(), ..AuthorityConfig::default() };
+        let authority = AuthorityConfig {
+            session: plan.session.clone(),
+            task: plan.task.clone(),
+            ..AuthorityConfig::default()
+        };
         let (s, d) = (session.clone(), shutdown.clone());
-        services.push(("authority", tokio::spawn(async move { Ok(mate_authority::run(authority, s, d).await?) })));
+        services.push((
+            "authority",
+            tokio::spawn(async move { Ok(mate_authority::run(authority, s, d).await?) }),
+        ));
         if let Some(out_dir) = &plan.out_dir {
-            let recorder = RecorderConfig { session: plan.session.clone(), out_dir: out_dir.clone(), ..RecorderConfig::default() };
+            let recorder = RecorderConfig {
+                session: plan.session.clone(),
+                out_dir: out_dir.clone(),
+                ..RecorderConfig::default()
+            };
             let (s, d) = (session.clone(), shutdown.clone());
-            services.push(("recorder", tokio::spawn(async move { Ok(mate_recorder::run(recorder, s, d).await?) })));
+            services.push((
+                "recorder",
+                tokio::spawn(async move { Ok(mate_recorder::run(recorder, s, d).await?) }),
+            ));
             if plan.eais {
-                let eais = EaisWorkerConfig { session: plan.session.clone(), ..EaisWorkerConfig::default() };
+                let eais = EaisWorkerConfig {
+                    session: plan.session.clone(),
+                    ..EaisWorkerConfig::default()
+                };
                 let (s, d) = (session.clone(), shutdown.clone());
-                services.push(("eais-worker", tokio::spawn(async move { Ok(mate_eais_worker::run(eais, s, d).await?) })));
+                services.push((
+                    "eais-worker",
+                    tokio::spawn(async move { Ok(mate_eais_worker::run(eais, s, d).await?) }),
+                ));
             }
         }
         for i in 0..plan.renderers {
-            let renderer = RendererConfig { session: plan.session.clone(), id: format!("renderer-{i}"), ..RendererConfig::default() };
+            let renderer = RendererConfig {
+                session: plan.session.clone(),
+                id: format!("renderer-{i}"),
+                ..RendererConfig::default()
+            };
             let (s, d) = (session.clone(), shutdown.clone());
-            services.push(("renderer", tokio::spawn(async move { Ok(mate_renderer::run(renderer, s, d).await?) })));
+            services.push((
+                "renderer",
+                tokio::spawn(async move { Ok(mate_renderer::run(renderer, s, d).await?) }),
+            ));
         }
         let gateways = spawn_gateways(session, plan, &shutdown);
-        Self { shutdown, services, gateways }
+        Self {
+            shutdown,
+            services,
+            gateways,
+        }
     }
 
     /// Starts only the scripted gateways of `plan` (the operator side of a split mesh).
     pub fn start_gateways(session: &mate_mesh::Session, plan: &MeshPlan) -> Self {
         let shutdown = Shutdown::new();
         let gateways = spawn_gateways(session, plan, &shutdown);
-        Self { shutdown, services: Vec::new(), gateways }
+        Self {
+            shutdown,
+            services: Vec::new(),
+            gateways,
+        }
     }
 
     /// The shutdown signal shared by every service.
@@ -118,11 +153,21 @@ impl InProcessMesh {
     }
 }
 
-fn spawn_gateways(session: &mate_mesh::Session, plan: &MeshPlan, shutdown: &Shutdown) -> Vec<JoinHandle<anyhow::Result<GatewayReport>>> {
+fn spawn_gateways(
+    session: &mate_mesh::Session,
+    plan: &MeshPlan,
+    shutdown: &Shutdown,
+) -> Vec<JoinHandle<anyhow::Result<GatewayReport>>> {
     plan.gateways
         .iter()
         .map(|&robot| {
-            let config = GatewayConfig { session: plan.session.clone(), robot, device_id: format!("scripted-{robot}"), seed: plan.seed, ..GatewayConfig::default() };
+            let config = GatewayConfig {
+                session: plan.session.clone(),
+                robot,
+                device_id: format!("scripted-{robot}"),
+                seed: plan.seed,
+                ..GatewayConfig::default()
+            };
             let (s, d) = (session.clone(), shutdown.clone());
             tokio::spawn(async move { Ok(mate_gateway::run(config, s, d).await?) })
         })

@@ -35,12 +35,26 @@ pub fn inspect(path: &Path) -> anyhow::Result<Inspection> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut channels: BTreeMap<String, ChannelInfo> = BTreeMap::new();
     let mut range: Option<(u64, u64)> = None;
-    let stream = mcap::MessageStream::new_with_options(&bytes, enumset::enum_set!(mcap::read::Options::IgnoreEndMagic))
-        .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
     for message in stream {
         let Ok(message) = message else { break };
-        let schema = message.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
-        channels.entry(message.channel.topic.clone()).or_insert(ChannelInfo { schema, messages: 0 }).messages += 1;
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
+        channels
+            .entry(message.channel.topic.clone())
+            .or_insert(ChannelInfo {
+                schema,
+                messages: 0,
+            })
+            .messages += 1;
         let t = message.log_time;
         range = Some(range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
     }
@@ -57,14 +71,35 @@ pub fn inspect(path: &Path) -> anyhow::Result<Inspection> {
             attachments.push(index.name.clone());
         }
     }
-    Ok(Inspection { path: path.display().to_string(), finalized: summary.is_some(), channels, metadata, attachments, log_time_range_nanos: range })
+    Ok(Inspection {
+        path: path.display().to_string(),
+        finalized: summary.is_some(),
+        channels,
+        metadata,
+        attachments,
+        log_time_range_nanos: range,
+    })
 }
 
 impl std::fmt::Display for Inspection {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "{} ({})", self.path, if self.finalized { "finalized" } else { "NOT finalized: read up to the last complete chunk" })?;
+        writeln!(
+            f,
+            "{} ({})",
+            self.path,
+            if self.finalized {
+                "finalized"
+            } else {
+                "NOT finalized: read up to the last complete chunk"
+            }
+        )?;
         if let Some((a, b)) = self.log_time_range_nanos {
-            writeln!(f, "sim time {:.3} s .. {:.3} s", a as f64 / 1e9, b as f64 / 1e9)?;
+            writeln!(
+                f,
+                "sim time {:.3} s .. {:.3} s",
+                a as f64 / 1e9,
+                b as f64 / 1e9
+            )?;
         }
         writeln!(f, "channels:")?;
         for (topic, c) in &self.channels {

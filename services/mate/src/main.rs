@@ -10,7 +10,11 @@ use mate_proto::v1;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "mate", version, about = "MATE mesh: multi-humanoid collaboration data collection")]
+#[command(
+    name = "mate",
+    version,
+    about = "MATE mesh: multi-humanoid collaboration data collection"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -195,21 +199,26 @@ enum Command {
 }
 
 fn init_tracing(default: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_env("MATE_LOG").unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let filter = tracing_subscriber::EnvFilter::try_from_env("MATE_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
 }
 
 /// First Ctrl-C or SIGTERM drains; a second Ctrl-C aborts.
 fn drain_on_signals(shutdown: Shutdown) {
     tokio::spawn(async move {
         #[cfg(unix)]
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(err) => {
-                tracing::warn!(error = %err, "no SIGTERM handler");
-                return;
-            }
-        };
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(err) => {
+                    tracing::warn!(error = %err, "no SIGTERM handler");
+                    return;
+                }
+            };
         #[cfg(unix)]
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {}
@@ -232,13 +241,34 @@ async fn open(mesh: &MeshArgs) -> anyhow::Result<mate_mesh::Session> {
 async fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Demo { out, seed, task, ticks, pace } => {
+        Command::Demo {
+            out,
+            seed,
+            task,
+            ticks,
+            pace,
+        } => {
             init_tracing("warn");
             let session = MeshConfig::embedded().open().await?;
-            let plan = MeshPlan { session: "demo".into(), task: task.clone(), out_dir: Some(out), gateways: vec![0, 1], seed, renderers: 1, eais: true };
+            let plan = MeshPlan {
+                session: "demo".into(),
+                task: task.clone(),
+                out_dir: Some(out),
+                gateways: vec![0, 1],
+                seed,
+                renderers: 1,
+                eais: true,
+            };
             let mesh = InProcessMesh::start(&session, &plan);
             drain_on_signals(mesh.shutdown_signal());
-            let request = EpisodeRequest { task, seed, ticks, mode: pace.into(), gateways: 2, wait_manifest: true };
+            let request = EpisodeRequest {
+                task,
+                seed,
+                ticks,
+                mode: pace.into(),
+                gateways: 2,
+                wait_manifest: true,
+            };
             let result = run_episode(&session, &Keys::new("demo")?, &request).await;
             let stopped = mesh.stop().await;
             let result = result?;
@@ -248,20 +278,48 @@ async fn main() -> anyhow::Result<()> {
                 anyhow::bail!("the recording is incomplete");
             }
         }
-        Command::Up { mesh, out, task, gateway, renderers } => {
+        Command::Up {
+            mesh,
+            out,
+            task,
+            gateway,
+            renderers,
+        } => {
             init_tracing("info");
             let session = open(&mesh).await?;
-            let plan = MeshPlan { session: mesh.session.clone(), task, out_dir: Some(out), gateways: gateway, seed: 0, renderers, eais: true };
+            let plan = MeshPlan {
+                session: mesh.session.clone(),
+                task,
+                out_dir: Some(out),
+                gateways: gateway,
+                seed: 0,
+                renderers,
+                eais: true,
+            };
             let running = InProcessMesh::start(&session, &plan);
             let shutdown = running.shutdown_signal();
             drain_on_signals(shutdown.clone());
             shutdown.wait().await;
             running.stop().await?;
         }
-        Command::Episode { mesh, seed, task, ticks, pace, gateways } => {
+        Command::Episode {
+            mesh,
+            seed,
+            task,
+            ticks,
+            pace,
+            gateways,
+        } => {
             init_tracing("warn");
             let session = open(&mesh).await?;
-            let request = EpisodeRequest { task, seed, ticks, mode: pace.into(), gateways, wait_manifest: false };
+            let request = EpisodeRequest {
+                task,
+                seed,
+                ticks,
+                mode: pace.into(),
+                gateways,
+                wait_manifest: false,
+            };
             let result = run_episode(&session, &Keys::new(&mesh.session)?, &request).await?;
             println!("{result}");
             if !result.closed.complete {
@@ -271,8 +329,11 @@ async fn main() -> anyhow::Result<()> {
         Command::Authority { mesh, config, task } => {
             init_tracing("info");
             let mut cfg: mate_authority::AuthorityConfig = match config {
-                Some(path) => toml::from_str(&std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?)
-                    .with_context(|| format!("invalid config {}", path.display()))?,
+                Some(path) => toml::from_str(
+                    &std::fs::read_to_string(&path)
+                        .with_context(|| format!("cannot read {}", path.display()))?,
+                )
+                .with_context(|| format!("invalid config {}", path.display()))?,
                 None => mate_authority::AuthorityConfig::default(),
             };
             cfg.session = mesh.session.clone();
@@ -284,7 +345,12 @@ async fn main() -> anyhow::Result<()> {
             drain_on_signals(shutdown.clone());
             mate_authority::run(cfg, session, shutdown).await?;
         }
-        Command::Gateway { mesh, robot, device, seed } => {
+        Command::Gateway {
+            mesh,
+            robot,
+            device,
+            seed,
+        } => {
             init_tracing("info");
             let cfg = mate_gateway::GatewayConfig {
                 session: mesh.session.clone(),
@@ -301,7 +367,11 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Recorder { mesh, out } => {
             init_tracing("info");
-            let cfg = mate_recorder::RecorderConfig { session: mesh.session.clone(), out_dir: out, ..Default::default() };
+            let cfg = mate_recorder::RecorderConfig {
+                session: mesh.session.clone(),
+                out_dir: out,
+                ..Default::default()
+            };
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
             drain_on_signals(shutdown.clone());
@@ -309,7 +379,11 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Renderer { mesh, id } => {
             init_tracing("info");
-            let cfg = mate_renderer::RendererConfig { session: mesh.session.clone(), id, ..Default::default() };
+            let cfg = mate_renderer::RendererConfig {
+                session: mesh.session.clone(),
+                id,
+                ..Default::default()
+            };
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
             drain_on_signals(shutdown.clone());
@@ -317,7 +391,10 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::EaisWorker { mesh } => {
             init_tracing("info");
-            let cfg = mate_eais_worker::EaisWorkerConfig { session: mesh.session.clone(), ..Default::default() };
+            let cfg = mate_eais_worker::EaisWorkerConfig {
+                session: mesh.session.clone(),
+                ..Default::default()
+            };
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
             drain_on_signals(shutdown.clone());
@@ -341,20 +418,36 @@ async fn main() -> anyhow::Result<()> {
                 print!("{inspection}");
             }
         }
-        Command::Eais { inputs, output, uniform } => {
+        Command::Eais {
+            inputs,
+            output,
+            uniform,
+        } => {
             let files = mate_eais_worker::episode_files(&inputs)?;
             anyhow::ensure!(!files.is_empty(), "no episode files in {inputs:?}");
-            let (eais, flat) = mate_eais_worker::manifest_for_files(&files, &mate_eais::Params::default())?;
+            let (eais, flat) =
+                mate_eais_worker::manifest_for_files(&files, &mate_eais::Params::default())?;
             mate_eais_worker::write_manifest(&output, &eais)?;
             if let Some(path) = uniform {
                 mate_eais_worker::write_manifest(&path, &flat)?;
             }
             let windows: usize = eais.episodes.iter().map(|e| e.windows.len()).sum();
-            println!("{}: {} episodes, {} robot entries, {} weighted windows", output.display(), files.len(), eais.episodes.len(), windows);
+            println!(
+                "{}: {} episodes, {} robot entries, {} weighted windows",
+                output.display(),
+                files.len(),
+                eais.episodes.len(),
+                windows
+            );
         }
         Command::Bench { ticks, repeats } => {
             init_tracing("warn");
-            let report = mate::bench::run(&mate::bench::BenchOptions { ticks, repeats, latency_samples: 2000 }).await?;
+            let report = mate::bench::run(&mate::bench::BenchOptions {
+                ticks,
+                repeats,
+                latency_samples: 2000,
+            })
+            .await?;
             print!("{report}");
         }
     }

@@ -54,12 +54,37 @@ fn ms(nanos: i64) -> f64 {
 impl fmt::Display for EpisodeResult {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let c = &self.closed;
-        let totals = self.ended.command_stats.iter().fold((0, 0, 0, 0), |a, s| (a.0 + s.applied, a.1 + s.late, a.2 + s.rejected, a.3 + s.held_ticks));
+        let totals = self.ended.command_stats.iter().fold((0, 0, 0, 0), |a, s| {
+            (
+                a.0 + s.applied,
+                a.1 + s.late,
+                a.2 + s.rejected,
+                a.3 + s.held_ticks,
+            )
+        });
         writeln!(f, "{}", c.path)?;
-        writeln!(f, "  episode   {} (task {}, seed {}, {})", c.episode_id, self.started.task, self.started.seed, mode_name(self.started.mode))?;
-        writeln!(f, "  ticks     {}/{} recorded, {} missing, last tick {}", c.ticks_recorded, c.ticks_expected, c.missing_ticks.len(), self.ended.last_tick)?;
+        writeln!(
+            f,
+            "  episode   {} (task {}, seed {}, {})",
+            c.episode_id,
+            self.started.task,
+            self.started.seed,
+            mode_name(self.started.mode)
+        )?;
+        writeln!(
+            f,
+            "  ticks     {}/{} recorded, {} missing, last tick {}",
+            c.ticks_recorded,
+            c.ticks_expected,
+            c.missing_ticks.len(),
+            self.ended.last_tick
+        )?;
         writeln!(f, "  robots    {}", self.started.robots.len())?;
-        writeln!(f, "  commands  {} applied, {} late, {} rejected, {} held ticks", totals.0, totals.1, totals.2, totals.3)?;
+        writeln!(
+            f,
+            "  commands  {} applied, {} late, {} rejected, {} held ticks",
+            totals.0, totals.1, totals.2, totals.3
+        )?;
         for (i, s) in self.ended.command_stats.iter().enumerate() {
             writeln!(
                 f,
@@ -70,7 +95,11 @@ impl fmt::Display for EpisodeResult {
                 ms(s.age_p99_nanos)
             )?;
         }
-        writeln!(f, "  messages  {} in the file, complete: {}", c.messages, c.complete)?;
+        writeln!(
+            f,
+            "  messages  {} in the file, complete: {}",
+            c.messages, c.complete
+        )?;
         if let Some(n) = self.manifest_episodes {
             writeln!(f, "  eais      manifest.json updated ({n} episode entries)")?;
         }
@@ -79,12 +108,22 @@ impl fmt::Display for EpisodeResult {
 }
 
 /// Starts one episode on the mesh reachable from `session` and waits until its file is closed.
-pub async fn run_episode(session: &mate_mesh::Session, keys: &Keys, request: &EpisodeRequest) -> anyhow::Result<EpisodeResult> {
+pub async fn run_episode(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    request: &EpisodeRequest,
+) -> anyhow::Result<EpisodeResult> {
     let wait = Duration::from_secs(15);
-    wait_for_alive(session, keys, Role::Authority, 1, wait).await.context("no authority in the session")?;
-    wait_for_alive(session, keys, Role::Recorder, 1, wait).await.context("no recorder in the session")?;
+    wait_for_alive(session, keys, Role::Authority, 1, wait)
+        .await
+        .context("no authority in the session")?;
+    wait_for_alive(session, keys, Role::Recorder, 1, wait)
+        .await
+        .context("no recorder in the session")?;
     if request.gateways > 0 {
-        wait_for_alive(session, keys, Role::Gateway, request.gateways, wait).await.context("gateways did not all connect")?;
+        wait_for_alive(session, keys, Role::Gateway, request.gateways, wait)
+            .await
+            .context("gateways did not all connect")?;
     }
     let mut events = subscribe(session, keys.world_events(), 65_536).await?;
     let mut closed = subscribe(session, keys.recording_closed_all(), 64).await?;
@@ -99,7 +138,13 @@ pub async fn run_episode(session: &mate_mesh::Session, keys: &Keys, request: &Ep
         })),
     };
     let began = std::time::Instant::now();
-    let reply: v1::EpisodeControlReply = query(session, &keys.control_episode(), &start, Duration::from_secs(10)).await?;
+    let reply: v1::EpisodeControlReply = query(
+        session,
+        &keys.control_episode(),
+        &start,
+        Duration::from_secs(10),
+    )
+    .await?;
     if !reply.ok {
         bail!("the authority refused to start: {}", reply.reason);
     }
@@ -121,11 +166,10 @@ pub async fn run_episode(session: &mate_mesh::Session, keys: &Keys, request: &Ep
                 }
             }
             Some(sample) = closed.rx.recv() => {
-                if let Ok(notice) = sample.decode::<v1::EpisodeClosed>() {
-                    if notice.episode_id == id {
+                if let Ok(notice) = sample.decode::<v1::EpisodeClosed>()
+                    && notice.episode_id == id {
                         closed_notice = Some(notice);
                     }
-                }
             }
         }
     }
@@ -136,12 +180,11 @@ pub async fn run_episode(session: &mate_mesh::Session, keys: &Keys, request: &Ep
             tokio::select! {
                 _ = tokio::time::sleep_until(until) => break,
                 Some(sample) = manifests.rx.recv() => {
-                    if let Ok(m) = sample.decode::<v1::SamplingManifest>() {
-                        if m.episodes.contains(&id) {
+                    if let Ok(m) = sample.decode::<v1::SamplingManifest>()
+                        && m.episodes.contains(&id) {
                             manifest_episodes = serde_json::from_str::<serde_json::Value>(&m.manifest_json).ok().and_then(|v| v["episodes"].as_array().map(Vec::len));
                             break;
                         }
-                    }
                 }
             }
         }

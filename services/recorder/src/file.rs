@@ -51,7 +51,10 @@ pub struct EpisodeFile {
 impl EpisodeFile {
     /// Creates `path` (truncating an older file of the same episode).
     pub fn create(path: &Path) -> Result<Self, FileError> {
-        let file = File::create(path).map_err(|source| FileError::Create { path: path.to_owned(), source })?;
+        let file = File::create(path).map_err(|source| FileError::Create {
+            path: path.to_owned(),
+            source,
+        })?;
         let writer = WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_SIZE_BYTES))
@@ -60,8 +63,17 @@ impl EpisodeFile {
             .profile("mate")
             .library(concat!("mate-recorder ", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
-            .map_err(|source| FileError::Write { path: path.to_owned(), source })?;
-        Ok(Self { path: path.to_owned(), writer, schemas: HashMap::new(), channels: HashMap::new(), messages: 0 })
+            .map_err(|source| FileError::Write {
+                path: path.to_owned(),
+                source,
+            })?;
+        Ok(Self {
+            path: path.to_owned(),
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            messages: 0,
+        })
     }
 
     /// The file's path.
@@ -70,11 +82,22 @@ impl EpisodeFile {
     }
 
     fn err(&self) -> impl FnOnce(mcap::McapError) -> FileError + '_ {
-        |source| FileError::Write { path: self.path.clone(), source }
+        |source| FileError::Write {
+            path: self.path.clone(),
+            source,
+        }
     }
 
     /// Writes one message on the channel of `topic` (created on first use with `schema`).
-    pub fn write(&mut self, topic: &str, zenoh_key: &str, schema: &str, payload: &[u8], log_time: u64, publish_time: u64) -> Result<(), FileError> {
+    pub fn write(
+        &mut self,
+        topic: &str,
+        zenoh_key: &str,
+        schema: &str,
+        payload: &[u8],
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), FileError> {
         let (channel_id, sequence) = match self.channels.get_mut(topic) {
             Some((id, seq)) => {
                 *seq += 1;
@@ -84,25 +107,51 @@ impl EpisodeFile {
                 let schema_id = match self.schemas.get(schema) {
                     Some(id) => *id,
                     None => {
-                        let id = self.writer.add_schema(schema, "protobuf", mate_proto::FILE_DESCRIPTOR_SET).map_err(|source| FileError::Write { path: self.path.clone(), source })?;
+                        let id = self
+                            .writer
+                            .add_schema(schema, "protobuf", mate_proto::FILE_DESCRIPTOR_SET)
+                            .map_err(|source| FileError::Write {
+                                path: self.path.clone(),
+                                source,
+                            })?;
                         self.schemas.insert(schema.to_owned(), id);
                         id
                     }
                 };
                 let metadata = BTreeMap::from([("zenoh_key".to_owned(), zenoh_key.to_owned())]);
-                let id = self.writer.add_channel(schema_id, topic, "protobuf", &metadata).map_err(|source| FileError::Write { path: self.path.clone(), source })?;
+                let id = self
+                    .writer
+                    .add_channel(schema_id, topic, "protobuf", &metadata)
+                    .map_err(|source| FileError::Write {
+                        path: self.path.clone(),
+                        source,
+                    })?;
                 self.channels.insert(topic.to_owned(), (id, 1));
                 (id, 1)
             }
         };
-        let header = MessageHeader { channel_id, sequence, log_time, publish_time };
-        self.writer.write_to_known_channel(&header, payload).map_err(|source| FileError::Write { path: self.path.clone(), source })?;
+        let header = MessageHeader {
+            channel_id,
+            sequence,
+            log_time,
+            publish_time,
+        };
+        self.writer
+            .write_to_known_channel(&header, payload)
+            .map_err(|source| FileError::Write {
+                path: self.path.clone(),
+                source,
+            })?;
         self.messages += 1;
         Ok(())
     }
 
     /// Writes metadata and attachments, then the summary; the file is complete after this.
-    pub fn finish(mut self, metadata: Vec<Metadata>, attachments: Vec<Attachment<'_>>) -> Result<PathBuf, FileError> {
+    pub fn finish(
+        mut self,
+        metadata: Vec<Metadata>,
+        attachments: Vec<Attachment<'_>>,
+    ) -> Result<PathBuf, FileError> {
         for m in &metadata {
             self.writer.write_metadata(m).map_err(self.err())?;
         }

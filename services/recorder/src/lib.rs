@@ -12,7 +12,9 @@ mod file;
 pub use file::{CHUNK_SIZE_BYTES, EpisodeFile, FileError};
 
 use mate_keyspace::{Key, Keys, Role};
-use mate_mesh::{MeshConfig, MeshError, Publisher, Received, Shutdown, query, subscribe, wall_nanos};
+use mate_mesh::{
+    MeshConfig, MeshError, Publisher, Received, Shutdown, query, subscribe, wall_nanos,
+};
 use mate_proto::v1;
 use mcap::Attachment;
 use mcap::records::Metadata;
@@ -38,7 +40,12 @@ pub struct RecorderConfig {
 
 impl Default for RecorderConfig {
     fn default() -> Self {
-        Self { session: "default".into(), id: "recorder".into(), out_dir: PathBuf::from("episodes"), mesh: MeshConfig::default() }
+        Self {
+            session: "default".into(),
+            id: "recorder".into(),
+            out_dir: PathBuf::from("episodes"),
+            mesh: MeshConfig::default(),
+        }
     }
 }
 
@@ -63,19 +70,34 @@ pub enum RecorderError {
 }
 
 /// Runs the recorder until `shutdown`; an episode still open then is finalized as incomplete.
-pub async fn run(config: RecorderConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<(), RecorderError> {
+pub async fn run(
+    config: RecorderConfig,
+    session: mate_mesh::Session,
+    shutdown: Shutdown,
+) -> Result<(), RecorderError> {
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
-    std::fs::create_dir_all(&config.out_dir).map_err(|source| RecorderError::OutDir { path: config.out_dir.clone(), source })?;
+    std::fs::create_dir_all(&config.out_dir).map_err(|source| RecorderError::OutDir {
+        path: config.out_dir.clone(),
+        source,
+    })?;
     // A deep FIFO: at 8 robots with cameras a session puts ~1,000 messages per second, and the
     // writer may pause for a compressed chunk; a full FIFO drops and counts (reported at close).
     let subscription = subscribe(&session, keys.everything(), 65_536).await?;
     let (rx, stats, guard) = subscription.into_parts();
-    let closed_pub: Publisher<v1::EpisodeClosed> = Publisher::declare(&session, keys.recording_closed_all().replace('*', "_")).await?;
+    let closed_pub: Publisher<v1::EpisodeClosed> =
+        Publisher::declare(&session, keys.recording_closed_all().replace('*', "_")).await?;
     drop(closed_pub);
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Recorder, &config.id).await?;
     tracing::info!(out = %config.out_dir.display(), "recorder ready");
     let handle = tokio::runtime::Handle::current();
-    let writer = Writer { keys, session: session.clone(), out_dir: config.out_dir.clone(), open: None, stats, handle: handle.clone() };
+    let writer = Writer {
+        keys,
+        session: session.clone(),
+        out_dir: config.out_dir.clone(),
+        open: None,
+        stats,
+        handle: handle.clone(),
+    };
     let thread_shutdown = shutdown.clone();
     let thread = std::thread::Builder::new()
         .name("recorder-writer".into())
@@ -83,7 +105,9 @@ pub async fn run(config: RecorderConfig, session: mate_mesh::Session, shutdown: 
         .map_err(RecorderError::Thread)?;
     shutdown.wait().await;
     drop(guard);
-    tokio::task::spawn_blocking(move || thread.join()).await.ok();
+    tokio::task::spawn_blocking(move || thread.join())
+        .await
+        .ok();
     Ok(())
 }
 
@@ -129,23 +153,29 @@ impl Writer {
     }
 
     fn on_sample(&mut self, sample: Received) {
-        let Ok(parsed) = mate_keyspace::parse(&sample.key) else { return };
-        let Some(schema) = mate_codec::schema_of(&sample.encoding) else { return };
+        let Ok(parsed) = mate_keyspace::parse(&sample.key) else {
+            return;
+        };
+        let Some(schema) = mate_codec::schema_of(&sample.encoding) else {
+            return;
+        };
         // Our own notices and manifests are not part of the episode.
         if matches!(parsed.key, Key::RecordingClosed(_) | Key::EaisManifest) {
             return;
         }
         let mut ended = None;
-        if parsed.key == Key::WorldEvents {
-            if let Ok(event) = sample.decode::<v1::Event>() {
-                match event.kind {
-                    Some(v1::event::Kind::EpisodeStarted(started)) => self.open_episode(started),
-                    Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end),
-                    _ => {}
-                }
+        if parsed.key == Key::WorldEvents
+            && let Ok(event) = sample.decode::<v1::Event>()
+        {
+            match event.kind {
+                Some(v1::event::Kind::EpisodeStarted(started)) => self.open_episode(started),
+                Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end),
+                _ => {}
             }
         }
-        let Some(open) = self.open.as_mut() else { return };
+        let Some(open) = self.open.as_mut() else {
+            return;
+        };
         let tick = mate_codec::tick_of(&schema, &sample.payload).unwrap_or(0);
         let log_time = tick.saturating_mul(open.started.period_nanos);
         match parsed.key {
@@ -161,12 +191,23 @@ impl Writer {
             Key::RobotCmd(_) => open.commands += 1,
             _ => {}
         }
-        let topic = sample.key.strip_prefix(&format!("mate/v1/{}", self.keys.session())).unwrap_or(&sample.key).to_owned();
-        if open.write_error.is_none() {
-            if let Err(err) = open.file.write(&topic, &sample.key, &schema, &sample.payload, log_time, wall_nanos()) {
-                tracing::error!(error = %err, cause = %source_text(&err), "episode file write failed; the episode is marked incomplete");
-                open.write_error = Some(format!("{err}: {}", source_text(&err)));
-            }
+        let topic = sample
+            .key
+            .strip_prefix(&format!("mate/v1/{}", self.keys.session()))
+            .unwrap_or(&sample.key)
+            .to_owned();
+        if open.write_error.is_none()
+            && let Err(err) = open.file.write(
+                &topic,
+                &sample.key,
+                &schema,
+                &sample.payload,
+                log_time,
+                wall_nanos(),
+            )
+        {
+            tracing::error!(error = %err, cause = %source_text(&err), "episode file write failed; the episode is marked incomplete");
+            open.write_error = Some(format!("{err}: {}", source_text(&err)));
         }
         if let Some(end) = ended {
             self.close(Some(end), "");
@@ -180,26 +221,51 @@ impl Writer {
         let path = self.out_dir.join(format!("{}.mcap", started.episode_id));
         let scene = self
             .handle
-            .block_on(query::<_, v1::SceneDescription>(&self.session, &self.keys.control_scene(), &v1::SceneDescription::default(), Duration::from_secs(2)))
-            .map_err(|err| tracing::warn!(error = %err, "scene not available; recording without it"))
+            .block_on(query::<_, v1::SceneDescription>(
+                &self.session,
+                &self.keys.control_scene(),
+                &v1::SceneDescription::default(),
+                Duration::from_secs(2),
+            ))
+            .map_err(
+                |err| tracing::warn!(error = %err, "scene not available; recording without it"),
+            )
             .ok();
         match EpisodeFile::create(&path) {
             Ok(file) => {
                 tracing::info!(episode = %started.episode_id, path = %path.display(), "recording");
                 let planned = started.planned_ticks as usize + 1;
-                self.open = Some(OpenEpisode { file, started, scene, ticks_seen: vec![false; planned], robot_states: 0, commands: 0, write_error: None });
+                self.open = Some(OpenEpisode {
+                    file,
+                    started,
+                    scene,
+                    ticks_seen: vec![false; planned],
+                    robot_states: 0,
+                    commands: 0,
+                    write_error: None,
+                });
             }
-            Err(err) => tracing::error!(error = %err, cause = %source_text(&err), "cannot record episode"),
+            Err(err) => {
+                tracing::error!(error = %err, cause = %source_text(&err), "cannot record episode")
+            }
         }
     }
 
     fn close(&mut self, ended: Option<v1::EpisodeEnded>, why_incomplete: &str) {
         let Some(open) = self.open.take() else { return };
-        let last_tick = ended.as_ref().map_or(open.ticks_seen.len().saturating_sub(1) as u64, |e| e.last_tick);
+        let last_tick = ended
+            .as_ref()
+            .map_or(open.ticks_seen.len().saturating_sub(1) as u64, |e| {
+                e.last_tick
+            });
         let expected = last_tick + 1;
-        let missing: Vec<u64> = (0..expected).filter(|t| !open.ticks_seen.get(*t as usize).copied().unwrap_or(false)).collect();
+        let missing: Vec<u64> = (0..expected)
+            .filter(|t| !open.ticks_seen.get(*t as usize).copied().unwrap_or(false))
+            .collect();
         let recorded = expected - missing.len() as u64;
-        let outcome = ended.as_ref().map_or(v1::EpisodeOutcome::Unspecified as i32, |e| e.outcome);
+        let outcome = ended
+            .as_ref()
+            .map_or(v1::EpisodeOutcome::Unspecified as i32, |e| e.outcome);
         let mut problems = Vec::new();
         if !why_incomplete.is_empty() {
             problems.push(why_incomplete.to_owned());
@@ -208,7 +274,14 @@ impl Writer {
             problems.push(err.clone());
         }
         let complete = problems.is_empty() && missing.is_empty() && ended.is_some();
-        let manifest = episode_manifest(&open, ended.as_ref(), recorded, &missing, self.stats.dropped(), &problems);
+        let manifest = episode_manifest(
+            &open,
+            ended.as_ref(),
+            recorded,
+            &missing,
+            self.stats.dropped(),
+            &problems,
+        );
         let episode_id = open.started.episode_id.clone();
         let messages = open.file.messages;
         let mut attachments = Vec::new();
@@ -223,9 +296,20 @@ impl Writer {
         }
         let path = open.file.path().to_owned();
         let finished = if open.write_error.is_some() {
-            Err(format!("not finalized after a write error: {}", open.write_error.clone().unwrap_or_default()))
+            Err(format!(
+                "not finalized after a write error: {}",
+                open.write_error.clone().unwrap_or_default()
+            ))
         } else {
-            open.file.finish(vec![Metadata { name: "mate.episode".into(), metadata: manifest }], attachments).map_err(|e| format!("{e}: {}", source_text(&e)))
+            open.file
+                .finish(
+                    vec![Metadata {
+                        name: "mate.episode".into(),
+                        metadata: manifest,
+                    }],
+                    attachments,
+                )
+                .map_err(|e| format!("{e}: {}", source_text(&e)))
         };
         let complete = complete && finished.is_ok();
         if let Err(err) = &finished {
@@ -244,7 +328,8 @@ impl Writer {
         };
         let result = self.handle.block_on(async {
             let key = self.keys.recording_closed(&episode_id)?;
-            let publisher: Publisher<v1::EpisodeClosed> = Publisher::declare(&self.session, key).await?;
+            let publisher: Publisher<v1::EpisodeClosed> =
+                Publisher::declare(&self.session, key).await?;
             publisher.put(&notice).await
         });
         if let Err(err) = result {
@@ -323,19 +408,55 @@ fn episode_manifest(
         ("scene_sha256".into(), s.scene_sha256.clone()),
         ("robots".into(), serde_json::Value::from(robots).to_string()),
         ("start_wall_nanos".into(), s.start_wall_nanos.to_string()),
-        ("end_wall_nanos".into(), ended.map_or(0, |e| e.end_wall_nanos).to_string()),
-        ("outcome".into(), outcome_name(ended.map_or(0, |e| e.outcome)).into()),
-        ("outcome_reason".into(), ended.map(|e| e.reason.clone()).unwrap_or_default()),
-        ("last_tick".into(), ended.map_or(expected.saturating_sub(1), |e| e.last_tick).to_string()),
+        (
+            "end_wall_nanos".into(),
+            ended.map_or(0, |e| e.end_wall_nanos).to_string(),
+        ),
+        (
+            "outcome".into(),
+            outcome_name(ended.map_or(0, |e| e.outcome)).into(),
+        ),
+        (
+            "outcome_reason".into(),
+            ended.map(|e| e.reason.clone()).unwrap_or_default(),
+        ),
+        (
+            "last_tick".into(),
+            ended
+                .map_or(expected.saturating_sub(1), |e| e.last_tick)
+                .to_string(),
+        ),
         ("ticks_recorded".into(), recorded.to_string()),
         ("ticks_expected".into(), expected.to_string()),
-        ("tick_coverage".into(), format!("{:.6}", if expected == 0 { 0.0 } else { recorded as f64 / expected as f64 })),
-        ("missing_ticks".into(), serde_json::Value::from(missing.to_vec()).to_string()),
+        (
+            "tick_coverage".into(),
+            format!(
+                "{:.6}",
+                if expected == 0 {
+                    0.0
+                } else {
+                    recorded as f64 / expected as f64
+                }
+            ),
+        ),
+        (
+            "missing_ticks".into(),
+            serde_json::Value::from(missing.to_vec()).to_string(),
+        ),
         ("robot_states".into(), open.robot_states.to_string()),
         ("commands".into(), open.commands.to_string()),
-        ("command_stats".into(), serde_json::Value::from(stats).to_string()),
+        (
+            "command_stats".into(),
+            serde_json::Value::from(stats).to_string(),
+        ),
         ("recorder_dropped_samples".into(), dropped.to_string()),
-        ("problems".into(), serde_json::Value::from(problems.to_vec()).to_string()),
-        ("complete".into(), (problems.is_empty() && missing.is_empty() && ended.is_some()).to_string()),
+        (
+            "problems".into(),
+            serde_json::Value::from(problems.to_vec()).to_string(),
+        ),
+        (
+            "complete".into(),
+            (problems.is_empty() && missing.is_empty() && ended.is_some()).to_string(),
+        ),
     ])
 }

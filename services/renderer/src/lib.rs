@@ -36,7 +36,13 @@ pub struct RendererConfig {
 
 impl Default for RendererConfig {
     fn default() -> Self {
-        Self { session: "default".into(), id: "renderer-0".into(), every_ticks: 5, membership_poll_secs: 0.25, mesh: MeshConfig::default() }
+        Self {
+            session: "default".into(),
+            id: "renderer-0".into(),
+            every_ticks: 5,
+            membership_poll_secs: 0.25,
+            mesh: MeshConfig::default(),
+        }
     }
 }
 
@@ -60,11 +66,18 @@ fn rendezvous_score(worker: &str, robot: u32) -> u64 {
 
 /// The worker that owns robot `robot`'s stream among `workers`.
 pub fn owner(workers: &[String], robot: u32) -> Option<&str> {
-    workers.iter().max_by_key(|w| (rendezvous_score(w, robot), w.as_str())).map(String::as_str)
+    workers
+        .iter()
+        .max_by_key(|w| (rendezvous_score(w, robot), w.as_str()))
+        .map(String::as_str)
 }
 
 /// Runs a renderer worker until `shutdown`.
-pub async fn run(config: RendererConfig, session: mate_mesh::Session, shutdown: Shutdown) -> Result<(), RendererError> {
+pub async fn run(
+    config: RendererConfig,
+    session: mate_mesh::Session,
+    shutdown: Shutdown,
+) -> Result<(), RendererError> {
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let mut latest = subscribe_latest(&session, keys.world_state()).await?;
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Renderer, &config.id).await?;
@@ -78,11 +91,10 @@ pub async fn run(config: RendererConfig, session: mate_mesh::Session, shutdown: 
         tokio::select! {
             _ = shutdown.wait() => return Ok(()),
             _ = poll.tick() => {
-                if let Ok(ids) = alive_ids(&session, &keys, Role::Renderer).await {
-                    if !ids.is_empty() {
+                if let Ok(ids) = alive_ids(&session, &keys, Role::Renderer).await
+                    && !ids.is_empty() {
                         workers = ids;
                     }
-                }
             }
             changed = latest.rx.changed() => {
                 if changed.is_err() {
@@ -133,12 +145,17 @@ mod tests {
     #[test]
     fn rendezvous_moves_only_the_dead_workers_streams() {
         let three: Vec<String> = ["a", "b", "c"].map(String::from).to_vec();
-        let before: Vec<_> = (0..64).map(|r| owner(&three, r).map(str::to_owned)).collect();
+        let before: Vec<_> = (0..64)
+            .map(|r| owner(&three, r).map(str::to_owned))
+            .collect();
         let two: Vec<String> = ["a", "c"].map(String::from).to_vec();
         for r in 0..64u32 {
             let now = owner(&two, r).map(str::to_owned);
             if before[r as usize].as_deref() != Some("b") {
-                assert_eq!(now, before[r as usize], "robot {r} moved though its worker lived");
+                assert_eq!(
+                    now, before[r as usize],
+                    "robot {r} moved though its worker lived"
+                );
             }
         }
         // Every worker gets some of 64 streams.

@@ -26,20 +26,39 @@ pub fn overview(world: &v1::WorldState, statics: &[v1::StaticBox], robot: u32) -
     let to_world = |u: usize, v: usize| -> (f64, f64) {
         let right = (u as f64 + 0.5 - n as f64 / 2.0) * M_PER_PX;
         let forward = (n as f64 / 2.0 - v as f64 - 0.5) * M_PER_PX;
-        (centre.x + c * forward + s * right, centre.y + s * forward - c * right)
+        (
+            centre.x + c * forward + s * right,
+            centre.y + s * forward - c * right,
+        )
     };
     for v in 0..n {
         for u in 0..n {
             let (x, y) = to_world(u, v);
             let mut value = 40;
-            if statics.iter().any(|b| (x - b.center_x_m).abs() <= b.half_x_m && (y - b.center_y_m).abs() <= b.half_y_m) {
+            if statics.iter().any(|b| {
+                (x - b.center_x_m).abs() <= b.half_x_m && (y - b.center_y_m).abs() <= b.half_y_m
+            }) {
                 value = 120;
             }
             for body in &world.bodies {
-                let Some(p) = body.world_from_body.as_ref().and_then(|p| p.position_m.as_ref()) else { continue };
-                let radius = if body.kind == v1::BodyKind::RobotLink as i32 { 0.2 } else { 0.12 };
+                let Some(p) = body
+                    .world_from_body
+                    .as_ref()
+                    .and_then(|p| p.position_m.as_ref())
+                else {
+                    continue;
+                };
+                let radius = if body.kind == v1::BodyKind::RobotLink as i32 {
+                    0.2
+                } else {
+                    0.12
+                };
                 if (x - p.x).hypot(y - p.y) <= radius {
-                    value = if body.kind == v1::BodyKind::RobotLink as i32 { 255 } else { 200 };
+                    value = if body.kind == v1::BodyKind::RobotLink as i32 {
+                        255
+                    } else {
+                        200
+                    };
                 }
             }
             image[v * n + u] = value;
@@ -55,13 +74,22 @@ mod tests {
     use mate_proto::domain::pose;
 
     fn body(name: &str, kind: v1::BodyKind, robot: Option<u32>, x: f64, y: f64) -> v1::BodyState {
-        v1::BodyState { name: name.into(), kind: kind as i32, robot_index: robot, world_from_body: Some(pose([x, y, 0.5], [0.0, 0.0, 0.0, 1.0])), ..Default::default() }
+        v1::BodyState {
+            name: name.into(),
+            kind: kind as i32,
+            robot_index: robot,
+            world_from_body: Some(pose([x, y, 0.5], [0.0, 0.0, 0.0, 1.0])),
+            ..Default::default()
+        }
     }
 
     #[test]
     fn robot_at_centre_and_object_ahead_is_above_it() {
         let world = v1::WorldState {
-            bodies: vec![body("robot0/pelvis", v1::BodyKind::RobotLink, Some(0), 1.0, 1.0), body("crate", v1::BodyKind::Object, None, 2.0, 1.0)],
+            bodies: vec![
+                body("robot0/pelvis", v1::BodyKind::RobotLink, Some(0), 1.0, 1.0),
+                body("crate", v1::BodyKind::Object, None, 2.0, 1.0),
+            ],
             ..Default::default()
         };
         let img = overview(&world, &[], 0).unwrap();

@@ -61,13 +61,19 @@ pub fn decode<M: Wire>(payload: &[u8], encoding: &Encoding) -> Result<M, CodecEr
     let expected = M::full_name();
     match schema_of(encoding) {
         Some(schema) if schema == expected => decode_untagged(payload),
-        _ => Err(CodecError::WrongSchema { expected, got: encoding.to_string() }),
+        _ => Err(CodecError::WrongSchema {
+            expected,
+            got: encoding.to_string(),
+        }),
     }
 }
 
 /// Decodes bytes as `M` without an encoding tag (MCAP files, query payloads already routed by key).
 pub fn decode_untagged<M: Wire>(payload: &[u8]) -> Result<M, CodecError> {
-    M::decode(payload).map_err(|source| CodecError::Malformed { schema: M::full_name(), source })
+    M::decode(payload).map_err(|source| CodecError::Malformed {
+        schema: M::full_name(),
+        source,
+    })
 }
 
 /// The leading `tick` field (tag 1) shared by `Tick` (as `seq`), `RobotState`, `WorldState`,
@@ -90,10 +96,14 @@ struct CommandHeader {
 /// one), so that a recorded state and the command answering it share one log time.
 pub fn tick_of(schema: &str, payload: &[u8]) -> Option<u64> {
     match schema {
-        "mate.v1.Tick" | "mate.v1.RobotState" | "mate.v1.WorldState" | "mate.v1.Event" | "mate.v1.CameraFrame" => {
-            TickHeader::decode(payload).ok().map(|h| h.tick)
-        }
-        "mate.v1.Command" => CommandHeader::decode(payload).ok().map(|h| h.target_tick.saturating_sub(1)),
+        "mate.v1.Tick"
+        | "mate.v1.RobotState"
+        | "mate.v1.WorldState"
+        | "mate.v1.Event"
+        | "mate.v1.CameraFrame" => TickHeader::decode(payload).ok().map(|h| h.tick),
+        "mate.v1.Command" => CommandHeader::decode(payload)
+            .ok()
+            .map(|h| h.target_tick.saturating_sub(1)),
         _ => None,
     }
 }
@@ -103,11 +113,21 @@ pub fn tick_of(schema: &str, payload: &[u8]) -> Option<u64> {
 mod tests {
     #[test]
     fn tick_of_reads_the_shared_header() {
-        let state = v1::RobotState { tick: 42, robot_index: 1, ..Default::default() };
+        let state = v1::RobotState {
+            tick: 42,
+            robot_index: 1,
+            ..Default::default()
+        };
         assert_eq!(tick_of("mate.v1.RobotState", &encode(&state)), Some(42));
-        let cmd = v1::Command { target_tick: 10, ..Default::default() };
+        let cmd = v1::Command {
+            target_tick: 10,
+            ..Default::default()
+        };
         assert_eq!(tick_of("mate.v1.Command", &encode(&cmd)), Some(9));
-        let closed = v1::EpisodeClosed { episode_id: "e".into(), ..Default::default() };
+        let closed = v1::EpisodeClosed {
+            episode_id: "e".into(),
+            ..Default::default()
+        };
         assert_eq!(tick_of("mate.v1.EpisodeClosed", &encode(&closed)), None);
     }
 
@@ -115,7 +135,11 @@ mod tests {
 
     #[test]
     fn round_trip_carries_schema_name() {
-        let tick = v1::Tick { seq: 7, episode_id: "e".into(), ..Default::default() };
+        let tick = v1::Tick {
+            seq: 7,
+            episode_id: "e".into(),
+            ..Default::default()
+        };
         let enc = encoding_of::<v1::Tick>();
         assert_eq!(schema_of(&enc).as_deref(), Some("mate.v1.Tick"));
         let back: v1::Tick = decode(&encode(&tick), &enc).unwrap();

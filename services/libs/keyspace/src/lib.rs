@@ -31,7 +31,9 @@ pub enum KeyError {
 fn valid_chunk(value: &str) -> bool {
     !value.is_empty()
         && value.len() <= 64
-        && value.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
+        && value
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
 }
 
 /// Checks that `value` can stand as one key chunk (no `/`, `*`, `$`, `#`, `?`, `@`).
@@ -39,7 +41,10 @@ pub fn check_id(what: &'static str, value: &str) -> Result<(), KeyError> {
     if valid_chunk(value) {
         Ok(())
     } else {
-        Err(KeyError::InvalidId { what, value: value.to_owned() })
+        Err(KeyError::InvalidId {
+            what,
+            value: value.to_owned(),
+        })
     }
 }
 
@@ -60,7 +65,13 @@ pub enum Role {
 
 impl Role {
     /// Every role, in a fixed order.
-    pub const ALL: [Role; 5] = [Role::Authority, Role::Gateway, Role::Renderer, Role::Recorder, Role::Eais];
+    pub const ALL: [Role; 5] = [
+        Role::Authority,
+        Role::Gateway,
+        Role::Renderer,
+        Role::Recorder,
+        Role::Eais,
+    ];
 
     /// The role's key chunk.
     pub fn as_str(self) -> &'static str {
@@ -95,7 +106,10 @@ impl Keys {
     /// Keys of session `session`.
     pub fn new(session: &str) -> Result<Self, KeyError> {
         check_id("session id", session)?;
-        Ok(Self { prefix: format!("{ROOT}/{session}"), session: session.to_owned() })
+        Ok(Self {
+            prefix: format!("{ROOT}/{session}"),
+            session: session.to_owned(),
+        })
     }
 
     /// The session id.
@@ -253,7 +267,10 @@ fn robot_index(chunk: &str) -> Option<u32> {
 /// Classifies a concrete key (no wildcards).
 pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
     let unknown = || KeyError::Unknown(key.to_owned());
-    let rest = key.strip_prefix(ROOT).and_then(|r| r.strip_prefix('/')).ok_or_else(unknown)?;
+    let rest = key
+        .strip_prefix(ROOT)
+        .and_then(|r| r.strip_prefix('/'))
+        .ok_or_else(unknown)?;
     let chunks: Vec<&str> = rest.split('/').collect();
     let (session, tail) = chunks.split_first().ok_or_else(unknown)?;
     if !valid_chunk(session) {
@@ -269,14 +286,20 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
         ["world", "state"] => Key::WorldState,
         ["world", "events"] => Key::WorldEvents,
         ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
-        ["alive", role, id] if valid_chunk(id) => {
-            Key::Alive(Role::from_chunk(role).ok_or_else(unknown)?, (*id).to_owned())
+        ["alive", role, id] if valid_chunk(id) => Key::Alive(
+            Role::from_chunk(role).ok_or_else(unknown)?,
+            (*id).to_owned(),
+        ),
+        ["recording", episode, "closed"] if valid_chunk(episode) => {
+            Key::RecordingClosed((*episode).to_owned())
         }
-        ["recording", episode, "closed"] if valid_chunk(episode) => Key::RecordingClosed((*episode).to_owned()),
         ["eais", "manifest"] => Key::EaisManifest,
         _ => return Err(unknown()),
     };
-    Ok(ParsedKey { session: (*session).to_owned(), key: parsed })
+    Ok(ParsedKey {
+        session: (*session).to_owned(),
+        key: parsed,
+    })
 }
 
 #[cfg(test)]
@@ -291,7 +314,10 @@ mod tests {
             (k.tick(), Key::Tick),
             (k.robot_cmd(3), Key::RobotCmd(3)),
             (k.robot_state(0), Key::RobotState(0)),
-            (k.camera(1, "head_stereo").unwrap(), Key::Camera(1, "head_stereo".into())),
+            (
+                k.camera(1, "head_stereo").unwrap(),
+                Key::Camera(1, "head_stereo".into()),
+            ),
             (k.world_state(), Key::WorldState),
             (k.world_events(), Key::WorldEvents),
             (k.control_claim(), Key::Control("claim".into())),
@@ -299,8 +325,14 @@ mod tests {
             (k.control_episode(), Key::Control("episode".into())),
             (k.control_scene(), Key::Control("scene".into())),
             (k.control_clock(), Key::Control("clock".into())),
-            (k.alive(Role::Renderer, "r-2").unwrap(), Key::Alive(Role::Renderer, "r-2".into())),
-            (k.recording_closed("ep-1").unwrap(), Key::RecordingClosed("ep-1".into())),
+            (
+                k.alive(Role::Renderer, "r-2").unwrap(),
+                Key::Alive(Role::Renderer, "r-2".into()),
+            ),
+            (
+                k.recording_closed("ep-1").unwrap(),
+                Key::RecordingClosed("ep-1".into()),
+            ),
             (k.eais_manifest(), Key::EaisManifest),
         ];
         for (key, expected) in cases {
@@ -323,15 +355,28 @@ mod tests {
 
     #[test]
     fn non_canonical_robot_indices_do_not_parse() {
-        for key in ["mate/v1/s/robot/01/cmd", "mate/v1/s/robot/+1/cmd", "mate/v1/s/robot/x/cmd", "mate/v1/s/robot/99999999999/cmd"] {
+        for key in [
+            "mate/v1/s/robot/01/cmd",
+            "mate/v1/s/robot/+1/cmd",
+            "mate/v1/s/robot/x/cmd",
+            "mate/v1/s/robot/99999999999/cmd",
+        ] {
             assert!(parse(key).is_err(), "{key}");
         }
-        assert_eq!(parse("mate/v1/s/robot/0/cmd").unwrap().key, Key::RobotCmd(0));
+        assert_eq!(
+            parse("mate/v1/s/robot/0/cmd").unwrap().key,
+            Key::RobotCmd(0)
+        );
     }
 
     #[test]
     fn foreign_keys_do_not_parse() {
-        for key in ["mate/v2/s/clock/tick", "other/v1/s/clock/tick", "mate/v1/s/clock", "mate/v1/s/alive/boss/x"] {
+        for key in [
+            "mate/v2/s/clock/tick",
+            "other/v1/s/clock/tick",
+            "mate/v1/s/clock",
+            "mate/v1/s/alive/boss/x",
+        ] {
             assert!(parse(key).is_err(), "{key}");
         }
     }

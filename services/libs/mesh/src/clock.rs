@@ -59,7 +59,10 @@ pub struct ClockFilter {
 impl ClockFilter {
     /// A filter over the last `window` samples (at least 1).
     pub fn new(window: usize) -> Self {
-        Self { window: window.max(1), samples: VecDeque::new() }
+        Self {
+            window: window.max(1),
+            samples: VecDeque::new(),
+        }
     }
 
     /// Adds a sample; samples whose clocks run backwards (t3 < t0 or t2 < t1) are refused.
@@ -77,7 +80,11 @@ impl ClockFilter {
     /// The estimate, once there is a sample.
     pub fn estimate(&self) -> Option<ClockEstimate> {
         let best = self.samples.iter().min_by_key(|s| s.delay_nanos())?;
-        Some(ClockEstimate { offset_nanos: best.offset_nanos(), delay_nanos: best.delay_nanos(), samples: self.samples.len() })
+        Some(ClockEstimate {
+            offset_nanos: best.offset_nanos(),
+            delay_nanos: best.delay_nanos(),
+            samples: self.samples.len(),
+        })
     }
 }
 
@@ -89,7 +96,12 @@ mod tests {
     #[test]
     fn symmetric_exchange_recovers_the_offset() {
         // Authority is 5 ms ahead; 2 ms each way; 1 ms processing.
-        let s = ClockSample { t0: 1_000_000_000, t1: 1_007_000_000, t2: 1_008_000_000, t3: 1_005_000_000 };
+        let s = ClockSample {
+            t0: 1_000_000_000,
+            t1: 1_007_000_000,
+            t2: 1_008_000_000,
+            t3: 1_005_000_000,
+        };
         assert_eq!(s.offset_nanos(), 5_000_000);
         assert_eq!(s.delay_nanos(), 4_000_000);
     }
@@ -99,13 +111,33 @@ mod tests {
         let mut f = ClockFilter::new(2);
         assert!(f.estimate().is_none());
         // A queued (slow, asymmetric) exchange biases the offset; a fast one does not.
-        f.add(ClockSample { t0: 0, t1: 5_000_000 + 9_000_000, t2: 5_000_000 + 9_000_000, t3: 10_000_000 });
-        f.add(ClockSample { t0: 100, t1: 5_000_100 + 500, t2: 5_000_100 + 500, t3: 1_100 });
+        f.add(ClockSample {
+            t0: 0,
+            t1: 5_000_000 + 9_000_000,
+            t2: 5_000_000 + 9_000_000,
+            t3: 10_000_000,
+        });
+        f.add(ClockSample {
+            t0: 100,
+            t1: 5_000_100 + 500,
+            t2: 5_000_100 + 500,
+            t3: 1_100,
+        });
         let e = f.estimate().unwrap();
         assert_eq!(e.offset_nanos, 5_000_000);
         assert_eq!(e.delay_nanos, 1_000);
-        f.add(ClockSample { t0: 0, t1: 10, t2: 10, t3: 20 });
+        f.add(ClockSample {
+            t0: 0,
+            t1: 10,
+            t2: 10,
+            t3: 20,
+        });
         assert_eq!(f.estimate().unwrap().samples, 2);
-        assert!(!f.add(ClockSample { t0: 10, t1: 0, t2: 0, t3: 5 }));
+        assert!(!f.add(ClockSample {
+            t0: 10,
+            t1: 0,
+            t2: 0,
+            t3: 5
+        }));
     }
 }

@@ -82,23 +82,41 @@ impl MeshConfig {
             Mode::Router => "\"router\"",
         };
         let set = |config: &mut zenoh::Config, key: &str, value: String| {
-            config.insert_json5(key, &value).map_err(|e| MeshError::Zenoh { what: "set zenoh config", message: format!("{key}: {e}") })
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| MeshError::Zenoh {
+                    what: "set zenoh config",
+                    message: format!("{key}: {e}"),
+                })
         };
         set(&mut config, "mode", mode.to_owned())?;
-        set(&mut config, "scouting/multicast/enabled", self.scouting.to_string())?;
+        set(
+            &mut config,
+            "scouting/multicast/enabled",
+            self.scouting.to_string(),
+        )?;
         // Camera frames are ~100 KB: the default TX queue (2 batches per priority) dropped ~1.5 %
         // of them at light load on these machines; 16 gave no loss (shared/facts.md).
-        set(&mut config, "transport/link/tx/queue/size/data", "16".to_owned())?;
-        if !self.listen.is_empty() || self.mode != Mode::Router {
+        set(
+            &mut config,
+            "transport/link/tx/queue/size/data",
+            "16".to_owned(),
+        )?;
+        // The embedded session (nothing to connect to, nothing to listen on) opens no socket. A
+        // networked peer without explicit endpoints keeps Zenoh's default listener so that gossip
+        // can connect the peers of a session to each other (peers do not route for others).
+        let embedded = self.listen.is_empty() && self.connect.is_empty() && self.mode == Mode::Peer;
+        if !self.listen.is_empty() || embedded {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
         }
         if !self.connect.is_empty() {
             set(&mut config, "connect/endpoints", json_list(&self.connect))?;
         }
         for entry in &self.cfg {
-            let (key, value) = entry
-                .split_once(':')
-                .ok_or_else(|| MeshError::Zenoh { what: "parse --cfg", message: format!("`{entry}` is not KEY:VALUE") })?;
+            let (key, value) = entry.split_once(':').ok_or_else(|| MeshError::Zenoh {
+                what: "parse --cfg",
+                message: format!("`{entry}` is not KEY:VALUE"),
+            })?;
             set(&mut config, key, value.to_owned())?;
         }
         Ok(config)
@@ -106,7 +124,9 @@ impl MeshConfig {
 
     /// Opens a Zenoh session with these settings.
     pub async fn open(&self) -> Result<zenoh::Session, MeshError> {
-        zenoh::open(self.zenoh_config()?).await.map_err(zerr("open session"))
+        zenoh::open(self.zenoh_config()?)
+            .await
+            .map_err(zerr("open session"))
     }
 }
 
@@ -126,7 +146,12 @@ mod tests {
         cfg.cfg.push("transport/link/tx/queue/size/data:8".into());
         assert!(cfg.zenoh_config().is_ok());
         cfg.cfg.push("no-colon".into());
-        assert!(cfg.zenoh_config().unwrap_err().to_string().contains("no-colon"));
+        assert!(
+            cfg.zenoh_config()
+                .unwrap_err()
+                .to_string()
+                .contains("no-colon")
+        );
         assert_eq!("client".parse::<Mode>().unwrap(), Mode::Client);
         assert!("boss".parse::<Mode>().is_err());
     }

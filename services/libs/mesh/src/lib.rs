@@ -65,7 +65,10 @@ pub enum MeshError {
 }
 
 pub(crate) fn zerr(what: &'static str) -> impl FnOnce(zenoh::Error) -> MeshError {
-    move |e| MeshError::Zenoh { what, message: e.to_string() }
+    move |e| MeshError::Zenoh {
+        what,
+        message: e.to_string(),
+    }
 }
 
 /// A declared publisher of one message type on one key.
@@ -84,7 +87,10 @@ impl<M: Wire> Publisher<M> {
             .congestion_control(CongestionControl::Block)
             .await
             .map_err(zerr("declare publisher"))?;
-        Ok(Self { inner, _type: std::marker::PhantomData })
+        Ok(Self {
+            inner,
+            _type: std::marker::PhantomData,
+        })
     }
 
     /// Puts one message.
@@ -161,7 +167,11 @@ impl Subscription {
 
 /// Subscribes to `key` (wildcards allowed). The Zenoh callback only copies the sample into a
 /// bounded FIFO of `capacity` with `try_send`; a full FIFO drops the sample and counts it.
-pub async fn subscribe(session: &Session, key: String, capacity: usize) -> Result<Subscription, MeshError> {
+pub async fn subscribe(
+    session: &Session,
+    key: String,
+    capacity: usize,
+) -> Result<Subscription, MeshError> {
     let (tx, rx) = mpsc::channel(capacity);
     let stats = Arc::new(ChannelStats::default());
     let counters = stats.clone();
@@ -180,7 +190,11 @@ pub async fn subscribe(session: &Session, key: String, capacity: usize) -> Resul
         })
         .await
         .map_err(zerr("declare subscriber"))?;
-    Ok(Subscription { rx, stats, _subscriber: subscriber })
+    Ok(Subscription {
+        rx,
+        stats,
+        _subscriber: subscriber,
+    })
 }
 
 /// A latest-value subscription: a ring of one, for streams where only the newest sample matters
@@ -205,7 +219,10 @@ pub async fn subscribe_latest(session: &Session, key: String) -> Result<Latest, 
         })
         .await
         .map_err(zerr("declare subscriber"))?;
-    Ok(Latest { rx, _subscriber: subscriber })
+    Ok(Latest {
+        rx,
+        _subscriber: subscriber,
+    })
 }
 
 /// A queryable whose queries arrive on a bounded channel, to be answered from a task.
@@ -227,7 +244,10 @@ pub async fn serve(session: &Session, key: String, capacity: usize) -> Result<Se
         .declare_queryable(key)
         .callback(move |query| {
             counters.received.fetch_add(1, Ordering::Relaxed);
-            if let Err(mpsc::error::TrySendError::Full(query) | mpsc::error::TrySendError::Closed(query)) = tx.try_send(query) {
+            if let Err(
+                mpsc::error::TrySendError::Full(query) | mpsc::error::TrySendError::Closed(query),
+            ) = tx.try_send(query)
+            {
                 counters.dropped_full.fetch_add(1, Ordering::Relaxed);
                 // reply_err only queues the reply on the session; it does not wait for the peer.
                 let _ = query.reply_err("busy: query queue full").wait();
@@ -235,7 +255,11 @@ pub async fn serve(session: &Session, key: String, capacity: usize) -> Result<Se
         })
         .await
         .map_err(zerr("declare queryable"))?;
-    Ok(Served { rx, stats, _queryable: queryable })
+    Ok(Served {
+        rx,
+        stats,
+        _queryable: queryable,
+    })
 }
 
 /// The payload of a query decoded as `M` (an empty payload decodes as `M::default()`).
@@ -257,11 +281,19 @@ pub async fn reply<M: Wire>(query: &Query, message: &M) -> Result<(), MeshError>
 
 /// Replies to `query` with an error text.
 pub async fn reply_error(query: &Query, message: &str) -> Result<(), MeshError> {
-    query.reply_err(message.to_owned()).await.map_err(zerr("reply"))
+    query
+        .reply_err(message.to_owned())
+        .await
+        .map_err(zerr("reply"))
 }
 
 /// Sends `request` to the queryable on `key` and decodes the first reply as `Rep`.
-pub async fn query<Req: Wire, Rep: Wire>(session: &Session, key: &str, request: &Req, timeout: Duration) -> Result<Rep, MeshError> {
+pub async fn query<Req: Wire, Rep: Wire>(
+    session: &Session,
+    key: &str,
+    request: &Req,
+    timeout: Duration,
+) -> Result<Rep, MeshError> {
     let replies = session
         .get(key)
         .payload(encode(request))
@@ -269,10 +301,10 @@ pub async fn query<Req: Wire, Rep: Wire>(session: &Session, key: &str, request: 
         .timeout(timeout)
         .await
         .map_err(zerr("get"))?;
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|_| MeshError::NoReply { key: key.to_owned(), timeout })?;
+    let reply = replies.recv_async().await.map_err(|_| MeshError::NoReply {
+        key: key.to_owned(),
+        timeout,
+    })?;
     match reply.result() {
         Ok(sample) => Ok(decode(&sample.payload().to_bytes(), sample.encoding())?),
         Err(err) => Err(MeshError::ReplyError {
@@ -291,11 +323,19 @@ pub async fn declare_alive(
     id: &str,
 ) -> Result<zenoh::liveliness::LivelinessToken, MeshError> {
     let key = keys.alive(role, id)?;
-    session.liveliness().declare_token(key).await.map_err(zerr("declare liveliness token"))
+    session
+        .liveliness()
+        .declare_token(key)
+        .await
+        .map_err(zerr("declare liveliness token"))
 }
 
 /// The ids of the live instances of `role`.
-pub async fn alive_ids(session: &Session, keys: &mate_keyspace::Keys, role: mate_keyspace::Role) -> Result<Vec<String>, MeshError> {
+pub async fn alive_ids(
+    session: &Session,
+    keys: &mate_keyspace::Keys,
+    role: mate_keyspace::Role,
+) -> Result<Vec<String>, MeshError> {
     let replies = session
         .liveliness()
         .get(keys.alive_role(role))
@@ -304,12 +344,11 @@ pub async fn alive_ids(session: &Session, keys: &mate_keyspace::Keys, role: mate
         .map_err(zerr("liveliness get"))?;
     let mut ids = Vec::new();
     while let Ok(reply) = replies.recv_async().await {
-        if let Ok(sample) = reply.result() {
-            if let Ok(parsed) = mate_keyspace::parse(sample.key_expr().as_str()) {
-                if let mate_keyspace::Key::Alive(_, id) = parsed.key {
-                    ids.push(id);
-                }
-            }
+        if let Ok(sample) = reply.result()
+            && let Ok(parsed) = mate_keyspace::parse(sample.key_expr().as_str())
+            && let mate_keyspace::Key::Alive(_, id) = parsed.key
+        {
+            ids.push(id);
         }
     }
     ids.sort();
@@ -332,7 +371,10 @@ pub async fn wait_for_alive(
             return Ok(ids);
         }
         if tokio::time::Instant::now() >= deadline {
-            return Err(MeshError::NoReply { key: keys.alive_role(role), timeout });
+            return Err(MeshError::NoReply {
+                key: keys.alive_role(role),
+                timeout,
+            });
         }
         tokio::time::sleep(Duration::from_millis(20)).await;
     }

@@ -144,22 +144,33 @@ pub struct Scene {
 impl Scene {
     /// Parses and validates a scene's text; `path` is used in messages and to check the name.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, SceneError> {
-        let mut scene: Scene = toml::from_str(text)
-            .map_err(|source| SceneError::Parse { path: path.to_owned(), source: Box::new(source) })?;
+        let mut scene: Scene = toml::from_str(text).map_err(|source| SceneError::Parse {
+            path: path.to_owned(),
+            source: Box::new(source),
+        })?;
         scene.source_toml = text.to_owned();
         scene.validate(path)?;
         Ok(scene)
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {
-        let invalid = |problem: String| SceneError::Invalid { path: path.to_owned(), problem };
-        if let Some(stem) = path.file_stem().and_then(|s| s.to_str()) {
-            if stem != self.scene.name {
-                return Err(invalid(format!("scene name `{}` differs from the file name `{stem}`", self.scene.name)));
-            }
+        let invalid = |problem: String| SceneError::Invalid {
+            path: path.to_owned(),
+            problem,
+        };
+        if let Some(stem) = path.file_stem().and_then(|s| s.to_str())
+            && stem != self.scene.name
+        {
+            return Err(invalid(format!(
+                "scene name `{}` differs from the file name `{stem}`",
+                self.scene.name
+            )));
         }
         if mate_keyspace_safe(&self.scene.name).is_err() {
-            return Err(invalid(format!("scene name `{}` must be 1-64 characters of [A-Za-z0-9_.-]", self.scene.name)));
+            return Err(invalid(format!(
+                "scene name `{}` must be 1-64 characters of [A-Za-z0-9_.-]",
+                self.scene.name
+            )));
         }
         if !(self.scene.duration_secs.is_finite() && self.scene.duration_secs > 0.0) {
             return Err(invalid("duration_secs must be positive".into()));
@@ -169,27 +180,45 @@ impl Scene {
         }
         let mut names = std::collections::BTreeSet::new();
         for s in &self.statics {
-            check_vec(&s.center_m, false).map_err(|p| invalid(format!("static `{}`: center_m {p}", s.name)))?;
-            check_vec(&s.half_extents_m, true).map_err(|p| invalid(format!("static `{}`: half_extents_m {p}", s.name)))?;
+            check_vec(&s.center_m, false)
+                .map_err(|p| invalid(format!("static `{}`: center_m {p}", s.name)))?;
+            check_vec(&s.half_extents_m, true)
+                .map_err(|p| invalid(format!("static `{}`: half_extents_m {p}", s.name)))?;
             if !names.insert(s.name.as_str()) {
                 return Err(invalid(format!("duplicate name `{}`", s.name)));
             }
         }
         for o in &self.objects {
-            check_vec(&o.position_m, false).map_err(|p| invalid(format!("object `{}`: position_m {p}", o.name)))?;
-            check_vec(&o.half_extents_m, true).map_err(|p| invalid(format!("object `{}`: half_extents_m {p}", o.name)))?;
+            check_vec(&o.position_m, false)
+                .map_err(|p| invalid(format!("object `{}`: position_m {p}", o.name)))?;
+            check_vec(&o.half_extents_m, true)
+                .map_err(|p| invalid(format!("object `{}`: half_extents_m {p}", o.name)))?;
             if !(o.mass_kg.is_finite() && o.mass_kg > 0.0) {
-                return Err(invalid(format!("object `{}`: mass_kg must be positive", o.name)));
+                return Err(invalid(format!(
+                    "object `{}`: mass_kg must be positive",
+                    o.name
+                )));
             }
-            if !(o.randomize_xy_m.is_finite() && o.randomize_xy_m >= 0.0) || !(o.friction.is_finite() && o.friction >= 0.0) {
-                return Err(invalid(format!("object `{}`: randomize_xy_m and friction must be >= 0", o.name)));
+            if !(o.randomize_xy_m.is_finite()
+                && o.randomize_xy_m >= 0.0
+                && o.friction.is_finite()
+                && o.friction >= 0.0)
+            {
+                return Err(invalid(format!(
+                    "object `{}`: randomize_xy_m and friction must be >= 0",
+                    o.name
+                )));
             }
             if !names.insert(o.name.as_str()) {
                 return Err(invalid(format!("duplicate name `{}`", o.name)));
             }
         }
         for (i, r) in self.robots.iter().enumerate() {
-            if r.spawn_m.iter().chain([&r.spawn_yaw_rad]).any(|v| !v.is_finite()) {
+            if r.spawn_m
+                .iter()
+                .chain([&r.spawn_yaw_rad])
+                .any(|v| !v.is_finite())
+            {
                 return Err(invalid(format!("robot {i}: spawn values must be finite")));
             }
         }
@@ -205,7 +234,9 @@ impl Scene {
 fn mate_keyspace_safe(name: &str) -> Result<(), ()> {
     let ok = !name.is_empty()
         && name.len() <= 64
-        && name.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'));
     if ok { Ok(()) } else { Err(()) }
 }
 
@@ -234,8 +265,15 @@ pub fn scene_dir() -> PathBuf {
 
 /// Loads the scene of task `task` (a file stem under [`scene_dir`]) or a path to a `.toml` file.
 pub fn load_scene(task: &str) -> Result<Scene, SceneError> {
-    let path = if task.ends_with(".toml") { PathBuf::from(task) } else { scene_dir().join(format!("{task}.toml")) };
-    let text = std::fs::read_to_string(&path).map_err(|source| SceneError::Read { path: path.clone(), source })?;
+    let path = if task.ends_with(".toml") {
+        PathBuf::from(task)
+    } else {
+        scene_dir().join(format!("{task}.toml"))
+    };
+    let text = std::fs::read_to_string(&path).map_err(|source| SceneError::Read {
+        path: path.clone(),
+        source,
+    })?;
     Scene::from_toml_str(&text, &path)
 }
 
@@ -251,7 +289,8 @@ mod tests {
             let path = entry.unwrap().path();
             if path.extension().is_some_and(|e| e == "toml") {
                 let text = std::fs::read_to_string(&path).unwrap();
-                Scene::from_toml_str(&text, &path).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+                Scene::from_toml_str(&text, &path)
+                    .unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
                 count += 1;
             }
         }
@@ -273,13 +312,24 @@ mod tests {
     fn errors_name_the_problem() {
         let err = parse(&MINIMAL.replace("role", "rolle")).unwrap_err();
         assert!(matches!(err, SceneError::Parse { .. }), "{err}");
-        let bad_mass = format!("{MINIMAL}[[object]]\nname = \"o\"\nhalf_extents_m = [0.1, 0.1, 0.1]\nmass_kg = -1.0\nposition_m = [0.0, 0.0, 0.1]\n");
+        let bad_mass = format!(
+            "{MINIMAL}[[object]]\nname = \"o\"\nhalf_extents_m = [0.1, 0.1, 0.1]\nmass_kg = -1.0\nposition_m = [0.0, 0.0, 0.1]\n"
+        );
         let err = parse(&bad_mass).unwrap_err().to_string();
         assert!(err.contains("object `o`: mass_kg"), "{err}");
-        let err = parse(&MINIMAL.replace("name = \"t\"", "name = \"other\"")).unwrap_err().to_string();
+        let err = parse(&MINIMAL.replace("name = \"t\"", "name = \"other\""))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("differs from the file name"), "{err}");
-        let dup = format!("{MINIMAL}[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n");
-        assert!(parse(&dup).unwrap_err().to_string().contains("duplicate name `x`"));
+        let dup = format!(
+            "{MINIMAL}[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n[[static]]\nname = \"x\"\ncenter_m = [0.0,0.0,0.0]\nhalf_extents_m = [1.0,1.0,1.0]\n"
+        );
+        assert!(
+            parse(&dup)
+                .unwrap_err()
+                .to_string()
+                .contains("duplicate name `x`")
+        );
         let nan = MINIMAL.replace("[0.0, 0.0]", "[nan, 0.0]");
         assert!(parse(&nan).unwrap_err().to_string().contains("finite"));
     }

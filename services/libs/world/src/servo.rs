@@ -81,7 +81,12 @@ fn approach(current: f64, target: f64, max_step: f64) -> f64 {
 }
 
 fn yaw_of(rotation: &Rotation) -> f64 {
-    let (x, y, z, w) = (rotation.x as f64, rotation.y as f64, rotation.z as f64, rotation.w as f64);
+    let (x, y, z, w) = (
+        rotation.x as f64,
+        rotation.y as f64,
+        rotation.z as f64,
+        rotation.w as f64,
+    );
     (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
 }
 
@@ -134,16 +139,22 @@ impl ServoWorld {
         physics.integration_parameters.dt = 0.02 / SUBSTEPS as f32;
         let floor = physics.insert_body(RigidBodyBuilder::fixed());
         physics.colliders.insert_with_parent(
-            ColliderBuilder::cuboid(20.0, 20.0, 0.1).translation(Vector::new(0.0, 0.0, -0.1)).friction(0.8).user_data(Self::tag(0, 0)),
+            ColliderBuilder::cuboid(20.0, 20.0, 0.1)
+                .translation(Vector::new(0.0, 0.0, -0.1))
+                .friction(0.8)
+                .user_data(Self::tag(0, 0)),
             floor,
             &mut physics.bodies,
         );
         for (i, s) in self.scene.statics.iter().enumerate() {
             let [hx, hy, hz] = s.half_extents_m.map(|v| v as f32);
             let [cx, cy, cz] = s.center_m.map(|v| v as f32);
-            let body = physics.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(cx, cy, cz)));
+            let body =
+                physics.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(cx, cy, cz)));
             physics.colliders.insert_with_parent(
-                ColliderBuilder::cuboid(hx, hy, hz).friction(0.8).user_data(Self::tag(1, i)),
+                ColliderBuilder::cuboid(hx, hy, hz)
+                    .friction(0.8)
+                    .user_data(Self::tag(1, i)),
                 body,
                 &mut physics.bodies,
             );
@@ -153,10 +164,17 @@ impl ServoWorld {
             let dx = rng.symmetric(o.randomize_xy_m);
             let dy = rng.symmetric(o.randomize_xy_m);
             let [hx, hy, hz] = o.half_extents_m.map(|v| v as f32);
-            let p = Vector::new((o.position_m[0] + dx) as f32, (o.position_m[1] + dy) as f32, o.position_m[2] as f32);
+            let p = Vector::new(
+                (o.position_m[0] + dx) as f32,
+                (o.position_m[1] + dy) as f32,
+                o.position_m[2] as f32,
+            );
             let body = physics.insert_body(RigidBodyBuilder::dynamic().translation(p));
             physics.colliders.insert_with_parent(
-                ColliderBuilder::cuboid(hx, hy, hz).mass(o.mass_kg as f32).friction(o.friction as f32).user_data(Self::tag(2, i)),
+                ColliderBuilder::cuboid(hx, hy, hz)
+                    .mass(o.mass_kg as f32)
+                    .friction(o.friction as f32)
+                    .user_data(Self::tag(2, i)),
                 body,
                 &mut physics.bodies,
             );
@@ -182,7 +200,10 @@ impl ServoWorld {
                 body,
                 &mut physics.bodies,
             );
-            let command = BodyCommand { base_height_m: f64::from(STANDING_HEIGHT_M), ..BodyCommand::default() };
+            let command = BodyCommand {
+                base_height_m: f64::from(STANDING_HEIGHT_M),
+                ..BodyCommand::default()
+            };
             self.robots.push(RobotSlot {
                 body,
                 command,
@@ -191,7 +212,9 @@ impl ServoWorld {
                 q_hands: [0.0; HAND_JOINTS],
             });
         }
-        self.names = (0..self.scene.objects.len()).map(|i| self.scene.objects[i].name.clone()).collect();
+        self.names = (0..self.scene.objects.len())
+            .map(|i| self.scene.objects[i].name.clone())
+            .collect();
         self.physics = physics;
         self.contacts.clear();
         self.events.clear();
@@ -199,7 +222,9 @@ impl ServoWorld {
 
     fn drive_bases(&mut self, dt: f32) {
         for slot in &self.robots {
-            let Some(body) = self.physics.bodies.get_mut(slot.body) else { continue };
+            let Some(body) = self.physics.bodies.get_mut(slot.body) else {
+                continue;
+            };
             let yaw = yaw_of(body.rotation());
             let (s, c) = yaw.sin_cos();
             let cmd = &slot.command;
@@ -230,7 +255,11 @@ impl ServoWorld {
                 slot.qd_body[j] = (slot.q_body[j] - before) / dt_secs;
             }
             for j in 0..HAND_JOINTS {
-                slot.q_hands[j] = approach(slot.q_hands[j], slot.command.hand_target_rad[j], HAND_JOINT_SPEED_RADPS * dt_secs);
+                slot.q_hands[j] = approach(
+                    slot.q_hands[j],
+                    slot.command.hand_target_rad[j],
+                    HAND_JOINT_SPEED_RADPS * dt_secs,
+                );
             }
         }
     }
@@ -241,7 +270,12 @@ impl ServoWorld {
             if !pair.has_any_active_contact() {
                 continue;
             }
-            let (Some(a), Some(b)) = (self.entity_of(pair.collider1), self.entity_of(pair.collider2)) else { continue };
+            let (Some(a), Some(b)) = (
+                self.entity_of(pair.collider1),
+                self.entity_of(pair.collider2),
+            ) else {
+                continue;
+            };
             if a == Entity::Floor || b == Entity::Floor {
                 continue;
             }
@@ -262,7 +296,12 @@ impl ServoWorld {
             _ => None,
         });
         let (body_a, body_b) = self.ordered_names(a, b);
-        WorldEvent::Contact(v1::ContactChange { robot_index, body_a, body_b, acquired })
+        WorldEvent::Contact(v1::ContactChange {
+            robot_index,
+            body_a,
+            body_b,
+            acquired,
+        })
     }
 
     fn ordered_names(&self, a: Entity, b: Entity) -> (String, String) {
@@ -270,9 +309,20 @@ impl ServoWorld {
         if na <= nb { (na, nb) } else { (nb, na) }
     }
 
-    fn body_state(&self, name: String, kind: v1::BodyKind, robot_index: Option<u32>, handle: RigidBodyHandle) -> v1::BodyState {
+    fn body_state(
+        &self,
+        name: String,
+        kind: v1::BodyKind,
+        robot_index: Option<u32>,
+        handle: RigidBodyHandle,
+    ) -> v1::BodyState {
         let Some(body) = self.physics.bodies.get(handle) else {
-            return v1::BodyState { name, kind: kind as i32, robot_index, ..Default::default() };
+            return v1::BodyState {
+                name,
+                kind: kind as i32,
+                robot_index,
+                ..Default::default()
+            };
         };
         let t = body.translation();
         let r = body.rotation();
@@ -282,14 +332,20 @@ impl ServoWorld {
             name,
             kind: kind as i32,
             robot_index,
-            world_from_body: Some(pose([t.x, t.y, t.z].map(f64::from), [r.x, r.y, r.z, r.w].map(f64::from))),
+            world_from_body: Some(pose(
+                [t.x, t.y, t.z].map(f64::from),
+                [r.x, r.y, r.z, r.w].map(f64::from),
+            )),
             linear_velocity_mps: Some(vec3(v.x.into(), v.y.into(), v.z.into())),
             angular_velocity_radps: Some(vec3(w.x.into(), w.y.into(), w.z.into())),
         }
     }
 
     fn slot(&self, robot: usize) -> Result<&RobotSlot, WorldError> {
-        self.robots.get(robot).ok_or(WorldError::NoSuchRobot { robot, count: self.robots.len() })
+        self.robots.get(robot).ok_or(WorldError::NoSuchRobot {
+            robot,
+            count: self.robots.len(),
+        })
     }
 }
 
@@ -308,7 +364,10 @@ impl World for ServoWorld {
 
     fn apply(&mut self, robot: usize, command: &BodyCommand) -> Result<usize, WorldError> {
         let count = self.robots.len();
-        let slot = self.robots.get_mut(robot).ok_or(WorldError::NoSuchRobot { robot, count })?;
+        let slot = self
+            .robots
+            .get_mut(robot)
+            .ok_or(WorldError::NoSuchRobot { robot, count })?;
         let mut clamped = 0;
         let mut c = command.clone();
         let speed = c.base_vx_mps.hypot(c.base_vy_mps);
@@ -317,18 +376,53 @@ impl World for ServoWorld {
             c.base_vx_mps *= MAX_SPEED_MPS / speed;
             c.base_vy_mps *= MAX_SPEED_MPS / speed;
         }
-        c.base_yaw_rate_radps = clamp_count(c.base_yaw_rate_radps, -MAX_YAW_RATE_RADPS, MAX_YAW_RATE_RADPS, &mut clamped);
-        c.base_height_m = clamp_count(c.base_height_m, BASE_HEIGHT_RANGE_M.0, BASE_HEIGHT_RANGE_M.1, &mut clamped);
-        c.torso_roll_rad = clamp_count(c.torso_roll_rad, -TORSO_TILT_LIMIT_RAD, TORSO_TILT_LIMIT_RAD, &mut clamped);
-        c.torso_pitch_rad = clamp_count(c.torso_pitch_rad, -TORSO_TILT_LIMIT_RAD, TORSO_TILT_LIMIT_RAD, &mut clamped);
+        c.base_yaw_rate_radps = clamp_count(
+            c.base_yaw_rate_radps,
+            -MAX_YAW_RATE_RADPS,
+            MAX_YAW_RATE_RADPS,
+            &mut clamped,
+        );
+        c.base_height_m = clamp_count(
+            c.base_height_m,
+            BASE_HEIGHT_RANGE_M.0,
+            BASE_HEIGHT_RANGE_M.1,
+            &mut clamped,
+        );
+        c.torso_roll_rad = clamp_count(
+            c.torso_roll_rad,
+            -TORSO_TILT_LIMIT_RAD,
+            TORSO_TILT_LIMIT_RAD,
+            &mut clamped,
+        );
+        c.torso_pitch_rad = clamp_count(
+            c.torso_pitch_rad,
+            -TORSO_TILT_LIMIT_RAD,
+            TORSO_TILT_LIMIT_RAD,
+            &mut clamped,
+        );
         for q in &mut c.body_target_rad {
-            *q = clamp_count(*q, -BODY_JOINT_LIMIT_RAD, BODY_JOINT_LIMIT_RAD, &mut clamped);
+            *q = clamp_count(
+                *q,
+                -BODY_JOINT_LIMIT_RAD,
+                BODY_JOINT_LIMIT_RAD,
+                &mut clamped,
+            );
         }
         for qd in &mut c.body_velocity_radps {
-            *qd = clamp_count(*qd, -BODY_JOINT_SPEED_RADPS, BODY_JOINT_SPEED_RADPS, &mut clamped);
+            *qd = clamp_count(
+                *qd,
+                -BODY_JOINT_SPEED_RADPS,
+                BODY_JOINT_SPEED_RADPS,
+                &mut clamped,
+            );
         }
         for q in &mut c.hand_target_rad {
-            *q = clamp_count(*q, HAND_JOINT_RANGE_RAD.0, HAND_JOINT_RANGE_RAD.1, &mut clamped);
+            *q = clamp_count(
+                *q,
+                HAND_JOINT_RANGE_RAD.0,
+                HAND_JOINT_RANGE_RAD.1,
+                &mut clamped,
+            );
         }
         slot.command = c;
         Ok(clamped)
@@ -336,7 +430,10 @@ impl World for ServoWorld {
 
     fn hold(&mut self, robot: usize) -> Result<(), WorldError> {
         let count = self.robots.len();
-        let slot = self.robots.get_mut(robot).ok_or(WorldError::NoSuchRobot { robot, count })?;
+        let slot = self
+            .robots
+            .get_mut(robot)
+            .ok_or(WorldError::NoSuchRobot { robot, count })?;
         slot.command = BodyCommand {
             base_height_m: slot.command.base_height_m,
             body_target_rad: slot.q_body,
@@ -359,7 +456,12 @@ impl World for ServoWorld {
 
     fn robot_state(&self, robot: usize) -> Result<v1::RobotState, WorldError> {
         let slot = self.slot(robot)?;
-        let base = self.body_state(String::new(), v1::BodyKind::RobotLink, Some(robot as u32), slot.body);
+        let base = self.body_state(
+            String::new(),
+            v1::BodyKind::RobotLink,
+            Some(robot as u32),
+            slot.body,
+        );
         Ok(v1::RobotState {
             robot_index: robot as u32,
             world_from_base: base.world_from_body,
@@ -378,20 +480,38 @@ impl World for ServoWorld {
     fn world_state(&self) -> v1::WorldState {
         let mut bodies = Vec::with_capacity(self.robots.len() + self.objects.len());
         for (i, slot) in self.robots.iter().enumerate() {
-            bodies.push(self.body_state(format!("robot{i}/pelvis"), v1::BodyKind::RobotLink, Some(i as u32), slot.body));
+            bodies.push(self.body_state(
+                format!("robot{i}/pelvis"),
+                v1::BodyKind::RobotLink,
+                Some(i as u32),
+                slot.body,
+            ));
         }
         for (i, handle) in self.objects.iter().enumerate() {
-            bodies.push(self.body_state(self.names[i].clone(), v1::BodyKind::Object, None, *handle));
+            bodies.push(self.body_state(
+                self.names[i].clone(),
+                v1::BodyKind::Object,
+                None,
+                *handle,
+            ));
         }
         let contacts = self
             .contacts
             .iter()
             .map(|&(a, b)| {
                 let (body_a, body_b) = self.ordered_names(a, b);
-                v1::Contact { body_a, body_b, ..Default::default() }
+                v1::Contact {
+                    body_a,
+                    body_b,
+                    ..Default::default()
+                }
             })
             .collect();
-        v1::WorldState { bodies, contacts, ..Default::default() }
+        v1::WorldState {
+            bodies,
+            contacts,
+            ..Default::default()
+        }
     }
 
     fn take_events(&mut self) -> Vec<WorldEvent> {
@@ -410,9 +530,21 @@ mod tests {
         let mut world = ServoWorld::new(load_scene("open-floor").unwrap(), seed);
         let mut out = Vec::new();
         for t in 0..ticks {
-            let cmd = BodyCommand { base_vx_mps: 0.6, base_yaw_rate_radps: 0.1 * (t as f64 * 0.05).sin(), ..BodyCommand::default() };
+            let cmd = BodyCommand {
+                base_vx_mps: 0.6,
+                base_yaw_rate_radps: 0.1 * (t as f64 * 0.05).sin(),
+                ..BodyCommand::default()
+            };
             world.apply(0, &cmd).unwrap();
-            world.apply(1, &BodyCommand { base_vx_mps: 0.3, ..BodyCommand::default() }).unwrap();
+            world
+                .apply(
+                    1,
+                    &BodyCommand {
+                        base_vx_mps: 0.3,
+                        ..BodyCommand::default()
+                    },
+                )
+                .unwrap();
             world.step(0.02);
             out.push(world.world_state().encode_to_vec());
         }
@@ -429,22 +561,47 @@ mod tests {
     #[test]
     fn a_robot_walking_into_the_crate_pushes_it() {
         let mut world = ServoWorld::new(load_scene("open-floor").unwrap(), 1);
-        let crate_x0 = world.world_state().bodies[2].world_from_body.unwrap().position_m.unwrap().x;
+        let crate_x0 = world.world_state().bodies[2]
+            .world_from_body
+            .unwrap()
+            .position_m
+            .unwrap()
+            .x;
         let mut acquired = false;
         for _ in 0..150 {
-            world.apply(0, &BodyCommand { base_vx_mps: 0.8, ..BodyCommand::default() }).unwrap();
+            world
+                .apply(
+                    0,
+                    &BodyCommand {
+                        base_vx_mps: 0.8,
+                        ..BodyCommand::default()
+                    },
+                )
+                .unwrap();
             world.step(0.02);
             acquired |= world.take_events().iter().any(|e| matches!(e, WorldEvent::Contact(c) if c.acquired && c.body_b == "robot0/pelvis"));
         }
-        let crate_x1 = world.world_state().bodies[2].world_from_body.unwrap().position_m.unwrap().x;
+        let crate_x1 = world.world_state().bodies[2]
+            .world_from_body
+            .unwrap()
+            .position_m
+            .unwrap()
+            .x;
         assert!(acquired, "no contact between robot 0 and the crate");
-        assert!(crate_x1 > crate_x0 + 0.5, "crate moved from {crate_x0} to {crate_x1}");
+        assert!(
+            crate_x1 > crate_x0 + 0.5,
+            "crate moved from {crate_x0} to {crate_x1}"
+        );
     }
 
     #[test]
     fn out_of_range_commands_are_clamped_and_counted() {
         let mut world = ServoWorld::new(load_scene("open-floor").unwrap(), 1);
-        let mut cmd = BodyCommand { base_vx_mps: 50.0, base_yaw_rate_radps: -9.0, ..BodyCommand::default() };
+        let mut cmd = BodyCommand {
+            base_vx_mps: 50.0,
+            base_yaw_rate_radps: -9.0,
+            ..BodyCommand::default()
+        };
         cmd.body_target_rad[3] = 10.0;
         assert_eq!(world.apply(0, &cmd).unwrap(), 4); // speed, yaw rate, height (0 < min), joint 3
         for _ in 0..50 {
@@ -454,21 +611,36 @@ mod tests {
         let v = state.base_linear_velocity_mps.unwrap();
         assert!(v.x.hypot(v.y) <= MAX_SPEED_MPS + 0.05);
         assert!(state.body_joint_position_rad[3] <= BODY_JOINT_LIMIT_RAD);
-        assert!(matches!(world.apply(5, &cmd), Err(WorldError::NoSuchRobot { robot: 5, count: 2 })));
+        assert!(matches!(
+            world.apply(5, &cmd),
+            Err(WorldError::NoSuchRobot { robot: 5, count: 2 })
+        ));
     }
 
     #[test]
     fn hold_stops_the_base() {
         let mut world = ServoWorld::new(load_scene("open-floor").unwrap(), 1);
         for _ in 0..25 {
-            world.apply(1, &BodyCommand { base_vx_mps: 1.0, ..BodyCommand::default() }).unwrap();
+            world
+                .apply(
+                    1,
+                    &BodyCommand {
+                        base_vx_mps: 1.0,
+                        ..BodyCommand::default()
+                    },
+                )
+                .unwrap();
             world.step(0.02);
         }
         world.hold(1).unwrap();
         for _ in 0..25 {
             world.step(0.02);
         }
-        let v = world.robot_state(1).unwrap().base_linear_velocity_mps.unwrap();
+        let v = world
+            .robot_state(1)
+            .unwrap()
+            .base_linear_velocity_mps
+            .unwrap();
         assert!(v.x.abs() < 0.02, "still moving at {}", v.x);
     }
 }

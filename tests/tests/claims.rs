@@ -1,0 +1,74 @@
+//! One operator, one humanoid: conflicting claims are refused with a reason before any episode.
+
+use mate_gateway::{GatewayConfig, GatewayError, claim};
+use mate_keyspace::Keys;
+use mate_mesh::{MeshConfig, Shutdown};
+use mate_tests::within;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn conflicting_device_robot_or_session_is_refused() {
+    let session = MeshConfig::embedded().open().await.expect("session");
+    let shutdown = Shutdown::new();
+    let config = mate_authority::AuthorityConfig {
+        session: "claims".into(),
+        ..Default::default()
+    };
+    let authority = tokio::spawn(mate_authority::run(
+        config,
+        session.clone(),
+        shutdown.clone(),
+    ));
+    let keys = Keys::new("claims").expect("keys");
+    within(
+        10,
+        mate_mesh::wait_for_alive(
+            &session,
+            &keys,
+            mate_keyspace::Role::Authority,
+            1,
+            std::time::Duration::from_secs(10),
+        ),
+    )
+    .await
+    .expect("authority");
+    let gw = |robot: u32, device: &str, session_id: &str| GatewayConfig {
+        session: session_id.into(),
+        robot,
+        device_id: device.into(),
+        ..Default::default()
+    };
+
+    let first = within(10, claim(&session, &keys, &gw(0, "quest-1", "claims")))
+        .await
+        .expect("first claim");
+    assert!(first.accepted);
+    assert_eq!(first.role, "pusher");
+    let refused = |r: Result<_, GatewayError>| match r {
+        Err(GatewayError::Refused { reason, .. }) => reason,
+        other => panic!("expected a refusal, got {other:?}"),
+    };
+    let same_device =
+        refused(within(10, claim(&session, &keys, &gw(1, "quest-1", "claims"))).await);
+    assert!(
+        same_device.contains("already drives robot 0"),
+        "{same_device}"
+    );
+    let taken = refused(within(10, claim(&session, &keys, &gw(0, "quest-2", "claims"))).await);
+    assert!(taken.contains("already claimed"), "{taken}");
+    let unknown = refused(within(10, claim(&session, &keys, &gw(0, "quest-3", "elsewhere"))).await);
+    assert!(unknown.contains("unknown session"), "{unknown}");
+    let no_robot = refused(within(10, claim(&session, &keys, &gw(9, "quest-4", "claims"))).await);
+    assert!(no_robot.contains("does not exist"), "{no_robot}");
+    // A rejoin of the same device on the same robot is accepted with a new token.
+    let rejoin = within(10, claim(&session, &keys, &gw(0, "quest-1", "claims")))
+        .await
+        .expect("rejoin");
+    assert_ne!(rejoin.claim_token, first.claim_token);
+
+    shutdown.trigger();
+    within(10, authority)
+        .await
+        .expect("join")
+        .expect("authority");
+    let _ = session.close().await;
+}
