@@ -14,7 +14,11 @@ fn every_zenoh_config_parses() {
             n += 1;
         }
     }
-    assert!(n >= 2, "expected the router and client configs in {}", dir.display());
+    assert!(
+        n >= 2,
+        "expected the router and client configs in {}",
+        dir.display()
+    );
 }
 
 #[test]
@@ -23,7 +27,11 @@ fn every_service_config_parses() {
     for entry in std::fs::read_dir(&dir).expect("deploy/config") {
         let path = entry.expect("entry").path();
         let text = std::fs::read_to_string(&path).expect("read");
-        let name = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default().to_owned();
+        let name = path
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or_default()
+            .to_owned();
         let result = match name.as_str() {
             "authority" => toml::from_str::<mate_authority::AuthorityConfig>(&text).map(|_| ()),
             other => panic!("no parser registered for deploy/config/{other}.toml"),
