@@ -2,7 +2,7 @@
 """Decode a recorded MATE episode with third-party readers only (mcap + mcap-protobuf-support).
 
 Checks that every message decodes with the schema embedded in the file, that every tick is
-present exactly once and in order, that each tick has one state per robot, and that commands
+present exactly once and in order of log time (= sim time; repaired gaps are written later in the file), that each tick has one state per robot, and that commands
 were recorded. Prints a JSON summary; exits 1 with the reason on the first violation.
 
 usage: check_episode.py EPISODE.mcap [--robots N]
@@ -35,7 +35,7 @@ def main():
         summary = reader.get_summary()
         if summary is None:
             fail("file has no summary (not finalized)")
-        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+        for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
             per_topic[channel.topic] += 1
             name = schema.name
             if name == "mate.v1.Tick":

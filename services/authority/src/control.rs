@@ -22,6 +22,8 @@ pub(crate) struct Shared {
     pub period_nanos: u64,
     claims: Mutex<Claims>,
     scene: Mutex<v1::SceneDescription>,
+    /// What the tick loop published recently (`control/history`).
+    pub history: Arc<mate_mesh::History>,
     /// Current tick and its wall time, for clock-sync replies.
     pub tick: AtomicU64,
     pub tick_wall_nanos: AtomicU64,
@@ -39,6 +41,9 @@ impl Shared {
             period_nanos: config.period().as_nanos() as u64,
             claims: Mutex::new(Claims::new(wall_nanos())),
             scene: Mutex::new(scene_description(world.scene())),
+            history: Arc::new(mate_mesh::History::new(
+                (config.history_secs / config.period_secs).ceil().max(1.0) as usize,
+            )),
             tick: AtomicU64::new(0),
             tick_wall_nanos: AtomicU64::new(0),
         })
@@ -86,7 +91,29 @@ pub(crate) fn scene_description(scene: &mate_world::Scene) -> v1::SceneDescripti
                 half_z_m: s.half_extents_m[2],
             })
             .collect(),
+        robot_files: robot_files(),
     }
+}
+
+/// The robot description files under `sim-scenes/robots/`, recorded with every episode.
+fn robot_files() -> Vec<v1::NamedFile> {
+    let dir = mate_world::scene_dir().join("robots");
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Vec::new();
+    };
+    let mut files: Vec<v1::NamedFile> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter_map(|p| {
+            let name = format!("robots/{}", p.file_name()?.to_str()?);
+            Some(v1::NamedFile {
+                name,
+                text: std::fs::read_to_string(&p).ok()?,
+            })
+        })
+        .collect();
+    files.sort_by(|a, b| a.name.cmp(&b.name));
+    files
 }
 
 pub(crate) struct Control {
@@ -96,6 +123,7 @@ pub(crate) struct Control {
     scene: Served,
     clock: Served,
     episode: Served,
+    history: Served,
     episode_tx: mpsc::Sender<ControlRequest>,
 }
 
@@ -112,6 +140,7 @@ impl Control {
             scene: serve(session, keys.control_scene(), 64).await?,
             clock: serve(session, keys.control_clock(), 256).await?,
             episode: serve(session, keys.control_episode(), 16).await?,
+            history: serve(session, keys.control_history(), 64).await?,
             shared,
             episode_tx,
         })
@@ -127,6 +156,7 @@ impl Control {
                 Some(q) = self.leave.rx.recv() => self.on_leave(&q).await,
                 Some(q) = self.scene.rx.recv() => self.on_scene(&q).await,
                 Some(q) = self.episode.rx.recv() => self.on_episode(q).await,
+                Some(q) = self.history.rx.recv() => self.on_history(&q).await,
             };
             if let Err(err) = result {
                 tracing::warn!(error = %err, "control reply failed");
@@ -193,6 +223,14 @@ impl Control {
                 }
             }
         };
+        reply(query, &answer).await
+    }
+
+    async fn on_history(&self, query: &zenoh::query::Query) -> Result<(), MeshError> {
+        let Ok(req) = query_payload::<v1::HistoryRequest>(query) else {
+            return reply_error(query, "malformed HistoryRequest").await;
+        };
+        let answer = self.shared.history.reply(&req);
         reply(query, &answer).await
     }
 

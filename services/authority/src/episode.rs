@@ -49,9 +49,14 @@ impl Ticker {
     ) -> Result<Self, AuthorityError> {
         let mut robot_pubs = Vec::new();
         for r in 0..world.robot_count() as u32 {
-            robot_pubs.push(Publisher::declare(session, keys.robot_state(r)).await?);
+            robot_pubs.push(
+                Publisher::declare(session, keys.robot_state(r))
+                    .await?
+                    .with_history(shared.history.clone()),
+            );
         }
         let stale_limit_ticks = (config.stale_limit_secs / config.period_secs).floor() as u64;
+        let history = shared.history.clone();
         Ok(Self {
             task: config.task.clone(),
             config: config.clone(),
@@ -61,9 +66,15 @@ impl Ticker {
             control_rx,
             // Deep enough for 8 robots' commands over a 1 s stall of the loop.
             commands: subscribe(session, keys.robot_cmd_all(), 4096).await?,
-            tick_pub: Publisher::declare(session, keys.tick()).await?,
-            world_pub: Publisher::declare(session, keys.world_state()).await?,
-            event_pub: Publisher::declare(session, keys.world_events()).await?,
+            tick_pub: Publisher::declare(session, keys.tick())
+                .await?
+                .with_history(history.clone()),
+            world_pub: Publisher::declare(session, keys.world_state())
+                .await?
+                .with_history(history.clone()),
+            event_pub: Publisher::declare(session, keys.world_events())
+                .await?
+                .with_history(history.clone()),
             robot_pubs,
             episode: None,
             episode_counter: 0,
@@ -95,8 +106,19 @@ impl Ticker {
         };
         let decoded = sample.decode::<v1::Command>().ok();
         let claims = self.shared.claims();
-        if let Err(why) = self.inbox.offer(key_robot, decoded, &claims, next_tick) {
-            tracing::debug!(key = %sample.key, reason = why.label(), "command rejected");
+        match self.inbox.offer(key_robot, decoded, &claims, next_tick) {
+            // Accepted commands join the history so a recorder can repair them like states.
+            Ok(()) if self.episode.is_some() => {
+                let schema = "mate.v1.Command";
+                let tick = mate_codec::tick_of(schema, &sample.payload).unwrap_or(0);
+                self.shared
+                    .history
+                    .record(&sample.key, schema, &sample.payload, tick);
+            }
+            Ok(()) => {}
+            Err(why) => {
+                tracing::debug!(key = %sample.key, reason = why.label(), "command rejected")
+            }
         }
     }
 
@@ -242,6 +264,7 @@ impl Ticker {
             stop: None,
         });
         tracing::info!(episode = %episode_id, ?mode, planned_ticks, "episode started");
+        self.shared.history.begin(started.clone());
         if let Err(err) = self
             .publish_event(0, v1::event::Kind::EpisodeStarted(started))
             .await
@@ -368,6 +391,9 @@ impl Ticker {
             .as_ref()
             .map(|e| e.episode_id.clone())
             .unwrap_or_default();
+        if let v1::event::Kind::EpisodeEnded(ended) = &kind {
+            self.shared.history.end(ended.clone());
+        }
         let event = v1::Event {
             tick,
             sim_time_nanos: self.sim_time_nanos(tick),

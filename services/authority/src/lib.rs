@@ -34,6 +34,8 @@ pub struct AuthorityConfig {
     pub lockstep_timeout_secs: f64,
     /// A robot without a fresh command for longer than this goes into safe hold (s).
     pub stale_limit_secs: f64,
+    /// How much of what it published the authority keeps for gap repair (s).
+    pub history_secs: f64,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -47,6 +49,7 @@ impl Default for AuthorityConfig {
             period_secs: 0.02,
             lockstep_timeout_secs: 1.0,
             stale_limit_secs: 0.25,
+            history_secs: 30.0,
             mesh: MeshConfig::default(),
         }
     }
@@ -81,6 +84,7 @@ impl AuthorityConfig {
         positive("period_secs", self.period_secs)?;
         positive("lockstep_timeout_secs", self.lockstep_timeout_secs)?;
         positive("stale_limit_secs", self.stale_limit_secs)?;
+        positive("history_secs", self.history_secs)?;
         if self.stale_limit_secs > 0.25 {
             return Err(AuthorityError::Config(
                 "stale_limit_secs must be at most 0.25 (the safety bound)".into(),

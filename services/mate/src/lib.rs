@@ -7,3 +7,4 @@ pub mod bench;
 pub mod inproc;
 pub mod inspect;
 pub mod orchestrate;
+pub mod verify;

@@ -178,6 +178,21 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Check the integrity and tick coverage of an episode's file(s); exit 1 if not OK.
+    Verify {
+        /// The episode's files (the original and any `.rN.mcap` written after a recorder restart).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Rewrite an episode file cut short by a crash into a complete file.
+    Recover {
+        file: PathBuf,
+        /// Output file (default: `<file stem>.recovered.mcap` beside it).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Compute the EAIS sampling manifest of recorded episodes.
     Eais {
         /// Episode files or folders of them.
@@ -417,6 +432,23 @@ async fn main() -> anyhow::Result<()> {
             } else {
                 print!("{inspection}");
             }
+        }
+        Command::Verify { files, json } => {
+            let verdict = mate::verify::verify(&files)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&verdict)?);
+            } else {
+                print!("{verdict}");
+            }
+            if !verdict.ok {
+                std::process::exit(1);
+            }
+        }
+        Command::Recover { file, out } => {
+            let out = out.unwrap_or_else(|| file.with_extension("recovered.mcap"));
+            let verdict = mate::verify::recover(&file, &out)?;
+            println!("{}", out.display());
+            print!("{verdict}");
         }
         Command::Eais {
             inputs,

@@ -6,42 +6,12 @@ use mate::orchestrate::{EpisodeRequest, run_episode};
 use mate_keyspace::Keys;
 use mate_mesh::MeshConfig;
 use mate_proto::v1;
+mod common;
+
+use common::{MATE, Procs as Killed, spawn, temp_dir};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
-
-const MATE: &str = env!("CARGO_BIN_EXE_mate");
-
-struct Killed(Vec<Child>);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        for child in &mut self.0 {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
-}
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(MATE)
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .env("MATE_LOG", "warn")
-        .spawn()
-        .expect("spawn mate")
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!(
-        "mate-mp-{tag}-{}-{}",
-        std::process::id(),
-        mate_mesh::wall_nanos()
-    ));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    dir
-}
 
 fn world_states(path: &Path) -> Vec<Vec<u8>> {
     let bytes = std::fs::read(path).expect("read");

@@ -9,7 +9,7 @@ use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// Why a file operation failed.
@@ -35,13 +35,14 @@ pub enum FileError {
     },
 }
 
-/// Chunk size: what a crash can lose at most is the open chunk (shared/facts.md).
-pub const CHUNK_SIZE_BYTES: u64 = 1 << 20;
+/// Default chunk size: what a crash can lose at most is the open chunk (shared/facts.md). At
+/// 50 Hz with two robots a chunk closes every few seconds.
+pub const CHUNK_SIZE_BYTES: u64 = 256 * 1024;
 
 /// An open episode file.
-pub struct EpisodeFile {
+pub struct EpisodeFile<W: Write + Seek = File> {
     path: PathBuf,
-    writer: Writer<BufWriter<File>>,
+    writer: Writer<W>,
     schemas: HashMap<String, u16>,
     channels: HashMap<String, (u16, u32)>,
     /// Messages written.
@@ -49,20 +50,34 @@ pub struct EpisodeFile {
 }
 
 impl EpisodeFile {
-    /// Creates `path` (truncating an older file of the same episode).
-    pub fn create(path: &Path) -> Result<Self, FileError> {
-        let file = File::create(path).map_err(|source| FileError::Create {
-            path: path.to_owned(),
-            source,
-        })?;
+    /// Creates `path`; it must not exist (an earlier file of the episode is never overwritten).
+    pub fn create(path: &Path, chunk_size_bytes: u64) -> Result<Self, FileError> {
+        let file = File::options()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(|source| FileError::Create {
+                path: path.to_owned(),
+                source,
+            })?;
+        // Unbuffered on purpose: the MCAP writer assembles each chunk in memory and writes it in
+        // one go, so a finished chunk is in the kernel the moment it is written and survives a
+        // kill -9 of the recorder; a user-space buffer would hold back the last one.
+        Self::with_writer(path, file, chunk_size_bytes)
+    }
+}
+
+impl<W: Write + Seek> EpisodeFile<W> {
+    /// An episode file written to `writer`; `path` names it in errors and notices.
+    pub fn with_writer(path: &Path, writer: W, chunk_size_bytes: u64) -> Result<Self, FileError> {
         let writer = WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(CHUNK_SIZE_BYTES))
+            .chunk_size(Some(chunk_size_bytes))
             // The crate defaults to one zstd thread per core, which was slower here (facts.md).
             .compression_threads(0)
             .profile("mate")
             .library(concat!("mate-recorder ", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
+            .create(writer)
             .map_err(|source| FileError::Write {
                 path: path.to_owned(),
                 source,
@@ -160,5 +175,65 @@ impl EpisodeFile {
         }
         self.writer.finish().map_err(self.err())?;
         Ok(self.path)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Cursor;
+
+    /// A disk that fills up after `room` bytes.
+    struct FullDisk {
+        inner: Cursor<Vec<u8>>,
+        room: usize,
+    }
+
+    impl Write for FullDisk {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if self.inner.get_ref().len() + buf.len() > self.room {
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::StorageFull,
+                    "no space left on device",
+                ));
+            }
+            self.inner.write(buf)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for FullDisk {
+        fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    #[test]
+    fn a_full_disk_is_a_clear_error_naming_the_file_and_the_cause() {
+        let disk = FullDisk {
+            inner: Cursor::new(Vec::new()),
+            room: 64 * 1024,
+        };
+        let mut file =
+            EpisodeFile::with_writer(Path::new("full.mcap"), disk, 4 * 1024).expect("header fits");
+        let payload = vec![7u8; 512];
+        let mut error = None;
+        for t in 0..10_000u64 {
+            if let Err(e) = file.write("/x", "mate/v1/s/x", "mate.v1.Tick", &payload, t, t) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.expect("the disk must fill up");
+        assert!(
+            error.to_string().contains("cannot write full.mcap"),
+            "{error}"
+        );
+        let cause = std::error::Error::source(&error)
+            .map(ToString::to_string)
+            .unwrap_or_default();
+        assert!(cause.contains("no space left"), "{cause}");
     }
 }

@@ -193,6 +193,16 @@ impl Keys {
         format!("{}/control/clock", self.prefix)
     }
 
+    /// `control/history` — queryable of the authority: `HistoryRequest` → `HistoryReply`.
+    pub fn control_history(&self) -> String {
+        format!("{}/control/history", self.prefix)
+    }
+
+    /// `recording/status` — `mate.v1.RecorderStatus`, recorder → all, once a second.
+    pub fn recording_status(&self) -> String {
+        format!("{}/recording/status", self.prefix)
+    }
+
     /// `alive/{role}/{id}` — liveliness token of one service instance.
     pub fn alive(&self, role: Role, id: &str) -> Result<String, KeyError> {
         check_id("service id", id)?;
@@ -244,6 +254,8 @@ pub enum Key {
     RecordingClosed(String),
     /// `eais/manifest`.
     EaisManifest,
+    /// `recording/status`.
+    RecordingStatus,
 }
 
 /// A parsed key: its session and what it is.
@@ -294,6 +306,7 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
             Key::RecordingClosed((*episode).to_owned())
         }
         ["eais", "manifest"] => Key::EaisManifest,
+        ["recording", "status"] => Key::RecordingStatus,
         _ => return Err(unknown()),
     };
     Ok(ParsedKey {
@@ -325,6 +338,8 @@ mod tests {
             (k.control_episode(), Key::Control("episode".into())),
             (k.control_scene(), Key::Control("scene".into())),
             (k.control_clock(), Key::Control("clock".into())),
+            (k.control_history(), Key::Control("history".into())),
+            (k.recording_status(), Key::RecordingStatus),
             (
                 k.alive(Role::Renderer, "r-2").unwrap(),
                 Key::Alive(Role::Renderer, "r-2".into()),

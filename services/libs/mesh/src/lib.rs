@@ -12,9 +12,11 @@
 
 pub mod clock;
 mod config;
+mod history;
 mod shutdown;
 
 pub use config::{MeshConfig, Mode};
+pub use history::{DEFAULT_HISTORY_TICKS, History};
 pub use shutdown::Shutdown;
 
 use mate_codec::{CodecError, Wire, decode, encode, encoding_of};
@@ -71,9 +73,11 @@ pub(crate) fn zerr(what: &'static str) -> impl FnOnce(zenoh::Error) -> MeshError
     }
 }
 
-/// A declared publisher of one message type on one key.
+/// A declared publisher of one message type on one key, optionally keeping what it puts in a
+/// [`History`].
 pub struct Publisher<M> {
     inner: zenoh::pubsub::Publisher<'static>,
+    history: Option<Arc<History>>,
     _type: std::marker::PhantomData<fn(&M)>,
 }
 
@@ -89,18 +93,29 @@ impl<M: Wire> Publisher<M> {
             .map_err(zerr("declare publisher"))?;
         Ok(Self {
             inner,
+            history: None,
             _type: std::marker::PhantomData,
         })
     }
 
-    /// Puts one message.
-    pub async fn put(&self, message: &M) -> Result<(), MeshError> {
-        self.inner.put(encode(message)).await.map_err(zerr("put"))
+    /// Keeps every message put from now on in `history` (the authority's publishers).
+    pub fn with_history(mut self, history: Arc<History>) -> Self {
+        self.history = Some(history);
+        self
     }
 
-    /// Puts already-encoded bytes of type `M` (a message encoded once and both published and
-    /// kept, as the authority does with world state).
+    /// Puts one message.
+    pub async fn put(&self, message: &M) -> Result<(), MeshError> {
+        self.put_encoded(encode(message)).await
+    }
+
+    /// Puts already-encoded bytes of type `M`.
     pub async fn put_encoded(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        if let Some(history) = &self.history {
+            let schema = M::full_name();
+            let tick = mate_codec::tick_of(&schema, &bytes).unwrap_or(0);
+            history.record(self.key(), &schema, &bytes, tick);
+        }
         self.inner.put(bytes).await.map_err(zerr("put"))
     }
 

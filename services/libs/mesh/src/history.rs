@@ -1,0 +1,142 @@
+//! The authority's recent history: every sample it published for the last ticks, so that a
+//! recorder can repair gaps and resume after a restart (`control/history`).
+//!
+//! Zenoh's reliability retransmits nothing end to end and puts can be dropped under congestion
+//! (shared/facts.md), so the only copy that can fill a hole is the publisher's. The history holds
+//! `capacity_ticks` ticks (30 s at 50 Hz by default): the longest gap a recording can recover.
+
+use mate_proto::v1;
+use std::collections::VecDeque;
+use std::sync::Mutex;
+
+/// Ticks held by default: 30 s at 50 Hz.
+pub const DEFAULT_HISTORY_TICKS: usize = 1500;
+
+#[derive(Default)]
+struct Inner {
+    capacity_ticks: usize,
+    started: Option<v1::EpisodeStarted>,
+    ended: Option<v1::EpisodeEnded>,
+    ticks: VecDeque<(u64, Vec<v1::HistorySample>)>,
+}
+
+/// A bounded, shareable history of published samples.
+pub struct History {
+    inner: Mutex<Inner>,
+}
+
+impl History {
+    /// A history holding the last `capacity_ticks` ticks.
+    pub fn new(capacity_ticks: usize) -> Self {
+        Self {
+            inner: Mutex::new(Inner {
+                capacity_ticks: capacity_ticks.max(1),
+                ..Inner::default()
+            }),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Starts the history of a new episode (the previous one is forgotten).
+    pub fn begin(&self, started: v1::EpisodeStarted) {
+        let mut inner = self.lock();
+        inner.started = Some(started);
+        inner.ended = None;
+        inner.ticks.clear();
+    }
+
+    /// Marks the episode ended.
+    pub fn end(&self, ended: v1::EpisodeEnded) {
+        self.lock().ended = Some(ended);
+    }
+
+    /// Records one sample as published.
+    pub fn record(&self, key: &str, schema: &str, payload: &[u8], tick: u64) {
+        let mut inner = self.lock();
+        if inner.started.is_none() {
+            return;
+        }
+        let sample = v1::HistorySample {
+            key: key.to_owned(),
+            schema: schema.to_owned(),
+            payload: payload.to_vec(),
+            tick,
+        };
+        match inner.ticks.back_mut() {
+            Some((t, samples)) if *t == tick => samples.push(sample),
+            _ => {
+                inner.ticks.push_back((tick, vec![sample]));
+                while inner.ticks.len() > inner.capacity_ticks {
+                    inner.ticks.pop_front();
+                }
+            }
+        }
+    }
+
+    /// Answers a history request.
+    pub fn reply(&self, request: &v1::HistoryRequest) -> v1::HistoryReply {
+        let inner = self.lock();
+        let Some(started) = inner.started.clone() else {
+            return v1::HistoryReply::default();
+        };
+        if !request.episode_id.is_empty() && request.episode_id != started.episode_id {
+            return v1::HistoryReply {
+                episode_id: started.episode_id.clone(),
+                running: inner.ended.is_none(),
+                ..Default::default()
+            };
+        }
+        let samples = inner
+            .ticks
+            .iter()
+            .filter(|(t, _)| (request.from_tick..=request.to_tick).contains(t))
+            .flat_map(|(_, s)| s.iter().cloned())
+            .collect();
+        v1::HistoryReply {
+            episode_id: started.episode_id.clone(),
+            oldest_tick: inner.ticks.front().map_or(0, |(t, _)| *t),
+            newest_tick: inner.ticks.back().map_or(0, |(t, _)| *t),
+            started: Some(started),
+            samples,
+            running: inner.ended.is_none(),
+            ended: inner.ended.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holds_the_last_ticks_of_the_current_episode() {
+        let h = History::new(3);
+        h.record("k", "s", b"ignored before begin", 0);
+        h.begin(v1::EpisodeStarted {
+            episode_id: "e1".into(),
+            ..Default::default()
+        });
+        for t in 0..5 {
+            h.record("a", "s", &[t as u8], t);
+            h.record("b", "s", &[t as u8], t);
+        }
+        let r = h.reply(&v1::HistoryRequest {
+            episode_id: String::new(),
+            from_tick: 0,
+            to_tick: 10,
+        });
+        assert_eq!((r.oldest_tick, r.newest_tick, r.samples.len()), (2, 4, 6));
+        assert!(r.running);
+        let other = h.reply(&v1::HistoryRequest {
+            episode_id: "e0".into(),
+            from_tick: 0,
+            to_tick: 10,
+        });
+        assert!(other.samples.is_empty());
+        h.end(v1::EpisodeEnded::default());
+        assert!(!h.reply(&v1::HistoryRequest::default()).running);
+    }
+}

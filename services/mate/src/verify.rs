@@ -1,0 +1,301 @@
+//! `mate verify` and `mate recover`: integrity and coverage of episode files, and the rewrite
+//! of a file cut short by a crash into a complete one.
+
+use anyhow::Context;
+use mate_proto::v1;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// What one file holds.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FileCheck {
+    /// The file.
+    pub path: String,
+    /// Whether it has its summary and footer (false: cut short).
+    pub finalized: bool,
+    /// Messages read.
+    pub messages: u64,
+    /// Messages whose payload does not decode with its schema.
+    pub decode_errors: u64,
+    /// Why reading stopped before the end, if it did (a truncated last chunk).
+    pub damaged: Option<String>,
+    /// Ticks complete in this file (tick, world state and every robot state).
+    pub complete_ticks: u64,
+    /// The recorder's `complete` flag in the file's manifest, if it has one.
+    pub manifest_complete: Option<bool>,
+}
+
+/// The verdict over the files of one episode.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Verification {
+    /// Episode id (from the start event).
+    pub episode_id: String,
+    /// Per-file results.
+    pub files: Vec<FileCheck>,
+    /// Ticks the episode has (from the manifest or the start event).
+    pub ticks_expected: u64,
+    /// Ticks complete in at least one of the files.
+    pub ticks_covered: u64,
+    /// Ticks complete in none of them.
+    pub missing_ticks: Vec<u64>,
+    /// Everything there and decodable.
+    pub ok: bool,
+}
+
+#[derive(Default)]
+struct Coverage {
+    robots: u32,
+    per_tick: BTreeMap<u64, (bool, bool, u32)>,
+}
+
+impl Coverage {
+    fn complete(&self) -> impl Iterator<Item = u64> + '_ {
+        self.per_tick
+            .iter()
+            .filter(|(_, (t, w, r))| *t && *w && *r >= self.robots)
+            .map(|(k, _)| *k)
+    }
+}
+
+fn decodes(schema: &str, data: &[u8]) -> bool {
+    use mate_codec::decode_untagged as d;
+    match schema {
+        "mate.v1.Tick" => d::<v1::Tick>(data).is_ok(),
+        "mate.v1.RobotState" => d::<v1::RobotState>(data).is_ok(),
+        "mate.v1.WorldState" => d::<v1::WorldState>(data).is_ok(),
+        "mate.v1.Command" => d::<v1::Command>(data).is_ok(),
+        "mate.v1.Event" => d::<v1::Event>(data).is_ok(),
+        "mate.v1.CameraFrame" => d::<v1::CameraFrame>(data).is_ok(),
+        _ => true,
+    }
+}
+
+fn check_file(
+    path: &Path,
+    union: &mut BTreeMap<u64, bool>,
+    expected: &mut u64,
+    episode: &mut String,
+) -> anyhow::Result<FileCheck> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    let mut check = FileCheck {
+        path: path.display().to_string(),
+        finalized: false,
+        messages: 0,
+        decode_errors: 0,
+        damaged: None,
+        complete_ticks: 0,
+        manifest_complete: None,
+    };
+    let mut cov = Coverage::default();
+    for message in stream {
+        let message = match message {
+            Ok(m) => m,
+            Err(err) => {
+                check.damaged = Some(err.to_string());
+                break;
+            }
+        };
+        check.messages += 1;
+        let schema = message
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.as_str())
+            .unwrap_or_default();
+        if !decodes(schema, &message.data) {
+            check.decode_errors += 1;
+            continue;
+        }
+        let tick = mate_codec::tick_of(schema, &message.data).unwrap_or(0);
+        let slot = cov.per_tick.entry(tick).or_default();
+        match schema {
+            "mate.v1.Tick" => slot.0 = true,
+            "mate.v1.WorldState" => slot.1 = true,
+            "mate.v1.RobotState" => slot.2 += 1,
+            "mate.v1.Event" => {
+                if let Ok(v1::Event {
+                    kind: Some(v1::event::Kind::EpisodeStarted(s)),
+                    ..
+                }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
+                {
+                    cov.robots = s.robots.len() as u32;
+                    *expected = (*expected).max(s.planned_ticks + 1);
+                    *episode = s.episode_id;
+                }
+                if let Ok(v1::Event {
+                    kind: Some(v1::event::Kind::EpisodeEnded(e)),
+                    ..
+                }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
+                {
+                    *expected = e.last_tick + 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+        check.finalized = true;
+        for index in &summary.metadata_indexes {
+            if let Ok(m) = mcap::read::metadata(&bytes, index) {
+                if m.name == "mate.episode" {
+                    check.manifest_complete = m.metadata.get("complete").map(|v| v == "true");
+                    if let Some(n) = m
+                        .metadata
+                        .get("ticks_expected")
+                        .and_then(|v| v.parse::<u64>().ok())
+                    {
+                        *expected = n;
+                    }
+                    if cov.robots == 0 {
+                        cov.robots = m
+                            .metadata
+                            .get("robots")
+                            .and_then(|r| serde_json::from_str::<Vec<serde_json::Value>>(r).ok())
+                            .map_or(0, |v| v.len() as u32);
+                    }
+                }
+            }
+        }
+    }
+    for t in cov.complete() {
+        check.complete_ticks += 1;
+        union.insert(t, true);
+    }
+    Ok(check)
+}
+
+/// Verifies the files of one episode (an original and any `.rN` resumed after a restart).
+pub fn verify(paths: &[PathBuf]) -> anyhow::Result<Verification> {
+    let mut union = BTreeMap::new();
+    let mut expected = 0;
+    let mut episode_id = String::new();
+    let mut files = Vec::new();
+    for path in paths {
+        files.push(check_file(
+            path,
+            &mut union,
+            &mut expected,
+            &mut episode_id,
+        )?);
+    }
+    let missing_ticks: Vec<u64> = (0..expected).filter(|t| !union.contains_key(t)).collect();
+    let ticks_covered = expected - missing_ticks.len() as u64;
+    let ok = expected > 0
+        && missing_ticks.is_empty()
+        && files.iter().all(|f| f.decode_errors == 0)
+        && files.iter().any(|f| f.finalized);
+    Ok(Verification {
+        episode_id,
+        files,
+        ticks_expected: expected,
+        ticks_covered,
+        missing_ticks,
+        ok,
+    })
+}
+
+impl std::fmt::Display for Verification {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(
+            f,
+            "episode {}: {}",
+            self.episode_id,
+            if self.ok { "OK" } else { "NOT OK" }
+        )?;
+        writeln!(
+            f,
+            "  ticks {}/{} covered, {} missing",
+            self.ticks_covered,
+            self.ticks_expected,
+            self.missing_ticks.len()
+        )?;
+        for c in &self.files {
+            let state = match (&c.damaged, c.finalized) {
+                (_, true) => "finalized".to_owned(),
+                (Some(why), false) => format!("cut short ({why}); `mate recover` rewrites it"),
+                (None, false) => "not finalized".to_owned(),
+            };
+            writeln!(
+                f,
+                "  {}: {state}; {} messages, {} undecodable, {} complete ticks",
+                c.path, c.messages, c.decode_errors, c.complete_ticks
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Rewrites a file cut short by a crash into a complete file at `out`: every message of its
+/// finished chunks, then a `mate.episode` manifest marked `recovered`.
+pub fn recover(path: &Path, out: &Path) -> anyhow::Result<Verification> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let file = std::fs::File::options()
+        .write(true)
+        .create_new(true)
+        .open(out)
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let mut writer = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .profile("mate")
+        .create(std::io::BufWriter::new(file))?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )?;
+    let mut kept = 0u64;
+    let mut stopped = String::new();
+    let mut started: Option<v1::EpisodeStarted> = None;
+    for message in stream {
+        let message = match message {
+            Ok(m) => m,
+            Err(err) => {
+                stopped = err.to_string();
+                break;
+            }
+        };
+        if started.is_none()
+            && message
+                .channel
+                .schema
+                .as_ref()
+                .is_some_and(|s| s.name == "mate.v1.Event")
+        {
+            if let Ok(v1::Event {
+                kind: Some(v1::event::Kind::EpisodeStarted(s)),
+                ..
+            }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
+            {
+                started = Some(s);
+            }
+        }
+        writer.write(&message)?;
+        kept += 1;
+    }
+    let mut manifest = BTreeMap::from([
+        ("recovered_from".to_owned(), path.display().to_string()),
+        ("recovered_messages".to_owned(), kept.to_string()),
+        ("recovery_stopped_at".to_owned(), stopped),
+        ("complete".to_owned(), "false".to_owned()),
+    ]);
+    if let Some(s) = &started {
+        manifest.insert("episode_id".into(), s.episode_id.clone());
+        manifest.insert("task".into(), s.task.clone());
+        manifest.insert("seed".into(), s.seed.to_string());
+        manifest.insert("planned_ticks".into(), s.planned_ticks.to_string());
+        let robots: Vec<serde_json::Value> = s.robots.iter().map(|r| serde_json::json!({"robot": r.robot_index, "device_id": r.device_id, "role": r.role})).collect();
+        manifest.insert("robots".into(), serde_json::Value::from(robots).to_string());
+    }
+    writer.write_metadata(&mcap::records::Metadata {
+        name: "mate.episode".into(),
+        metadata: manifest,
+    })?;
+    writer.finish()?;
+    drop(writer);
+    verify(&[out.to_owned()])
+}

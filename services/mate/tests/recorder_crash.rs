@@ -1,0 +1,176 @@
+//! The recorder survives what kills other recorders: kill -9 mid-episode then a restart (the files
+//! verify, the restarted one backfilled from history), and SIGTERM (the file is finalized with
+//! its manifest, marked incomplete).
+
+mod common;
+
+use common::{MATE, Procs, endpoint, mcap_files, spawn, spawn_captured, temp_dir, terminate};
+use std::process::Command;
+use std::time::Duration;
+
+fn mesh(endpoint: &str, out: &str) -> Procs {
+    let mut procs = Procs(Vec::new());
+    procs.0.push(spawn(&[
+        "authority",
+        "--session",
+        "crash",
+        "--listen",
+        endpoint,
+    ]));
+    std::thread::sleep(Duration::from_millis(300));
+    for robot in ["0", "1"] {
+        procs.0.push(spawn(&[
+            "gateway",
+            "--session",
+            "crash",
+            "--connect",
+            endpoint,
+            "--robot",
+            robot,
+        ]));
+    }
+    procs.0.push(spawn(&[
+        "recorder",
+        "--session",
+        "crash",
+        "--connect",
+        endpoint,
+        "--out",
+        out,
+    ]));
+    procs
+}
+
+fn episode(endpoint: &str) -> std::process::Child {
+    spawn_captured(&[
+        "episode",
+        "--session",
+        "crash",
+        "--connect",
+        endpoint,
+        "--pace",
+        "realtime",
+        "--ticks",
+        "300",
+        "--seed",
+        "9",
+    ])
+}
+
+#[test]
+fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
+    let (ep, out) = (endpoint(), temp_dir("kill9"));
+    let out_arg = out.to_str().expect("utf-8");
+    let mut procs = mesh(&ep, out_arg);
+    let run = episode(&ep);
+    std::thread::sleep(Duration::from_millis(3500));
+    let recorder = procs.0.pop().expect("recorder");
+    let mut recorder = recorder;
+    recorder.kill().expect("kill -9");
+    recorder.wait().expect("reap");
+    std::thread::sleep(Duration::from_millis(800));
+    procs.0.push(spawn(&[
+        "recorder",
+        "--session",
+        "crash",
+        "--connect",
+        &ep,
+        "--out",
+        out_arg,
+    ]));
+    let output = run.wait_with_output().expect("episode");
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert!(output.status.success(), "episode: {stdout}");
+    assert!(
+        stdout.contains("301/301 recorded, 0 missing"),
+        "the restarted recorder must backfill: {stdout}"
+    );
+    drop(procs);
+
+    let files = mcap_files(&out);
+    assert_eq!(
+        files.len(),
+        2,
+        "the killed file and the resumed one: {files:?}"
+    );
+    let cut = files
+        .iter()
+        .find(|p| !p.to_string_lossy().contains(".r1."))
+        .expect("original");
+    let resumed = files
+        .iter()
+        .find(|p| p.to_string_lossy().contains(".r1."))
+        .expect("resumed");
+    let both = Command::new(MATE)
+        .arg("verify")
+        .args(&files)
+        .output()
+        .expect("verify");
+    assert!(
+        both.status.success(),
+        "{}",
+        String::from_utf8_lossy(&both.stdout)
+    );
+    let alone = mate::verify::verify(&[cut.clone()]).expect("verify cut");
+    assert!(
+        !alone.files[0].finalized,
+        "a killed writer cannot have finalized"
+    );
+    assert!(
+        alone.files[0].messages > 0,
+        "finished chunks of the killed file stay readable"
+    );
+    assert_eq!(alone.files[0].decode_errors, 0);
+    let resumed_alone = mate::verify::verify(&[resumed.clone()]).expect("verify resumed");
+    assert!(resumed_alone.ok, "{resumed_alone}");
+    let recovered = out.join("recovered.mcap");
+    let status = Command::new(MATE)
+        .arg("recover")
+        .arg(cut)
+        .arg("--out")
+        .arg(&recovered)
+        .status()
+        .expect("recover");
+    assert!(status.success());
+    let check = mate::verify::verify(&[recovered]).expect("verify recovered");
+    assert!(check.files[0].finalized);
+    assert_eq!(
+        check.files[0].messages, alone.files[0].messages,
+        "recover keeps every readable message"
+    );
+    let _ = std::fs::remove_dir_all(out);
+}
+
+#[test]
+fn sigterm_finalizes_the_file_with_its_manifest() {
+    let (ep, out) = (endpoint(), temp_dir("sigterm"));
+    let out_arg = out.to_str().expect("utf-8");
+    let mut procs = mesh(&ep, out_arg);
+    let run = episode(&ep);
+    std::thread::sleep(Duration::from_millis(2500));
+    let mut recorder = procs.0.pop().expect("recorder");
+    terminate(&recorder);
+    let status = recorder.wait().expect("recorder exit");
+    assert!(
+        status.success(),
+        "the recorder drains on SIGTERM and exits cleanly: {status}"
+    );
+    let _ = run.wait_with_output();
+    drop(procs);
+    let files = mcap_files(&out);
+    assert_eq!(files.len(), 1);
+    let inspection = mate::inspect::inspect(&files[0]).expect("inspect");
+    assert!(
+        inspection.finalized,
+        "SIGTERM must leave a finalized file, not an empty or cut one"
+    );
+    let manifest = &inspection.metadata["mate.episode"];
+    assert_eq!(manifest["complete"], "false");
+    assert!(
+        manifest["problems"].contains("shut down before the episode ended"),
+        "{manifest:?}"
+    );
+    let ticks: u64 = manifest["ticks_recorded"].parse().expect("ticks");
+    assert!(ticks > 50, "ticks recorded before SIGTERM: {ticks}");
+    let _ = std::fs::remove_dir_all(out);
+}

@@ -1,0 +1,601 @@
+//! The writer thread: files, coverage, repair from history, resume, status.
+
+use crate::RecorderConfig;
+use crate::file::EpisodeFile;
+use crate::manifest::{EpisodeFacts, scene_metadata};
+use mate_keyspace::{Key, Keys};
+use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, query, wall_nanos};
+use mate_proto::v1;
+use mcap::Attachment;
+use mcap::records::Metadata;
+use std::borrow::Cow;
+use std::collections::HashSet;
+use std::hash::{Hash, Hasher};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc::Receiver;
+
+/// Most ticks asked of the history in one query (keeps replies to a few MB).
+const HISTORY_CHUNK_TICKS: u64 = 100;
+
+struct OpenEpisode {
+    file: EpisodeFile,
+    started: v1::EpisodeStarted,
+    scene: Option<v1::SceneDescription>,
+    /// Per tick: (tick message seen, world state seen, robot states seen).
+    ticks: Vec<(bool, bool, u32)>,
+    newest_tick: u64,
+    written: HashSet<u64>,
+    stages: Vec<(u64, u32, String)>,
+    robot_states: u64,
+    commands: u64,
+    repaired: u64,
+    resumed_from: Option<u64>,
+    ticks_since_repair: u64,
+    last_sample: Instant,
+    write_error: Option<String>,
+}
+
+impl OpenEpisode {
+    fn robots(&self) -> u32 {
+        self.started.robots.len() as u32
+    }
+
+    fn complete(&self, tick: u64) -> bool {
+        let robots = self.robots();
+        self.ticks
+            .get(tick as usize)
+            .is_some_and(|&(t, w, r)| t && w && r >= robots)
+    }
+
+    fn incomplete_up_to(&self, last: u64) -> Vec<u64> {
+        (0..=last).filter(|t| !self.complete(*t)).collect()
+    }
+}
+
+pub(crate) struct Writer {
+    config: RecorderConfig,
+    keys: Keys,
+    session: mate_mesh::Session,
+    open: Option<OpenEpisode>,
+    stats: Arc<ChannelStats>,
+    status: Publisher<v1::RecorderStatus>,
+    handle: tokio::runtime::Handle,
+    loss_state: u64,
+    injected_losses: u64,
+    prefix: String,
+}
+
+fn fingerprint(topic: &str, tick: u64, payload: &[u8]) -> u64 {
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    topic.hash(&mut h);
+    tick.hash(&mut h);
+    payload.hash(&mut h);
+    h.finish()
+}
+
+fn chain(err: &dyn std::error::Error) -> String {
+    let mut out = vec![err.to_string()];
+    let mut source = err.source();
+    while let Some(e) = source {
+        out.push(e.to_string());
+        source = e.source();
+    }
+    out.join(": ")
+}
+
+impl Writer {
+    pub fn new(
+        config: RecorderConfig,
+        keys: Keys,
+        session: mate_mesh::Session,
+        stats: Arc<ChannelStats>,
+        status: Publisher<v1::RecorderStatus>,
+        handle: tokio::runtime::Handle,
+    ) -> Self {
+        let prefix = format!("mate/v1/{}", keys.session());
+        Self {
+            config,
+            keys,
+            session,
+            open: None,
+            stats,
+            status,
+            handle,
+            loss_state: 0x5EED,
+            injected_losses: 0,
+            prefix,
+        }
+    }
+
+    pub fn run(mut self, mut rx: Receiver<Received>, shutdown: Shutdown) {
+        self.resume_if_running();
+        let mut last_status = Instant::now();
+        enum Next {
+            Sample(Received),
+            Idle,
+            Stop,
+        }
+        loop {
+            let next = self.handle.block_on(async {
+                tokio::select! {
+                    biased;
+                    sample = rx.recv() => sample.map_or(Next::Stop, Next::Sample),
+                    _ = shutdown.wait() => Next::Stop,
+                    _ = tokio::time::sleep(Duration::from_millis(500)) => Next::Idle,
+                }
+            });
+            match next {
+                Next::Sample(sample) => self.on_sample(sample),
+                Next::Idle => {}
+                Next::Stop => break,
+            }
+            if last_status.elapsed() >= Duration::from_secs(1) {
+                last_status = Instant::now();
+                self.publish_status(rx.len() as u64);
+                self.close_if_ended_silently();
+            }
+        }
+        while let Ok(sample) = rx.try_recv() {
+            self.on_sample(sample);
+        }
+        if self.open.is_some() {
+            self.close(None, "recorder shut down before the episode ended");
+        }
+    }
+
+    /// Deterministic loss injection (SplitMix64 over the sample count).
+    fn inject_loss(&mut self) -> bool {
+        if self.config.inject_loss_fraction <= 0.0 {
+            return false;
+        }
+        self.loss_state = self.loss_state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.loss_state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        let u = ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64;
+        u < self.config.inject_loss_fraction
+    }
+
+    fn on_sample(&mut self, sample: Received) {
+        let Ok(parsed) = mate_keyspace::parse(&sample.key) else {
+            return;
+        };
+        if matches!(
+            parsed.key,
+            Key::RecordingClosed(_) | Key::EaisManifest | Key::RecordingStatus
+        ) {
+            return;
+        }
+        let Some(schema) = mate_codec::schema_of(&sample.encoding) else {
+            return;
+        };
+        if self.inject_loss() {
+            self.injected_losses += 1;
+            return;
+        }
+        let mut ended = None;
+        match parsed.key {
+            Key::WorldEvents => {
+                if let Ok(event) = sample.decode::<v1::Event>() {
+                    match event.kind {
+                        Some(v1::event::Kind::EpisodeStarted(started)) => {
+                            if self
+                                .open
+                                .as_ref()
+                                .is_none_or(|o| o.started.episode_id != started.episode_id)
+                            {
+                                self.open_episode(started, None);
+                            }
+                        }
+                        Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end),
+                        _ => {}
+                    }
+                }
+            }
+            Key::Tick => {
+                // A tick of an episode we have no file for: its start event was lost (or we
+                // restarted). The history knows the episode.
+                if let Ok(tick) = sample.decode::<v1::Tick>() {
+                    if self
+                        .open
+                        .as_ref()
+                        .is_none_or(|o| o.started.episode_id != tick.episode_id)
+                        && !tick.episode_id.is_empty()
+                    {
+                        self.adopt_from_history(&tick.episode_id);
+                    }
+                }
+            }
+            _ => {}
+        }
+        self.write(&sample.key, &schema, &sample.payload, false);
+        if let Some(open) = &mut self.open {
+            open.last_sample = Instant::now();
+        }
+        self.repair_periodically();
+        if let Some(end) = ended {
+            self.finish(end);
+        }
+    }
+
+    /// Writes one sample into the open file unless it is already there; updates coverage.
+    fn write(&mut self, key: &str, schema: &str, payload: &[u8], repaired: bool) {
+        let Some(open) = self.open.as_mut() else {
+            return;
+        };
+        let tick = mate_codec::tick_of(schema, payload).unwrap_or(0);
+        let topic = key.strip_prefix(&self.prefix).unwrap_or(key);
+        if !open.written.insert(fingerprint(topic, tick, payload)) {
+            return;
+        }
+        if let Ok(parsed) = mate_keyspace::parse(key) {
+            let slot = tick as usize;
+            if open.ticks.len() <= slot
+                && matches!(parsed.key, Key::Tick | Key::WorldState | Key::RobotState(_))
+            {
+                open.ticks.resize(slot + 1, (false, false, 0));
+            }
+            match parsed.key {
+                Key::Tick => {
+                    open.ticks[slot].0 = true;
+                    open.newest_tick = open.newest_tick.max(tick);
+                    open.ticks_since_repair += 1;
+                }
+                Key::WorldState => {
+                    open.ticks[slot].1 = true;
+                    if let Ok(world) = mate_codec::decode_untagged::<v1::WorldState>(payload) {
+                        let last_stage = open.stages.last().map_or(0, |s| s.1);
+                        if world.stage != last_stage && world.stage != 0 {
+                            open.stages.push((tick, world.stage, String::new()));
+                        }
+                    }
+                }
+                Key::RobotState(_) => {
+                    open.ticks[slot].2 += 1;
+                    open.robot_states += 1;
+                }
+                Key::RobotCmd(_) => open.commands += 1,
+                _ => {}
+            }
+        }
+        if repaired {
+            open.repaired += 1;
+        }
+        if open.write_error.is_some() {
+            return;
+        }
+        let log_time = tick.saturating_mul(open.started.period_nanos);
+        if let Err(err) = open
+            .file
+            .write(topic, key, schema, payload, log_time, wall_nanos())
+        {
+            let text = chain(&err);
+            tracing::error!(error = %text, "episode file write failed; the episode is marked incomplete");
+            open.write_error = Some(text);
+        }
+    }
+
+    fn history(&self, episode_id: &str, from_tick: u64, to_tick: u64) -> Option<v1::HistoryReply> {
+        let request = v1::HistoryRequest {
+            episode_id: episode_id.to_owned(),
+            from_tick,
+            to_tick,
+        };
+        let result = self.handle.block_on(query::<_, v1::HistoryReply>(
+            &self.session,
+            &self.keys.control_history(),
+            &request,
+            Duration::from_secs(5),
+        ));
+        match result {
+            Ok(reply) => Some(reply),
+            Err(err) => {
+                tracing::warn!(error = %chain(&err), "history not available");
+                None
+            }
+        }
+    }
+
+    /// Writes every sample the history holds for `ticks` (coalesced into ranges).
+    fn repair(&mut self, ticks: &[u64]) {
+        let Some(id) = self.open.as_ref().map(|o| o.started.episode_id.clone()) else {
+            return;
+        };
+        let mut ranges: Vec<(u64, u64)> = Vec::new();
+        for &t in ticks {
+            match ranges.last_mut() {
+                Some((lo, hi)) if *hi + 1 == t && t - *lo < HISTORY_CHUNK_TICKS => *hi = t,
+                _ => ranges.push((t, t)),
+            }
+        }
+        for (lo, hi) in ranges {
+            let Some(reply) = self.history(&id, lo, hi) else {
+                return;
+            };
+            if reply.episode_id != id {
+                return;
+            }
+            for s in reply.samples {
+                self.write(&s.key, &s.schema, &s.payload, true);
+            }
+        }
+    }
+
+    fn repair_periodically(&mut self) {
+        let every = self.config.repair_every_ticks.max(1);
+        let Some(open) = self.open.as_ref() else {
+            return;
+        };
+        if open.ticks_since_repair < every {
+            return;
+        }
+        // The newest ticks may still be in flight; repair up to a few ticks behind.
+        let upto = open.newest_tick.saturating_sub(3);
+        let missing = open.incomplete_up_to(upto);
+        if let Some(open) = self.open.as_mut() {
+            open.ticks_since_repair = 0;
+        }
+        if !missing.is_empty() {
+            tracing::debug!(missing = missing.len(), "repairing from history");
+            self.repair(&missing);
+        }
+    }
+
+    /// Whole-window reconciliation: every sample the history still holds that the file lacks.
+    fn reconcile(&mut self) {
+        let Some(id) = self.open.as_ref().map(|o| o.started.episode_id.clone()) else {
+            return;
+        };
+        let Some(status) = self.history(&id, 1, 0) else {
+            return;
+        };
+        if status.episode_id != id {
+            return;
+        }
+        let mut lo = status.oldest_tick;
+        while lo <= status.newest_tick {
+            let hi = (lo + HISTORY_CHUNK_TICKS - 1).min(status.newest_tick);
+            let Some(reply) = self.history(&id, lo, hi) else {
+                return;
+            };
+            for s in reply.samples {
+                self.write(&s.key, &s.schema, &s.payload, true);
+            }
+            lo = hi + 1;
+        }
+    }
+
+    fn resume_if_running(&mut self) {
+        let Some(status) = self.history("", 1, 0) else {
+            return;
+        };
+        if !status.running {
+            return;
+        }
+        if let Some(started) = status.started {
+            tracing::warn!(episode = %started.episode_id, oldest = status.oldest_tick, "an episode is running: resuming it and backfilling from history");
+            self.open_episode(started, Some(status.oldest_tick));
+            self.reconcile();
+        }
+    }
+
+    fn adopt_from_history(&mut self, episode_id: &str) {
+        let Some(status) = self.history(episode_id, 1, 0) else {
+            return;
+        };
+        if let Some(started) = status.started.filter(|s| s.episode_id == episode_id) {
+            tracing::warn!(episode = %episode_id, "start event missed: opening the episode from history");
+            self.open_episode(started, None);
+            self.reconcile();
+        }
+    }
+
+    fn close_if_ended_silently(&mut self) {
+        let Some(open) = self.open.as_ref() else {
+            return;
+        };
+        if open.last_sample.elapsed() < Duration::from_secs(2) {
+            return;
+        }
+        let id = open.started.episode_id.clone();
+        if let Some(status) = self.history(&id, 1, 0) {
+            if status.episode_id == id && !status.running {
+                if let Some(ended) = status.ended {
+                    tracing::warn!(episode = %id, "end event missed: closing from history");
+                    self.finish(ended);
+                }
+            }
+        }
+    }
+
+    fn open_episode(&mut self, started: v1::EpisodeStarted, resumed_from: Option<u64>) {
+        if self.open.is_some() {
+            self.close(None, "a new episode started before this one ended");
+        }
+        let scene = self
+            .handle
+            .block_on(query::<_, v1::SceneDescription>(&self.session, &self.keys.control_scene(), &v1::SceneDescription::default(), Duration::from_secs(2)))
+            .map_err(|err| tracing::warn!(error = %chain(&err), "scene not available; recording without it"))
+            .ok();
+        // Never overwrite: a restarted recorder writes the next free `{episode}.r{n}.mcap`.
+        let mut path = self
+            .config
+            .out_dir
+            .join(format!("{}.mcap", started.episode_id));
+        let mut n = 1;
+        while path.exists() {
+            path = self
+                .config
+                .out_dir
+                .join(format!("{}.r{n}.mcap", started.episode_id));
+            n += 1;
+        }
+        match EpisodeFile::create(&path, self.config.chunk_size_bytes) {
+            Ok(file) => {
+                tracing::info!(episode = %started.episode_id, path = %path.display(), "recording");
+                let planned = started.planned_ticks as usize + 1;
+                self.open = Some(OpenEpisode {
+                    file,
+                    started,
+                    scene,
+                    ticks: vec![(false, false, 0); planned],
+                    newest_tick: 0,
+                    written: HashSet::new(),
+                    stages: Vec::new(),
+                    robot_states: 0,
+                    commands: 0,
+                    repaired: 0,
+                    resumed_from,
+                    ticks_since_repair: 0,
+                    last_sample: Instant::now(),
+                    write_error: None,
+                });
+            }
+            Err(err) => tracing::error!(error = %chain(&err), "cannot record episode"),
+        }
+    }
+
+    fn finish(&mut self, ended: v1::EpisodeEnded) {
+        // Repair everything the history still holds, then close.
+        self.reconcile();
+        self.close(Some(ended), "");
+    }
+
+    fn publish_status(&self, queue_depth: u64) {
+        let (episode_id, messages, newest, recorded, missing, repaired) = match &self.open {
+            Some(o) => {
+                let upto = o.newest_tick.saturating_sub(3);
+                let missing = o.incomplete_up_to(upto).len() as u64;
+                let recorded = (0..=o.newest_tick).filter(|t| o.complete(*t)).count() as u64;
+                (
+                    o.started.episode_id.clone(),
+                    o.file.messages,
+                    o.newest_tick,
+                    recorded,
+                    missing,
+                    o.repaired,
+                )
+            }
+            None => Default::default(),
+        };
+        let dropped = self.stats.dropped();
+        if dropped > 0 {
+            tracing::warn!(
+                dropped,
+                queue_depth,
+                "recorder queue overflowed; gaps are being repaired from history"
+            );
+        }
+        let status = v1::RecorderStatus {
+            episode_id,
+            messages,
+            newest_tick: newest,
+            ticks_recorded: recorded,
+            ticks_missing: missing,
+            dropped_samples: dropped,
+            repaired_samples: repaired,
+            queue_depth,
+            injected_losses: self.injected_losses,
+        };
+        if let Err(err) = self.handle.block_on(self.status.put(&status)) {
+            tracing::debug!(error = %chain(&err), "status not published");
+        }
+    }
+
+    fn close(&mut self, ended: Option<v1::EpisodeEnded>, why_incomplete: &str) {
+        let Some(open) = self.open.take() else { return };
+        let last_tick = ended.as_ref().map_or(open.newest_tick, |e| e.last_tick);
+        let first = open.resumed_from.unwrap_or(0);
+        let missing: Vec<u64> = open.incomplete_up_to(last_tick);
+        let recorded = last_tick + 1 - missing.len() as u64;
+        let mut problems = Vec::new();
+        if !why_incomplete.is_empty() {
+            problems.push(why_incomplete.to_owned());
+        }
+        if let Some(err) = &open.write_error {
+            problems.push(err.clone());
+        }
+        if first > 0 && !missing.is_empty() {
+            problems.push(format!(
+                "recorder restarted; ticks before {first} were no longer in the authority's history"
+            ));
+        }
+        let facts = EpisodeFacts {
+            started: &open.started,
+            ended: ended.as_ref(),
+            recorded,
+            missing: &missing,
+            stages: &open.stages,
+            dropped: self.stats.dropped(),
+            repaired: open.repaired,
+            injected_losses: self.injected_losses,
+            resumed_from: open.resumed_from,
+            robot_states: open.robot_states,
+            commands: open.commands,
+            problems: &problems,
+        };
+        let mut complete = facts.complete();
+        let mut metadata = vec![Metadata {
+            name: "mate.episode".into(),
+            metadata: facts.to_metadata(),
+        }];
+        let mut attachments = Vec::new();
+        if let Some(scene) = &open.scene {
+            metadata.push(Metadata {
+                name: "mate.scene".into(),
+                metadata: scene_metadata(scene),
+            });
+            attachments.push(Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: format!("sim-scenes/{}.toml", scene.task),
+                media_type: "application/toml".into(),
+                data: Cow::Owned(scene.scene_toml.clone().into_bytes()),
+            });
+            for f in &scene.robot_files {
+                attachments.push(Attachment {
+                    log_time: 0,
+                    create_time: 0,
+                    name: format!("sim-scenes/{}", f.name),
+                    media_type: "application/toml".into(),
+                    data: Cow::Owned(f.text.clone().into_bytes()),
+                });
+            }
+        }
+        let episode_id = open.started.episode_id.clone();
+        let messages = open.file.messages;
+        let path = open.file.path().to_owned();
+        if open.write_error.is_some() {
+            // Finishing would append to a file whose last write failed; its finished chunks stay
+            // readable (`mate verify`, `mate recover`).
+            complete = false;
+        } else if let Err(err) = open.file.finish(metadata, attachments) {
+            tracing::error!(episode = %episode_id, error = %chain(&err), "episode file not finalized");
+            complete = false;
+        }
+        tracing::info!(episode = %episode_id, recorded, missing = missing.len(), repaired = open.repaired, complete, "episode closed");
+        let outcome = ended
+            .as_ref()
+            .map_or(v1::EpisodeOutcome::Unspecified as i32, |e| e.outcome);
+        let notice = v1::EpisodeClosed {
+            episode_id: episode_id.clone(),
+            path: path.display().to_string(),
+            ticks_recorded: recorded,
+            ticks_expected: last_tick + 1,
+            messages,
+            missing_ticks: missing,
+            outcome,
+            complete,
+        };
+        let result = self.handle.block_on(async {
+            let key = self.keys.recording_closed(&episode_id)?;
+            let publisher: Publisher<v1::EpisodeClosed> =
+                Publisher::declare(&self.session, key).await?;
+            publisher.put(&notice).await
+        });
+        if let Err(err) = result {
+            tracing::warn!(error = %chain(&err), "cannot publish the episode-closed notice");
+        }
+    }
+}
