@@ -281,5 +281,10 @@ pub async fn run(options: &BenchOptions) -> anyhow::Result<String> {
             m * 0.02
         );
     }
+    let dir = tempdir()?;
+    let ingest = mate_recorder::bench::ingest(&dir, 8, 10, options.repeats.max(1))?;
+    let _ = std::fs::remove_dir_all(&dir);
+    let _ = writeln!(out, "recorder ingest (10 s of session data, medians)");
+    let _ = writeln!(out, "{ingest}");
     Ok(out)
 }

@@ -141,23 +141,23 @@ fn check_file(
     if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
         check.finalized = true;
         for index in &summary.metadata_indexes {
-            if let Ok(m) = mcap::read::metadata(&bytes, index) {
-                if m.name == "mate.episode" {
-                    check.manifest_complete = m.metadata.get("complete").map(|v| v == "true");
-                    if let Some(n) = m
+            if let Ok(m) = mcap::read::metadata(&bytes, index)
+                && m.name == "mate.episode"
+            {
+                check.manifest_complete = m.metadata.get("complete").map(|v| v == "true");
+                if let Some(n) = m
+                    .metadata
+                    .get("ticks_expected")
+                    .and_then(|v| v.parse::<u64>().ok())
+                {
+                    *expected = n;
+                }
+                if cov.robots == 0 {
+                    cov.robots = m
                         .metadata
-                        .get("ticks_expected")
-                        .and_then(|v| v.parse::<u64>().ok())
-                    {
-                        *expected = n;
-                    }
-                    if cov.robots == 0 {
-                        cov.robots = m
-                            .metadata
-                            .get("robots")
-                            .and_then(|r| serde_json::from_str::<Vec<serde_json::Value>>(r).ok())
-                            .map_or(0, |v| v.len() as u32);
-                    }
+                        .get("robots")
+                        .and_then(|r| serde_json::from_str::<Vec<serde_json::Value>>(r).ok())
+                        .map_or(0, |v| v.len() as u32);
                 }
             }
         }
@@ -265,14 +265,12 @@ pub fn recover(path: &Path, out: &Path) -> anyhow::Result<Verification> {
                 .schema
                 .as_ref()
                 .is_some_and(|s| s.name == "mate.v1.Event")
-        {
-            if let Ok(v1::Event {
+            && let Ok(v1::Event {
                 kind: Some(v1::event::Kind::EpisodeStarted(s)),
                 ..
             }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
-            {
-                started = Some(s);
-            }
+        {
+            started = Some(s);
         }
         writer.write(&message)?;
         kept += 1;

@@ -111,7 +111,7 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
         "{}",
         String::from_utf8_lossy(&both.stdout)
     );
-    let alone = mate::verify::verify(&[cut.clone()]).expect("verify cut");
+    let alone = mate::verify::verify(std::slice::from_ref(cut)).expect("verify cut");
     assert!(
         !alone.files[0].finalized,
         "a killed writer cannot have finalized"
@@ -121,7 +121,8 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
         "finished chunks of the killed file stay readable"
     );
     assert_eq!(alone.files[0].decode_errors, 0);
-    let resumed_alone = mate::verify::verify(&[resumed.clone()]).expect("verify resumed");
+    let resumed_alone =
+        mate::verify::verify(std::slice::from_ref(resumed)).expect("verify resumed");
     assert!(resumed_alone.ok, "{resumed_alone}");
     let recovered = out.join("recovered.mcap");
     let status = Command::new(MATE)

@@ -103,12 +103,35 @@ impl<W: Write + Seek> EpisodeFile<W> {
         }
     }
 
-    /// Writes one message on the channel of `topic` (created on first use with `schema`).
+    /// Writes one `mate.v1` message on the channel of `topic` (created on first use).
     pub fn write(
         &mut self,
         topic: &str,
         zenoh_key: &str,
         schema: &str,
+        payload: &[u8],
+        log_time: u64,
+        publish_time: u64,
+    ) -> Result<(), FileError> {
+        self.write_with_schema(
+            topic,
+            zenoh_key,
+            schema,
+            mate_proto::FILE_DESCRIPTOR_SET,
+            payload,
+            log_time,
+            publish_time,
+        )
+    }
+
+    /// Writes one protobuf message whose schema is `schema` in the FileDescriptorSet `schema_data`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn write_with_schema(
+        &mut self,
+        topic: &str,
+        zenoh_key: &str,
+        schema: &str,
+        schema_data: &[u8],
         payload: &[u8],
         log_time: u64,
         publish_time: u64,
@@ -124,7 +147,7 @@ impl<W: Write + Seek> EpisodeFile<W> {
                     None => {
                         let id = self
                             .writer
-                            .add_schema(schema, "protobuf", mate_proto::FILE_DESCRIPTOR_SET)
+                            .add_schema(schema, "protobuf", schema_data)
                             .map_err(|source| FileError::Write {
                                 path: self.path.clone(),
                                 source,
@@ -133,7 +156,10 @@ impl<W: Write + Seek> EpisodeFile<W> {
                         id
                     }
                 };
-                let metadata = BTreeMap::from([("zenoh_key".to_owned(), zenoh_key.to_owned())]);
+                let mut metadata = BTreeMap::new();
+                if !zenoh_key.is_empty() {
+                    metadata.insert("zenoh_key".to_owned(), zenoh_key.to_owned());
+                }
                 let id = self
                     .writer
                     .add_channel(schema_id, topic, "protobuf", &metadata)
@@ -231,9 +257,12 @@ mod tests {
             error.to_string().contains("cannot write full.mcap"),
             "{error}"
         );
-        let cause = std::error::Error::source(&error)
-            .map(ToString::to_string)
-            .unwrap_or_default();
+        let mut cause = String::new();
+        let mut source = std::error::Error::source(&error);
+        while let Some(e) = source {
+            cause.push_str(&e.to_string());
+            source = e.source();
+        }
         assert!(cause.contains("no space left"), "{cause}");
     }
 }

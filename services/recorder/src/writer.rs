@@ -2,6 +2,7 @@
 
 use crate::RecorderConfig;
 use crate::file::EpisodeFile;
+use crate::foxglove_view;
 use crate::manifest::{EpisodeFacts, scene_metadata};
 use mate_keyspace::{Key, Keys};
 use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, query, wall_nanos};
@@ -34,6 +35,7 @@ struct OpenEpisode {
     ticks_since_repair: u64,
     last_sample: Instant,
     write_error: Option<String>,
+    foxglove_scene_written: bool,
 }
 
 impl OpenEpisode {
@@ -108,8 +110,14 @@ impl Writer {
         }
     }
 
-    pub fn run(mut self, mut rx: Receiver<Received>, shutdown: Shutdown) {
+    pub fn run(
+        mut self,
+        mut rx: Receiver<Received>,
+        shutdown: Shutdown,
+        ready: tokio::sync::oneshot::Sender<()>,
+    ) {
         self.resume_if_running();
+        let _ = ready.send(());
         let mut last_status = Instant::now();
         enum Next {
             Sample(Received),
@@ -179,14 +187,13 @@ impl Writer {
             Key::WorldEvents => {
                 if let Ok(event) = sample.decode::<v1::Event>() {
                     match event.kind {
-                        Some(v1::event::Kind::EpisodeStarted(started)) => {
+                        Some(v1::event::Kind::EpisodeStarted(started))
                             if self
                                 .open
                                 .as_ref()
-                                .is_none_or(|o| o.started.episode_id != started.episode_id)
-                            {
-                                self.open_episode(started, None);
-                            }
+                                .is_none_or(|o| o.started.episode_id != started.episode_id) =>
+                        {
+                            self.open_episode(started, None);
                         }
                         Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end),
                         _ => {}
@@ -196,15 +203,14 @@ impl Writer {
             Key::Tick => {
                 // A tick of an episode we have no file for: its start event was lost (or we
                 // restarted). The history knows the episode.
-                if let Ok(tick) = sample.decode::<v1::Tick>() {
-                    if self
+                if let Ok(tick) = sample.decode::<v1::Tick>()
+                    && self
                         .open
                         .as_ref()
                         .is_none_or(|o| o.started.episode_id != tick.episode_id)
-                        && !tick.episode_id.is_empty()
-                    {
-                        self.adopt_from_history(&tick.episode_id);
-                    }
+                    && !tick.episode_id.is_empty()
+                {
+                    self.adopt_from_history(&tick.episode_id);
                 }
             }
             _ => {}
@@ -266,10 +272,46 @@ impl Writer {
             return;
         }
         let log_time = tick.saturating_mul(open.started.period_nanos);
-        if let Err(err) = open
-            .file
-            .write(topic, key, schema, payload, log_time, wall_nanos())
-        {
+        let now = wall_nanos();
+        let mut result = open.file.write(topic, key, schema, payload, log_time, now);
+        // Foxglove's view of the same tick, derived once per source message.
+        let mut derived = Vec::new();
+        match schema {
+            "mate.v1.WorldState" => {
+                if let Ok(world) = mate_codec::decode_untagged::<v1::WorldState>(payload) {
+                    if !open.foxglove_scene_written {
+                        let statics = open
+                            .scene
+                            .as_ref()
+                            .map(|s| s.static_boxes.clone())
+                            .unwrap_or_default();
+                        derived.extend(foxglove_view::scene(&world, &statics));
+                        open.foxglove_scene_written = true;
+                    }
+                    derived.extend(foxglove_view::transforms(&world));
+                }
+            }
+            "mate.v1.CameraFrame" => {
+                if let Ok(frame) = mate_codec::decode_untagged::<v1::CameraFrame>(payload) {
+                    derived.extend(foxglove_view::image(&frame, log_time));
+                }
+            }
+            _ => {}
+        }
+        for d in derived {
+            if result.is_ok() {
+                result = open.file.write_with_schema(
+                    &d.topic,
+                    "",
+                    &d.schema,
+                    &d.schema_data,
+                    &d.payload,
+                    log_time,
+                    now,
+                );
+            }
+        }
+        if let Err(err) = result {
             let text = chain(&err);
             tracing::error!(error = %text, "episode file write failed; the episode is marked incomplete");
             open.write_error = Some(text);
@@ -277,6 +319,16 @@ impl Writer {
     }
 
     fn history(&self, episode_id: &str, from_tick: u64, to_tick: u64) -> Option<v1::HistoryReply> {
+        self.history_within(episode_id, from_tick, to_tick, Duration::from_secs(5))
+    }
+
+    fn history_within(
+        &self,
+        episode_id: &str,
+        from_tick: u64,
+        to_tick: u64,
+        timeout: Duration,
+    ) -> Option<v1::HistoryReply> {
         let request = v1::HistoryRequest {
             episode_id: episode_id.to_owned(),
             from_tick,
@@ -286,7 +338,7 @@ impl Writer {
             &self.session,
             &self.keys.control_history(),
             &request,
-            Duration::from_secs(5),
+            timeout,
         ));
         match result {
             Ok(reply) => Some(reply),
@@ -367,7 +419,8 @@ impl Writer {
     }
 
     fn resume_if_running(&mut self) {
-        let Some(status) = self.history("", 1, 0) else {
+        // At start-up the authority may not be up yet: a short question, no long wait.
+        let Some(status) = self.history_within("", 1, 0, Duration::from_millis(500)) else {
             return;
         };
         if !status.running {
@@ -399,13 +452,13 @@ impl Writer {
             return;
         }
         let id = open.started.episode_id.clone();
-        if let Some(status) = self.history(&id, 1, 0) {
-            if status.episode_id == id && !status.running {
-                if let Some(ended) = status.ended {
-                    tracing::warn!(episode = %id, "end event missed: closing from history");
-                    self.finish(ended);
-                }
-            }
+        if let Some(status) = self.history(&id, 1, 0)
+            && status.episode_id == id
+            && !status.running
+            && let Some(ended) = status.ended
+        {
+            tracing::warn!(episode = %id, "end event missed: closing from history");
+            self.finish(ended);
         }
     }
 
@@ -450,6 +503,7 @@ impl Writer {
                     ticks_since_repair: 0,
                     last_sample: Instant::now(),
                     write_error: None,
+                    foxglove_scene_written: false,
                 });
             }
             Err(err) => tracing::error!(error = %chain(&err), "cannot record episode"),
