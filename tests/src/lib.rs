@@ -33,12 +33,24 @@ pub async fn demo_episode(
     ticks: u64,
     mode: v1::TickMode,
 ) -> anyhow::Result<EpisodeResult> {
+    task_episode("open-floor", out, seed, ticks, mode).await
+}
+
+/// Runs one scripted episode of `task` with a scripted gateway per robot of its scene.
+pub async fn task_episode(
+    task: &str,
+    out: &Path,
+    seed: u64,
+    ticks: u64,
+    mode: v1::TickMode,
+) -> anyhow::Result<EpisodeResult> {
+    let robots = mate_world::load_scene(task)?.robots.len() as u32;
     let session = MeshConfig::embedded().open().await?;
     let plan = MeshPlan {
         session: "e2e".into(),
-        task: "open-floor".into(),
+        task: task.into(),
         out_dir: Some(out.to_owned()),
-        gateways: vec![0, 1],
+        gateways: (0..robots).collect(),
         seed,
         renderers: 1,
         eais: false,
@@ -49,7 +61,7 @@ pub async fn demo_episode(
         seed,
         ticks,
         mode,
-        gateways: 2,
+        gateways: robots as usize,
         wait_manifest: false,
     };
     let result = run_episode(&session, &Keys::new("e2e")?, &request).await;

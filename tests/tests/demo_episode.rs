@@ -2,7 +2,7 @@
 //! third-party reader (Python `mcap` + `mcap-protobuf-support`).
 
 use mate_proto::v1;
-use mate_tests::{demo_episode, repo_root, temp_dir, within};
+use mate_tests::{demo_episode, repo_root, task_episode, temp_dir, within};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn demo_episode_decodes_completely_with_third_party_reader() {
@@ -39,4 +39,44 @@ async fn demo_episode_decodes_completely_with_third_party_reader() {
     assert_eq!(summary["robot_states"], 502);
     assert_eq!(summary["commands"], 500);
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// Every scene under `sim-scenes/` (each task as it lands) records an episode that the
+/// third-party reader decodes completely.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_scene_records_an_episode_the_third_party_reader_decodes() {
+    let dir = mate_world::scene_dir();
+    let mut scenes: Vec<String> = std::fs::read_dir(&dir)
+        .expect("sim-scenes")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
+        .collect();
+    scenes.sort();
+    assert!(!scenes.is_empty());
+    for task in scenes {
+        let robots = mate_world::load_scene(&task).expect("scene").robots.len();
+        let out = temp_dir(&format!("scene-{task}"));
+        let result = within(
+            180,
+            task_episode(&task, &out, 1, 100, v1::TickMode::Lockstep),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("{task}: {e:#}"));
+        assert!(result.closed.complete, "{task}: {result}");
+        let output = std::process::Command::new("python3")
+            .arg(repo_root().join("tests/python/check_episode.py"))
+            .arg(&result.closed.path)
+            .arg("--robots")
+            .arg(robots.to_string())
+            .output()
+            .expect("python3");
+        assert!(
+            output.status.success(),
+            "{task}: {}{}",
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let _ = std::fs::remove_dir_all(out);
+    }
 }
