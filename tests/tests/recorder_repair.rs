@@ -71,11 +71,7 @@ async fn five_percent_loss_is_repaired_to_full_coverage() {
         .filter(|c| c.schema == "mate.v1.Command")
         .map(|c| c.messages)
         .sum();
-    // 600 ticks × 2 robots applied; the gateways' answers to the last tick may be recorded too.
-    assert!(
-        (1200..=1202).contains(&commands),
-        "lost commands are repaired too ({commands})"
-    );
+    assert_eq!(commands, 1200, "lost commands are repaired too");
     let check = std::process::Command::new("python3")
         .arg(repo_root().join("tests/python/check_episode.py"))
         .arg(&result.closed.path)

@@ -231,6 +231,10 @@ impl Writer {
             return;
         };
         let tick = mate_codec::tick_of(schema, payload).unwrap_or(0);
+        // A command aimed past the episode's last tick can never apply: it is not part of it.
+        if schema == "mate.v1.Command" && tick >= open.started.planned_ticks {
+            return;
+        }
         let topic = key.strip_prefix(&self.prefix).unwrap_or(key);
         if !open.written.insert(fingerprint(topic, tick, payload)) {
             return;
