@@ -370,6 +370,11 @@ impl Ticker {
             self.publish_event(next, event).await?;
         }
         self.publish_tick(next, &statuses).await?;
+        // The world ends the episode when the task succeeded or failed (timeout, fall, drop,
+        // lost contact): the tick that decided it is out before the end event.
+        if let Some((outcome, reason)) = self.world.outcome() {
+            return self.end(outcome, reason).await;
+        }
         let done = self
             .episode
             .as_ref()

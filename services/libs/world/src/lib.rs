@@ -2,18 +2,25 @@
 //!
 //! The physics authority owns one [`World`] and drives it once per tick: apply every active
 //! robot's command (or hold), step, read back robot and world state and the events of the step.
-//! The trait is the seam where worlds of growing fidelity drop in; [`ServoWorld`] is the first
-//! one: rapier3d rigid bodies for the floor, static geometry and free objects, and robots whose
-//! floating base is a force-limited rigid body that tracks the commanded planar velocity while
-//! their 43 joints follow their targets as rate-limited servos.
+//! The trait is the seam where worlds of growing fidelity drop in. [`ArticulatedWorld`] is the
+//! one [`open_world`] builds for task scenes: whole-body G1 humanoids loaded from `sim-scenes/robots/g1.toml`
+//! (force-limited multibody arms and hands on a supported base), objects, hinged doors and
+//! carts on casters, with task stages, success and failure. [`ServoWorld`] is the first support
+//! model (a capsule base and servo joints), kept as the lightest world for comparisons.
+//! [`bench_physics`] measures tick times.
 //!
 //! Every world is deterministic: the same scene, seed and command sequence give bit-identical
 //! states (rapier3d is built with `enhanced-determinism`, and randomization uses [`SplitMix64`]).
 
+mod bench;
+mod humanoid;
 mod rng;
 mod scene;
+pub mod scene_task;
 mod servo;
 
+pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
+pub use humanoid::ArticulatedWorld;
 pub use rng::SplitMix64;
 pub use scene::{Scene, SceneError, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir};
 pub use servo::ServoWorld;
@@ -27,6 +34,15 @@ pub enum WorldError {
     /// The scene is invalid.
     #[error("invalid scene")]
     Scene(#[from] SceneError),
+    /// The robot description cannot be loaded.
+    #[error("cannot load the robot description {path}")]
+    Robot {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The loader's error.
+        #[source]
+        source: mate_kinematics::ModelError,
+    },
     /// A robot index outside the scene's robots.
     #[error("robot {robot} does not exist (the scene has {count})")]
     NoSuchRobot {
@@ -61,13 +77,25 @@ pub trait World: Send + Sync {
     fn world_state(&self) -> v1::WorldState;
     /// Events detected by the last step (contacts acquired and released, stages, falls).
     fn take_events(&mut self) -> Vec<WorldEvent>;
+    /// How the episode ended, once the world knows: the task's success condition held, or a
+    /// failure (timeout, fall, dropped object, lost sustained contact). Stays set until reset.
+    fn outcome(&self) -> Option<(v1::EpisodeOutcome, String)> {
+        None
+    }
 }
 
 /// Builds the world of task `task` (a scene under [`scene_dir`], or a path to a scene file) at
 /// its initial state for `seed`.
 pub fn open_world(task: &str, seed: u64) -> Result<Box<dyn World>, WorldError> {
     let scene = load_scene(task)?;
-    Ok(Box::new(ServoWorld::new(scene, seed)))
+    // Task scenes (with stages or a success condition) get the articulated humanoids; the
+    // smoke-test floors keep the servo support model until the articulated world survives the
+    // hostile-command fuzz test (see ARCHITECTURE.md, Decisions).
+    if scene.stages.is_empty() && scene.success.is_none() {
+        Ok(Box::new(ServoWorld::new(scene, seed)))
+    } else {
+        Ok(Box::new(ArticulatedWorld::open(scene, seed)?))
+    }
 }
 
 /// SHA-256 (hex) of the scene file's bytes, as recorded in manifests.

@@ -18,14 +18,56 @@
 //! position_m = [1.5, 0.5, 0.15]
 //! randomize_xy_m = 0.10        # uniform offset in x and y, seeded per episode
 //!
+//! drop_below_m = 0.5           # optional: centre below this height (not grasped) = dropped
+//!
 //! [[robot]]                    # one per humanoid, in robot-index order
-//! role = "pusher"
+//! role = "partner"             # "partner" / "focal" in the task scenes (paper's role table)
 //! spawn_m = [0.0, 0.5]
 //! spawn_yaw_rad = 0.0
 //! ```
+//! Task scenes add articulated fixtures, stages, the success condition and failure conditions;
+//! their tables are documented in [`crate::scene_task`]:
+//! ```toml
+//! [[articulation]]             # kind = "revolute" (hinged door) or "planar" (body on casters)
+//! name = "door"
+//! kind = "revolute"
+//! hinge_m = [2.0, 0.75, 0.0]   # a point of the vertical hinge axis
+//! center_m = [2.0, 0.0, 1.0]   # leaf centre when closed (angle 0)
+//! half_extents_m = [0.03, 0.75, 1.0]
+//! mass_kg = 15.0
+//! limits_rad = [0.0, 1.9]      # positive = the opening direction, counter-clockwise from above
+//! damping_n_m_s_per_rad = 2.0
+//! closer_stiffness_n_m_per_rad = 4.0   # a door closer pulling back to 0
+//! closer_max_torque_n_m = 6.0
+//! latched = true               # held closed until a robot hand touches the leaf
+//!
+//! [[stage]]                    # stages are reached in order; see scene_task::Condition
+//! name = "approach"
+//! kind = "near"
+//! role = "focal"
+//! target = "bottle"
+//! radius_m = 0.8
+//!
+//! [success]                    # after every stage: this condition held for hold_secs
+//! kind = "in_region"
+//! target = "bottle"
+//! region_center_m = [3.0, 0.0, 0.9]
+//! region_half_extents_m = [0.3, 0.3, 0.2]
+//! released = true
+//! hold_secs = 0.5
+//!
+//! [[failure]]                  # besides timeout, falls and drops, which every scene has
+//! kind = "contact_lost"
+//! role = "focal"
+//! target = "bed"
+//! after_stage = "grip"
+//! grace_secs = 1.0
+//! ```
 //! Validation refuses unknown keys, non-finite or non-positive sizes and masses, duplicate names,
-//! and scenes without robots, each with the offending entry named.
+//! scenes without robots, conditions naming unknown roles, bodies or stages, each with the
+//! offending entry named.
 
+use crate::scene_task::{Failure, SceneArticulation, Stage, Success};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -102,6 +144,9 @@ pub struct SceneObject {
     /// Coulomb friction coefficient.
     #[serde(default = "default_friction")]
     pub friction: f64,
+    /// Dropped when its centre falls below this height (m) while nobody holds it.
+    #[serde(default)]
+    pub drop_below_m: Option<f64>,
 }
 
 fn default_friction() -> f64 {
@@ -136,6 +181,18 @@ pub struct Scene {
     /// Robots, in robot-index order.
     #[serde(rename = "robot")]
     pub robots: Vec<SceneRobot>,
+    /// Articulated fixtures (hinged doors, bodies on casters).
+    #[serde(default, rename = "articulation")]
+    pub articulations: Vec<SceneArticulation>,
+    /// Task stages, reached in order.
+    #[serde(default, rename = "stage")]
+    pub stages: Vec<Stage>,
+    /// The success condition (checked once every stage is reached).
+    #[serde(default)]
+    pub success: Option<Success>,
+    /// Task-specific failure conditions.
+    #[serde(default, rename = "failure")]
+    pub failures: Vec<Failure>,
     /// The file's text, for manifests and attachments.
     #[serde(skip)]
     pub source_toml: String,
@@ -209,10 +266,24 @@ impl Scene {
                     o.name
                 )));
             }
+            if o.drop_below_m.is_some_and(|v| !v.is_finite()) {
+                return Err(invalid(format!(
+                    "object `{}`: drop_below_m must be finite",
+                    o.name
+                )));
+            }
             if !names.insert(o.name.as_str()) {
                 return Err(invalid(format!("duplicate name `{}`", o.name)));
             }
         }
+        for a in &self.articulations {
+            a.validate()
+                .map_err(|p| invalid(format!("articulation `{}`: {p}", a.name)))?;
+            if !names.insert(a.name.as_str()) {
+                return Err(invalid(format!("duplicate name `{}`", a.name)));
+            }
+        }
+        crate::scene_task::validate_task(self, &names).map_err(invalid)?;
         for (i, r) in self.robots.iter().enumerate() {
             if r.spawn_m
                 .iter()

@@ -1,0 +1,615 @@
+//! One articulated G1 in the rapier world: a supported base, kinematic legs and waist, and two
+//! force-limited multibody arms with reduced hands.
+//!
+//! Layout of a robot in the physics world:
+//! - **base**: one dynamic body (pelvis frame) carrying the colliders of the pelvis, legs, waist
+//!   and torso, placed by forward kinematics of the current leg and waist positions. Roll and
+//!   pitch are locked and gravity is off for it: a force-limited virtual wrench holds the
+//!   commanded height and tracks the commanded planar velocity and yaw rate (the balance
+//!   controller's job), so contacts still slow, stop and push it.
+//! - **legs and waist**: rate-limited kinematic servos (no load); their colliders move with them.
+//! - **mount**: a kinematic body at the torso frame, following the base every substep; each arm
+//!   is a multibody rooted on it (9 DoF: 7 arm joints, a coupled finger joint, a thumb joint).
+//! - **arm joints**: revolute multibody joints with position motors (`MotorModel::ForceBased`),
+//!   stiffness and damping from the file's `pd_hint`, `max_force` from the effort limit, limits
+//!   from the file. The motor setpoint is slewed towards the commanded target at the joint's
+//!   velocity limit, at most [`MAX_ARM_SETPOINT_RATE_RADPS`], and its slew rate is the velocity
+//!   feed-forward (a target step fed straight to the motor makes the multibody diverge).
+//! - **hand reduction**: the index and middle proximal joints are coaxial, so they are one
+//!   physical joint (target: the mean of the two commanded proximal angles); the distal segments
+//!   are rigid on it. The thumb is one joint (thumb_1, target thumb_1's command) with thumb_2
+//!   rigid on it and thumb_0 held at 0. Reported hand positions: proximal = the physical joint,
+//!   distal = proximal scaled to the distal range, thumb_0 and thumb_2 = their rate-limited
+//!   commands.
+
+use super::convert::{iso_to_pose, shape_of};
+use super::{Entity, GROUP_FLOOR, robot_group, tag};
+use mate_kinematics::{JointSlot, RobotModel};
+use mate_proto::domain::BodyCommand;
+use mate_proto::{BODY_JOINTS, HAND_JOINTS};
+use nalgebra::Isometry3;
+use rapier3d::prelude::*;
+
+/// Horizontal force, vertical force and yaw torque limits of the base support (N, N, N·m).
+const MAX_BASE_FORCE_N: f32 = 500.0;
+const MAX_LIFT_FORCE_N: f32 = 800.0;
+const MAX_BASE_TORQUE_NM: f32 = 150.0;
+/// Smallest principal moment given to a physics link (kg·m²).
+const INERTIA_FLOOR_KG_M2: f32 = 2e-4;
+/// Largest slew rate of an arm motor's setpoint (rad/s). A commanded target may jump across a
+/// joint's whole range from one tick to the next (a clamped 1e300 flips between the limits);
+/// fed to the motor as a step, the force-limited PD accelerates the light links to 60–120 rad/s
+/// (0.3–0.6 rad per 5 ms), past the joint limits, and the multibody's velocity terms
+/// diverge to inf and NaN within a tick. The setpoint is slewed instead, like the kinematic
+/// joints' servo; 10 rad/s is far above teleoperated arm speeds.
+const MAX_ARM_SETPOINT_RATE_RADPS: f64 = 10.0;
+/// Body joints driven by the arm multibodies, in SDK order (left 15..22, right 22..29).
+pub(crate) const ARM_START: [usize; 2] = [15, 22];
+/// Hand joint offsets within a hand (Dex3 order).
+const THUMB_0: usize = 0;
+const THUMB_1: usize = 1;
+const THUMB_2: usize = 2;
+const MIDDLE_0: usize = 3;
+const MIDDLE_1: usize = 4;
+const INDEX_0: usize = 5;
+const INDEX_1: usize = 6;
+
+/// One physical arm joint.
+pub(crate) struct ArmJoint {
+    /// Model link index of the body this joint moves.
+    pub link: usize,
+    pub handle: MultibodyJointHandle,
+    pub body: RigidBodyHandle,
+    pub lower_rad: f32,
+    pub upper_rad: f32,
+    pub kp: f32,
+    pub kd: f32,
+    /// Largest speed of the motor setpoint (rad/s).
+    pub max_rate_radps: f32,
+    /// The motor's current setpoint (rad), slewed towards the command.
+    pub setpoint_rad: f32,
+}
+
+/// One arm: 7 joints, then fingers and thumb.
+pub(crate) struct Arm {
+    pub joints: Vec<ArmJoint>,
+    /// The wrist-yaw (palm) body, the grasp assist's anchor.
+    pub palm: RigidBodyHandle,
+    /// Model link indices of the palm and hand links (hand-contact tests).
+    pub hand_links: Vec<usize>,
+    /// Finger closing direction: the sign of the fully closed proximal angle, and its magnitude.
+    pub close_sign: f64,
+    pub close_range_rad: f64,
+}
+
+/// A robot's physics handles and servo state.
+pub(crate) struct Robot {
+    pub base: RigidBodyHandle,
+    pub mount: RigidBodyHandle,
+    pub arms: [Arm; 2],
+    pub base_mass_kg: f32,
+    /// Colliders on the base: (handle, model link, link_from_shape).
+    pub base_colliders: Vec<(ColliderHandle, usize, Isometry3<f64>)>,
+    pub command: BodyCommand,
+    pub q_body: [f64; BODY_JOINTS],
+    pub qd_body: [f64; BODY_JOINTS],
+    pub q_hands: [f64; HAND_JOINTS],
+    /// Active grasp of each hand: the fixed joint and the held entity.
+    pub grasps: [Option<(ImpulseJointHandle, Entity)>; 2],
+    /// Height at which the base is considered fallen (m).
+    pub fall_height_m: f64,
+}
+
+fn is_arm_joint(slot: JointSlot) -> bool {
+    matches!(slot, JointSlot::Body(i) if i >= ARM_START[0])
+}
+
+/// Links carried by the arms (arm joints' children and every hand link).
+fn arm_links(model: &RobotModel) -> Vec<bool> {
+    let mut on_arm = vec![false; model.links().len()];
+    // Joints are parent-before-child in the file, so one pass propagates down the chains.
+    for j in model.joints() {
+        if is_arm_joint(j.slot) || matches!(j.slot, JointSlot::Hand(_)) || on_arm[j.parent_link] {
+            on_arm[j.child_link] = true;
+        }
+    }
+    on_arm
+}
+
+fn collider_for(
+    model: &RobotModel,
+    link: usize,
+    shape_index: usize,
+    body_from_shape: &Isometry3<f64>,
+    r: usize,
+    floor_too: bool,
+) -> ColliderBuilder {
+    let c = &model.links()[link].collisions[shape_index];
+    let (shape, shape_fix) = shape_of(&c.shape);
+    let filter = if floor_too {
+        Group::ALL ^ robot_group(r)
+    } else {
+        Group::ALL ^ robot_group(r) ^ GROUP_FLOOR
+    };
+    ColliderBuilder::new(shape)
+        .position(iso_to_pose(&(body_from_shape * shape_fix)))
+        .density(0.0)
+        .friction(1.0)
+        .collision_groups(InteractionGroups::new(
+            robot_group(r),
+            filter,
+            InteractionTestMode::And,
+        ))
+        .user_data(tag(Entity::Robot(r, link)))
+}
+
+fn mass_props(model: &RobotModel, links: &[(usize, Isometry3<f64>)]) -> MassProperties {
+    let mut total: Option<MassProperties> = None;
+    for (link, body_from_link) in links {
+        let l = &model.links()[*link];
+        let com = body_from_link * nalgebra::Point3::from(l.com_m);
+        let i = l.inertia_diag_kg_m2;
+        let m = MassProperties::new(
+            Vector::new(com.x as f32, com.y as f32, com.z as f32),
+            l.mass_kg as f32,
+            // A floor on the principal moments: the file's finger and wrist-roll inertias
+            // (~1e-6 kg·m²) make the arm's joint-space mass matrix ill-conditioned.
+            Vector::new(i.x as f32, i.y as f32, i.z as f32).max(Vector::splat(INERTIA_FLOOR_KG_M2)),
+        );
+        // Summing onto MassProperties::default() gives a NaN principal frame: start from the
+        // first link instead.
+        total = Some(match total {
+            None => m,
+            Some(t) => t + m,
+        });
+    }
+    total.unwrap_or_default()
+}
+
+impl Robot {
+    /// Builds robot `r` at `world_from_base`.
+    pub fn build(
+        physics: &mut PhysicsWorld,
+        model: &RobotModel,
+        r: usize,
+        world_from_base: Isometry3<f64>,
+    ) -> Self {
+        let q_body = model.default_body();
+        let q_hands = model.default_hands();
+        let poses = model.forward(&q_body, &q_hands);
+        let on_arm = arm_links(model);
+        let base_links: Vec<usize> = (0..model.links().len()).filter(|l| !on_arm[*l]).collect();
+        let base_props = mass_props(
+            model,
+            &base_links
+                .iter()
+                .map(|l| (*l, poses.base_from_links()[*l]))
+                .collect::<Vec<_>>(),
+        );
+        let base_mass_kg = base_props.mass();
+        let base = physics.insert_body(
+            RigidBodyBuilder::dynamic()
+                .pose(iso_to_pose(&world_from_base))
+                .locked_axes(LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y)
+                .gravity_scale(0.0)
+                .additional_mass_properties(base_props)
+                .can_sleep(false),
+        );
+        let mut base_colliders = Vec::new();
+        for &link in &base_links {
+            for (k, c) in model.links()[link].collisions.iter().enumerate() {
+                let base_from_shape = poses.base_from_links()[link] * c.link_from_shape;
+                let builder = collider_for(model, link, k, &base_from_shape, r, false);
+                let h = physics
+                    .colliders
+                    .insert_with_parent(builder, base, &mut physics.bodies);
+                base_colliders.push((h, link, c.link_from_shape * shape_of(&c.shape).1));
+            }
+        }
+        let torso = model.link_index("torso_link").unwrap_or(model.base_link());
+        let world_from_torso = world_from_base * poses.base_from_links()[torso];
+        let mount = physics.insert_body(
+            RigidBodyBuilder::kinematic_position_based().pose(iso_to_pose(&world_from_torso)),
+        );
+        let arms =
+            [0, 1].map(|side| build_arm(physics, model, r, side, mount, torso, &world_from_torso));
+        let fall_height_m = 0.4 * model.standing_base_height_m();
+        Self {
+            base,
+            mount,
+            arms,
+            base_mass_kg,
+            base_colliders,
+            command: BodyCommand {
+                base_height_m: model.standing_base_height_m(),
+                body_target_rad: q_body,
+                hand_target_rad: q_hands,
+                ..BodyCommand::default()
+            },
+            q_body,
+            qd_body: [0.0; BODY_JOINTS],
+            q_hands,
+            grasps: [None, None],
+            fall_height_m,
+        }
+    }
+
+    /// Applies the base support wrench for one substep of `dt` seconds.
+    pub fn drive_base(&self, physics: &mut PhysicsWorld, dt: f32) {
+        let Some(body) = physics.bodies.get_mut(self.base) else {
+            return;
+        };
+        let (yaw, _) = super::convert::yaw_and_tilt(body.rotation());
+        let (s, c) = yaw.sin_cos();
+        let cmd = &self.command;
+        let vx = (c * cmd.base_vx_mps - s * cmd.base_vy_mps) as f32;
+        let vy = (s * cmd.base_vx_mps + c * cmd.base_vy_mps) as f32;
+        let v = body.linvel();
+        let m = self.base_mass_kg;
+        let max_h = MAX_BASE_FORCE_N * dt;
+        let ix = (m * (vx - v.x)).clamp(-max_h, max_h);
+        let iy = (m * (vy - v.y)).clamp(-max_h, max_h);
+        // Height: a velocity servo towards the commanded height, force-limited.
+        let z = body.translation().z;
+        let vz_target = (4.0 * (cmd.base_height_m as f32 - z)).clamp(-0.5, 0.5);
+        let max_v = MAX_LIFT_FORCE_N * dt;
+        let iz = (m * (vz_target - v.z)).clamp(-max_v, max_v);
+        body.apply_impulse(Vector::new(ix, iy, iz), true);
+        let inertia = body.mass_properties().local_mprops.principal_inertia().z;
+        let w = body.angvel();
+        let max_ang = MAX_BASE_TORQUE_NM * dt;
+        let it = (inertia * (cmd.base_yaw_rate_radps as f32 - w.z)).clamp(-max_ang, max_ang);
+        body.apply_torque_impulse(Vector::new(0.0, 0.0, it), true);
+    }
+
+    /// Moves the arm mount to where the torso will be after a substep of `dt` seconds.
+    pub fn follow_mount(&self, physics: &mut PhysicsWorld, base_from_torso: &Pose, dt: f32) {
+        let Some(base) = physics.bodies.get(self.base) else {
+            return;
+        };
+        let w = base.angvel();
+        let next_rot = Rotation::from_scaled_axis(w * dt) * *base.rotation();
+        let next = Pose::from_parts(base.translation() + base.linvel() * dt, next_rot);
+        let target = next * *base_from_torso;
+        if let Some(mount) = physics.bodies.get_mut(self.mount) {
+            mount.set_next_kinematic_position(target);
+        }
+    }
+
+    /// Slews every arm motor's setpoint towards the command for a tick of `dt` seconds.
+    pub fn set_arm_targets(&mut self, physics: &mut PhysicsWorld, dt: f32) {
+        for (side, arm) in self.arms.iter_mut().enumerate() {
+            let hand = &self.command.hand_target_rad[side * 7..side * 7 + 7];
+            for (k, j) in arm.joints.iter_mut().enumerate() {
+                let target = if k < 7 {
+                    self.command.body_target_rad[ARM_START[side] + k]
+                } else if k == 7 {
+                    0.5 * (hand[INDEX_0] + hand[MIDDLE_0])
+                } else {
+                    hand[THUMB_1]
+                };
+                let target = (target as f32).clamp(j.lower_rad, j.upper_rad);
+                let step = j.max_rate_radps * dt;
+                let before = j.setpoint_rad;
+                j.setpoint_rad =
+                    (before + (target - before).clamp(-step, step)).clamp(j.lower_rad, j.upper_rad);
+                let vel = if dt > 0.0 {
+                    (j.setpoint_rad - before) / dt
+                } else {
+                    0.0
+                };
+                if let Some((mb, link)) = physics.multibody_joints.get_mut(j.handle)
+                    && let Some(l) = mb.link_mut(link)
+                {
+                    l.joint
+                        .data
+                        .set_motor(JointAxis::AngX, j.setpoint_rad, vel, j.kp, j.kd);
+                }
+            }
+        }
+    }
+
+    /// Reads the arm joint positions back and servos the kinematic joints for `dt_secs`.
+    pub fn update_joints(&mut self, physics: &PhysicsWorld, model: &RobotModel, dt_secs: f64) {
+        let before = self.q_body;
+        for (i, q) in self.q_body.iter_mut().enumerate() {
+            if i >= ARM_START[0] {
+                continue;
+            }
+            let Some(joint) = model.body_joint(i) else {
+                continue;
+            };
+            let target = (self.command.body_target_rad[i]
+                + self.command.body_velocity_radps[i] * dt_secs)
+                .clamp(joint.lower_rad, joint.upper_rad);
+            let step = joint.velocity_rad_per_sec.min(6.0) * dt_secs;
+            *q += (target - *q).clamp(-step, step);
+        }
+        let mut fingers = [0.0; 2];
+        let mut thumbs = [0.0; 2];
+        for (side, arm) in self.arms.iter().enumerate() {
+            for (k, j) in arm.joints.iter().enumerate() {
+                let angle = physics
+                    .multibody_joints
+                    .get(j.handle)
+                    .and_then(|(mb, link)| mb.link(link))
+                    .map_or(0.0, |l| f64::from(l.joint.coords()[3]));
+                match k {
+                    0..7 => self.q_body[ARM_START[side] + k] = angle,
+                    7 => fingers[side] = angle,
+                    _ => thumbs[side] = angle,
+                }
+            }
+        }
+        for ((qd, q), was) in self.qd_body.iter_mut().zip(self.q_body).zip(before) {
+            *qd = (q - was) / dt_secs;
+        }
+        for side in 0..2 {
+            let o = side * 7;
+            let cmd = &self.command.hand_target_rad[o..o + 7];
+            let distal = |proximal_joint: usize, distal_joint: usize| {
+                let (Some(p), Some(d)) = (
+                    model.hand_joint(o + proximal_joint),
+                    model.hand_joint(o + distal_joint),
+                ) else {
+                    return 0.0;
+                };
+                let ratio = (d.upper_rad - d.lower_rad) / (p.upper_rad - p.lower_rad).max(1e-6);
+                (fingers[side] * ratio).clamp(d.lower_rad, d.upper_rad)
+            };
+            let servo = |current: f64, joint: usize, target: f64| {
+                let step = 6.0 * dt_secs;
+                let v = current + (target - current).clamp(-step, step);
+                model
+                    .hand_joint(o + joint)
+                    .map_or(v, |j| v.clamp(j.lower_rad, j.upper_rad))
+            };
+            self.q_hands[o + THUMB_0] = servo(self.q_hands[o + THUMB_0], THUMB_0, cmd[THUMB_0]);
+            self.q_hands[o + THUMB_1] = thumbs[side];
+            self.q_hands[o + THUMB_2] = servo(self.q_hands[o + THUMB_2], THUMB_2, cmd[THUMB_2]);
+            self.q_hands[o + MIDDLE_0] = fingers[side];
+            self.q_hands[o + INDEX_0] = fingers[side];
+            self.q_hands[o + MIDDLE_1] = distal(MIDDLE_0, MIDDLE_1);
+            self.q_hands[o + INDEX_1] = distal(INDEX_0, INDEX_1);
+        }
+    }
+
+    /// Moves the base colliders to the legs' and waist's current positions.
+    pub fn place_base_colliders(&self, physics: &mut PhysicsWorld, model: &RobotModel) -> Pose {
+        let poses = model.forward(&self.q_body, &self.q_hands);
+        for (h, link, link_from_shape) in &self.base_colliders {
+            if let Some(c) = physics.colliders.get_mut(*h) {
+                let base_from_shape = poses.base_from_links()[*link] * link_from_shape;
+                c.set_position_wrt_parent(iso_to_pose(&base_from_shape));
+            }
+        }
+        let torso = model.link_index("torso_link").unwrap_or(model.base_link());
+        iso_to_pose(&poses.base_from_links()[torso])
+    }
+
+    /// How far hand `side` is commanded closed, 0 (open) to 1 (closed).
+    pub fn closure(&self, side: usize) -> f64 {
+        let arm = &self.arms[side];
+        let hand = &self.command.hand_target_rad[side * 7..side * 7 + 7];
+        let proximal = 0.5 * (hand[INDEX_0] + hand[MIDDLE_0]);
+        (proximal * arm.close_sign / arm.close_range_rad).clamp(0.0, 1.0)
+    }
+}
+
+fn build_arm(
+    physics: &mut PhysicsWorld,
+    model: &RobotModel,
+    r: usize,
+    side: usize,
+    mount: RigidBodyHandle,
+    torso: usize,
+    world_from_torso: &Isometry3<f64>,
+) -> Arm {
+    // Bodies are created where the multibody puts them at q = 0: created at the origin they
+    // would sit inside the floor for the first narrow phase and be blown apart.
+    let mut world_from_parent = *world_from_torso;
+    let mut joints = Vec::new();
+    let mut parent = mount;
+    let mut parent_link = torso;
+    let prefix = if side == 0 { "left" } else { "right" };
+    let mut hand_links = Vec::new();
+    // The 7 arm joints, in chain order.
+    for k in 0..7 {
+        let Some(j) = model.body_joint(ARM_START[side] + k) else {
+            continue;
+        };
+        debug_assert_eq!(j.parent_link, parent_link);
+        let world_from_child = world_from_parent * j.parent_from_joint;
+        let body = arm_body(
+            physics,
+            model,
+            r,
+            &world_from_child,
+            &[(j.child_link, Isometry3::identity())],
+        );
+        let handle = insert_revolute(physics, parent, body, j, &j.parent_from_joint);
+        if let Some(handle) = handle {
+            joints.push(ArmJoint {
+                link: j.child_link,
+                handle,
+                body,
+                lower_rad: j.lower_rad as f32,
+                upper_rad: j.upper_rad as f32,
+                kp: j.kp_n_m_per_rad as f32,
+                kd: j.kd_n_m_s_per_rad as f32,
+                max_rate_radps: rate_limit(j),
+                setpoint_rad: j.default_rad as f32,
+            });
+        }
+        parent = body;
+        parent_link = j.child_link;
+        world_from_parent = world_from_child;
+    }
+    let palm = parent;
+    hand_links.push(parent_link);
+    let hand = |name: &str| {
+        model
+            .joints()
+            .iter()
+            .find(|j| j.name == format!("{prefix}_hand_{name}_joint"))
+    };
+    let (Some(t0), Some(t1), Some(t2), Some(m0), Some(m1), Some(i0), Some(i1)) = (
+        hand("thumb_0"),
+        hand("thumb_1"),
+        hand("thumb_2"),
+        hand("middle_0"),
+        hand("middle_1"),
+        hand("index_0"),
+        hand("index_1"),
+    ) else {
+        return Arm {
+            joints,
+            palm,
+            hand_links,
+            close_sign: 1.0,
+            close_range_rad: 1.0,
+        };
+    };
+    for j in [t0, t1, t2, m0, m1, i0, i1] {
+        hand_links.push(j.child_link);
+    }
+    // Fingers: one body in the index joint frame moved onto the shared axis (x, y of the index
+    // origin; the middle origin differs only along the axis, z).
+    let mut axis_frame = i0.parent_from_joint;
+    axis_frame.translation.vector.z = 0.0;
+    let palm_to_axis_inv = axis_frame.inverse();
+    let links_f = [
+        (i0.child_link, palm_to_axis_inv * i0.parent_from_joint),
+        (m0.child_link, palm_to_axis_inv * m0.parent_from_joint),
+        (
+            i1.child_link,
+            palm_to_axis_inv * i0.parent_from_joint * i1.parent_from_joint,
+        ),
+        (
+            m1.child_link,
+            palm_to_axis_inv * m0.parent_from_joint * m1.parent_from_joint,
+        ),
+    ];
+    let fingers = arm_body(
+        physics,
+        model,
+        r,
+        &(world_from_parent * axis_frame),
+        &links_f,
+    );
+    if let Some(h) = insert_revolute(physics, palm, fingers, i0, &axis_frame) {
+        joints.push(ArmJoint {
+            link: i0.child_link,
+            handle: h,
+            body: fingers,
+            lower_rad: i0.lower_rad as f32,
+            upper_rad: i0.upper_rad as f32,
+            kp: (i0.kp_n_m_per_rad * 4.0) as f32,
+            kd: (i0.kd_n_m_s_per_rad * 2.0) as f32,
+            max_rate_radps: rate_limit(i0),
+            setpoint_rad: i0.default_rad as f32,
+        });
+    }
+    // Thumb: thumb_1's frame with thumb_0 at 0; thumb_2 rigid on it.
+    let thumb_frame = t0.parent_from_joint * t1.parent_from_joint;
+    let links_t = [
+        (t1.child_link, Isometry3::identity()),
+        (t2.child_link, t2.parent_from_joint),
+    ];
+    let thumb = arm_body(
+        physics,
+        model,
+        r,
+        &(world_from_parent * t0.parent_from_joint * t1.parent_from_joint),
+        &links_t,
+    );
+    if let Some(h) = insert_revolute(physics, palm, thumb, t1, &thumb_frame) {
+        joints.push(ArmJoint {
+            link: t1.child_link,
+            handle: h,
+            body: thumb,
+            lower_rad: t1.lower_rad as f32,
+            upper_rad: t1.upper_rad as f32,
+            kp: (t1.kp_n_m_per_rad * 4.0) as f32,
+            kd: (t1.kd_n_m_s_per_rad * 2.0) as f32,
+            max_rate_radps: rate_limit(t1),
+            setpoint_rad: t1.default_rad as f32,
+        });
+    }
+    let (close_sign, close_range_rad) = if i0.lower_rad.abs() > i0.upper_rad.abs() {
+        (-1.0, i0.lower_rad.abs())
+    } else {
+        (1.0, i0.upper_rad.abs())
+    };
+    Arm {
+        joints,
+        palm,
+        hand_links,
+        close_sign,
+        close_range_rad: close_range_rad.max(1e-3),
+    }
+}
+
+/// A dynamic arm body carrying the colliders and mass of `links` (each at `body_from_link`).
+fn arm_body(
+    physics: &mut PhysicsWorld,
+    model: &RobotModel,
+    r: usize,
+    world_from_body: &Isometry3<f64>,
+    links: &[(usize, Isometry3<f64>)],
+) -> RigidBodyHandle {
+    let props = mass_props(model, links);
+    let body = physics.insert_body(
+        RigidBodyBuilder::dynamic()
+            .pose(iso_to_pose(world_from_body))
+            .additional_mass_properties(props)
+            .can_sleep(false),
+    );
+    for (link, body_from_link) in links {
+        for (k, c) in model.links()[*link].collisions.iter().enumerate() {
+            let builder = collider_for(
+                model,
+                *link,
+                k,
+                &(body_from_link * c.link_from_shape),
+                r,
+                true,
+            );
+            physics
+                .colliders
+                .insert_with_parent(builder, body, &mut physics.bodies);
+        }
+    }
+    body
+}
+
+/// The setpoint slew rate of an arm motor (rad/s): the file's velocity limit, at most
+/// [`MAX_ARM_SETPOINT_RATE_RADPS`].
+fn rate_limit(joint: &mate_kinematics::Joint) -> f32 {
+    joint.velocity_rad_per_sec.min(MAX_ARM_SETPOINT_RATE_RADPS) as f32
+}
+
+fn insert_revolute(
+    physics: &mut PhysicsWorld,
+    parent: RigidBodyHandle,
+    child: RigidBodyHandle,
+    joint: &mate_kinematics::Joint,
+    parent_from_joint: &Isometry3<f64>,
+) -> Option<MultibodyJointHandle> {
+    let a = parent_from_joint.rotation * joint.axis.into_inner();
+    let t = parent_from_joint.translation.vector;
+    let built = RevoluteJointBuilder::new(Vector::new(a.x as f32, a.y as f32, a.z as f32))
+        .local_anchor1(Vector::new(t.x as f32, t.y as f32, t.z as f32))
+        .local_anchor2(Vector::ZERO)
+        .limits([joint.lower_rad as f32, joint.upper_rad as f32])
+        .motor_model(MotorModel::ForceBased)
+        .motor_position(
+            joint.default_rad as f32,
+            joint.kp_n_m_per_rad as f32,
+            joint.kd_n_m_s_per_rad as f32,
+        )
+        .motor_max_force(joint.effort_n_m as f32)
+        .contacts_enabled(false)
+        .build();
+    physics.insert_multibody_joint(parent, child, built)
+}

@@ -1,0 +1,261 @@
+//! Command clamping and the robot and world states the authority publishes.
+
+use super::{ArticulatedWorld, robot::Robot};
+use crate::scene_task::ArticulationKind;
+use mate_kinematics::RobotModel;
+use mate_proto::domain::{BodyCommand, pose, vec3};
+use mate_proto::v1;
+use rapier3d::prelude::*;
+
+/// Command limits beyond the joint limits (clamped and counted).
+const MAX_SPEED_MPS: f64 = 1.5;
+const MAX_YAW_RATE_RADPS: f64 = 2.0;
+const BASE_HEIGHT_RANGE_M: (f64, f64) = (0.45, 0.85);
+const TORSO_TILT_LIMIT_RAD: f64 = 0.5;
+
+fn clamp_count(value: f64, lo: f64, hi: f64, clamped: &mut usize) -> f64 {
+    // A NaN compares false both ways: it is replaced by the range's midpoint and counted.
+    if value.is_nan() {
+        *clamped += 1;
+        return 0.5 * (lo + hi);
+    }
+    if value < lo {
+        *clamped += 1;
+        lo
+    } else if value > hi {
+        *clamped += 1;
+        hi
+    } else {
+        value
+    }
+}
+
+/// The command clamped to the robot's limits (joint limits and velocity limits from the model),
+/// and how many values were clamped.
+pub(crate) fn clamp_command(model: &RobotModel, command: &BodyCommand) -> (BodyCommand, usize) {
+    let mut clamped = 0;
+    let mut c = command.clone();
+    c.base_vx_mps = clamp_count(c.base_vx_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS, &mut clamped);
+    c.base_vy_mps = clamp_count(c.base_vy_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS, &mut clamped);
+    let speed = c.base_vx_mps.hypot(c.base_vy_mps);
+    if speed > MAX_SPEED_MPS {
+        clamped += 1;
+        c.base_vx_mps *= MAX_SPEED_MPS / speed;
+        c.base_vy_mps *= MAX_SPEED_MPS / speed;
+    }
+    c.base_yaw_rate_radps = clamp_count(
+        c.base_yaw_rate_radps,
+        -MAX_YAW_RATE_RADPS,
+        MAX_YAW_RATE_RADPS,
+        &mut clamped,
+    );
+    c.base_height_m = clamp_count(
+        c.base_height_m,
+        BASE_HEIGHT_RANGE_M.0,
+        BASE_HEIGHT_RANGE_M.1,
+        &mut clamped,
+    );
+    for v in [&mut c.torso_roll_rad, &mut c.torso_pitch_rad] {
+        *v = clamp_count(
+            *v,
+            -TORSO_TILT_LIMIT_RAD,
+            TORSO_TILT_LIMIT_RAD,
+            &mut clamped,
+        );
+    }
+    for i in 0..c.body_target_rad.len() {
+        if let Some(j) = model.body_joint(i) {
+            c.body_target_rad[i] =
+                clamp_count(c.body_target_rad[i], j.lower_rad, j.upper_rad, &mut clamped);
+            let v = j.velocity_rad_per_sec;
+            c.body_velocity_radps[i] = clamp_count(c.body_velocity_radps[i], -v, v, &mut clamped);
+        }
+    }
+    for i in 0..c.hand_target_rad.len() {
+        if let Some(j) = model.hand_joint(i) {
+            c.hand_target_rad[i] =
+                clamp_count(c.hand_target_rad[i], j.lower_rad, j.upper_rad, &mut clamped);
+        }
+    }
+    (c, clamped)
+}
+
+fn finite_or_zero(v: f32) -> f64 {
+    if v.is_finite() { f64::from(v) } else { 0.0 }
+}
+
+fn body_state(
+    physics: &PhysicsWorld,
+    name: String,
+    kind: v1::BodyKind,
+    robot_index: Option<u32>,
+    handle: RigidBodyHandle,
+) -> v1::BodyState {
+    let Some(body) = physics.bodies.get(handle) else {
+        return v1::BodyState {
+            name,
+            kind: kind as i32,
+            robot_index,
+            ..Default::default()
+        };
+    };
+    let t = body.translation();
+    let r = body.rotation();
+    let v = body.linvel();
+    let w = body.angvel();
+    v1::BodyState {
+        name,
+        kind: kind as i32,
+        robot_index,
+        world_from_body: Some(pose(
+            [t.x, t.y, t.z].map(finite_or_zero),
+            [r.x, r.y, r.z, r.w].map(finite_or_zero),
+        )),
+        linear_velocity_mps: Some(vec3(
+            finite_or_zero(v.x),
+            finite_or_zero(v.y),
+            finite_or_zero(v.z),
+        )),
+        angular_velocity_radps: Some(vec3(
+            finite_or_zero(w.x),
+            finite_or_zero(w.y),
+            finite_or_zero(w.z),
+        )),
+    }
+}
+
+impl ArticulatedWorld {
+    pub(crate) fn robot_state_of(&self, r: usize, slot: &Robot) -> v1::RobotState {
+        let base = body_state(
+            &self.physics,
+            String::new(),
+            v1::BodyKind::RobotLink,
+            Some(r as u32),
+            slot.base,
+        );
+        v1::RobotState {
+            robot_index: r as u32,
+            world_from_base: base.world_from_body,
+            base_linear_velocity_mps: base.linear_velocity_mps,
+            base_angular_velocity_radps: base.angular_velocity_radps,
+            body_joint_position_rad: slot.q_body.to_vec(),
+            body_joint_velocity_radps: slot.qd_body.to_vec(),
+            hand_joint_position_rad: slot.q_hands.to_vec(),
+            // Roll and pitch of the base are held by the support model: gravity is straight down.
+            projected_gravity: Some(vec3(0.0, 0.0, -1.0)),
+            applied_command: Some(v1::WholeBodyCommand::from(&slot.command)),
+            ..Default::default()
+        }
+    }
+
+    pub(crate) fn build_world_state(&self) -> v1::WorldState {
+        let mut bodies = Vec::new();
+        let torso = self
+            .model
+            .link_index("torso_link")
+            .unwrap_or(self.model.base_link());
+        for (r, slot) in self.robots.iter().enumerate() {
+            let link_name = |l: usize| format!("robot{r}/{}", self.model.links()[l].name);
+            let ri = Some(r as u32);
+            let kind = v1::BodyKind::RobotLink;
+            bodies.push(body_state(
+                &self.physics,
+                link_name(self.model.base_link()),
+                kind,
+                ri,
+                slot.base,
+            ));
+            bodies.push(body_state(
+                &self.physics,
+                link_name(torso),
+                kind,
+                ri,
+                slot.mount,
+            ));
+            for arm in &slot.arms {
+                for j in &arm.joints {
+                    bodies.push(body_state(
+                        &self.physics,
+                        link_name(j.link),
+                        kind,
+                        ri,
+                        j.body,
+                    ));
+                }
+            }
+        }
+        for (i, h) in self.objects.iter().enumerate() {
+            bodies.push(body_state(
+                &self.physics,
+                self.scene.objects[i].name.clone(),
+                v1::BodyKind::Object,
+                None,
+                *h,
+            ));
+        }
+        let mut articulations = Vec::new();
+        for (i, a) in self.artics.iter().enumerate() {
+            let spec = &self.scene.articulations[i];
+            bodies.push(body_state(
+                &self.physics,
+                spec.name.clone(),
+                v1::BodyKind::Articulated,
+                None,
+                a.body,
+            ));
+            match spec.kind {
+                ArticulationKind::Revolute => articulations.push(v1::ArticulationState {
+                    name: spec.name.clone(),
+                    position: a.coords[0],
+                    velocity: a.velocity[0],
+                }),
+                ArticulationKind::Planar => {
+                    for (k, axis) in ["x", "y", "yaw"].iter().enumerate() {
+                        articulations.push(v1::ArticulationState {
+                            name: format!("{}/{axis}", spec.name),
+                            position: a.coords[k],
+                            velocity: a.velocity[k],
+                        });
+                    }
+                }
+            }
+        }
+        let contacts = self
+            .contacts
+            .iter()
+            .map(|&(a, b)| {
+                let (body_a, body_b) = self.ordered_names(a, b);
+                v1::Contact {
+                    body_a,
+                    body_b,
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let mut grasps = Vec::new();
+        for (r, slot) in self.robots.iter().enumerate() {
+            for (side, g) in slot.grasps.iter().enumerate() {
+                if let Some((_, e)) = g {
+                    grasps.push(v1::Grasp {
+                        robot_index: r as u32,
+                        hand: hand_name(side).to_owned(),
+                        body: self.entity_name(*e),
+                    });
+                }
+            }
+        }
+        v1::WorldState {
+            bodies,
+            articulations,
+            contacts,
+            stage: self.task.stage,
+            grasps,
+            ..Default::default()
+        }
+    }
+}
+
+/// "left" or "right".
+pub(crate) fn hand_name(side: usize) -> &'static str {
+    if side == 0 { "left" } else { "right" }
+}

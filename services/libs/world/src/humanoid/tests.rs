@@ -1,0 +1,185 @@
+//! Tests of the articulated world: stability, determinism, contacts, grasp assist, fuzzing.
+
+use super::*;
+use crate::load_scene;
+use prost::Message;
+
+fn world(task: &str, seed: u64) -> ArticulatedWorld {
+    ArticulatedWorld::open(load_scene(task).unwrap(), seed).unwrap()
+}
+
+fn body<'a>(s: &'a v1::WorldState, name: &str) -> &'a v1::BodyState {
+    s.bodies.iter().find(|b| b.name == name).unwrap()
+}
+
+fn pos(b: &v1::BodyState) -> [f64; 3] {
+    let p = b.world_from_body.unwrap().position_m.unwrap();
+    [p.x, p.y, p.z]
+}
+
+#[test]
+fn robots_stand_and_arms_reach_their_default_posture() {
+    let mut w = world("bottle-handoff", 1);
+    let model = Arc::clone(&w.model);
+    let cmd = BodyCommand {
+        base_height_m: model.standing_base_height_m(),
+        body_target_rad: model.default_body(),
+        hand_target_rad: model.default_hands(),
+        ..BodyCommand::default()
+    };
+    for _ in 0..100 {
+        w.apply(0, &cmd).unwrap();
+        w.apply(1, &cmd).unwrap();
+        w.step(0.02);
+    }
+    let s = w.world_state();
+    let base = pos(body(&s, "robot0/pelvis"));
+    assert!(
+        (base[2] - model.standing_base_height_m()).abs() < 0.03,
+        "{base:?}"
+    );
+    let rs = w.robot_state(0).unwrap();
+    for (i, q) in rs.body_joint_position_rad.iter().enumerate().skip(15) {
+        assert!(
+            (q - model.default_body()[i]).abs() < 0.15,
+            "joint {i} at {q}, default {}",
+            model.default_body()[i]
+        );
+    }
+    eprintln!("{:?}", pos(body(&s, "robot0/left_wrist_yaw_link")));
+}
+
+#[test]
+fn same_seed_same_bytes() {
+    let run = |seed| {
+        let mut w = world("bottle-handoff", seed);
+        let mut out = Vec::new();
+        for t in 0..60 {
+            let mut c = BodyCommand {
+                base_vx_mps: 0.2,
+                base_height_m: 0.75,
+                ..BodyCommand::default()
+            };
+            c.body_target_rad[15] = -0.5 * (t as f64 * 0.1).sin();
+            w.apply(0, &c).unwrap();
+            w.step(0.02);
+            out.push(w.world_state().encode_to_vec());
+        }
+        out
+    };
+    let a = run(3);
+    assert_eq!(a, run(3));
+    assert_ne!(a[0], run(4)[0]);
+}
+
+#[test]
+fn extreme_commands_never_make_the_world_non_finite() {
+    let mut w = world("bottle-handoff", 2);
+    let mut rng = SplitMix64::new(9);
+    let extreme = [
+        f64::MAX,
+        -f64::MAX,
+        1e300,
+        -1e300,
+        f64::NAN,
+        f64::INFINITY,
+        0.0,
+        1e6,
+    ];
+    let mut clamped = 0;
+    for _ in 0..2000 {
+        for r in 0..w.robot_count() {
+            let mut pick = || extreme[(rng.next_u64() % extreme.len() as u64) as usize];
+            let mut c = BodyCommand {
+                base_vx_mps: pick(),
+                base_vy_mps: pick(),
+                base_yaw_rate_radps: pick(),
+                base_height_m: pick(),
+                torso_roll_rad: pick(),
+                torso_pitch_rad: pick(),
+                ..BodyCommand::default()
+            };
+            for q in c
+                .body_target_rad
+                .iter_mut()
+                .chain(c.body_velocity_radps.iter_mut())
+                .chain(c.hand_target_rad.iter_mut())
+            {
+                *q = pick();
+            }
+            clamped += w.apply(r, &c).unwrap();
+        }
+        w.step(0.02);
+        let s = w.world_state();
+        for b in &s.bodies {
+            let p = pos(b);
+            assert!(p.iter().all(|v| v.is_finite()), "{} at {p:?}", b.name);
+        }
+        for r in 0..w.robot_count() {
+            let st = w.robot_state(r).unwrap();
+            assert!(
+                st.body_joint_position_rad
+                    .iter()
+                    .chain(&st.hand_joint_position_rad)
+                    .all(|v| v.is_finite())
+            );
+        }
+    }
+    assert!(clamped > 10_000, "only {clamped} values clamped");
+}
+
+/// Regression: arm targets that jump between the joint limits every tick (what a clamped ±1e300
+/// becomes) used to reach the arm motors as steps; the arms spun up past their limits and the
+/// multibody's velocities diverged to NaN within a few ticks (a panic inside rapier's motor
+/// constraint). The physics itself is checked here, not the published (sanitised) state.
+#[test]
+fn arm_targets_flipping_between_joint_limits_keep_the_multibody_finite() {
+    let mut w = world("bottle-handoff", 2);
+    let model = Arc::clone(&w.model);
+    let mut max_speed = 0.0f32;
+    for t in 0..300 {
+        for r in 0..w.robot_count() {
+            let mut c = BodyCommand {
+                base_height_m: model.standing_base_height_m(),
+                body_target_rad: model.default_body(),
+                hand_target_rad: model.default_hands(),
+                ..BodyCommand::default()
+            };
+            // Every arm joint and finger alternates between its two limits, out of phase.
+            for (k, q) in c.body_target_rad[15..]
+                .iter_mut()
+                .chain(c.hand_target_rad.iter_mut())
+                .enumerate()
+            {
+                *q = if (t + k + r) % 2 == 0 { 1e300 } else { -1e300 };
+            }
+            w.apply(r, &c).unwrap();
+        }
+        w.step(0.02);
+        for (_, b) in w.physics.bodies.iter() {
+            assert!(
+                b.translation().is_finite() && b.linvel().is_finite() && b.angvel().is_finite(),
+                "tick {t}: non-finite body"
+            );
+            max_speed = max_speed.max(b.angvel().length());
+        }
+        for robot in &w.robots {
+            for arm in &robot.arms {
+                for j in &arm.joints {
+                    let (mb, link) = w.physics.multibody_joints.get(j.handle).unwrap();
+                    let q = mb.link(link).unwrap().joint.coords()[3];
+                    assert!(q.is_finite(), "tick {t}: joint coordinate {q}");
+                    // Within its limits, give or take the solver's softness.
+                    assert!(
+                        q >= j.lower_rad - 0.1 && q <= j.upper_rad + 0.1,
+                        "tick {t}: joint at {q} outside [{}, {}]",
+                        j.lower_rad,
+                        j.upper_rad
+                    );
+                }
+            }
+        }
+    }
+    // The slewed setpoints keep the arms at servo speeds, far from a divergence.
+    assert!(max_speed < 100.0, "a body spun at {max_speed} rad/s");
+}
