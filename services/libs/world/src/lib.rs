@@ -14,6 +14,7 @@
 
 mod bench;
 mod humanoid;
+mod props;
 mod rng;
 mod scene;
 pub mod scene_task;

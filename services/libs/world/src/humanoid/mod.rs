@@ -170,39 +170,22 @@ impl ArticulatedWorld {
             &mut physics.bodies,
         );
         for (i, s) in self.scene.statics.iter().enumerate() {
-            let [hx, hy, hz] = s.half_extents_m.map(|v| v as f32);
-            let [cx, cy, cz] = s.center_m.map(|v| v as f32);
-            let body =
-                physics.insert_body(RigidBodyBuilder::fixed().translation(Vector::new(cx, cy, cz)));
-            physics.colliders.insert_with_parent(
-                ColliderBuilder::cuboid(hx, hy, hz)
-                    .friction(0.8)
-                    .collision_groups(Self::groups(GROUP_STATIC))
-                    .user_data(tag(Entity::Static(i))),
-                body,
-                &mut physics.bodies,
+            crate::props::insert_static(
+                &mut physics,
+                s,
+                tag(Entity::Static(i)),
+                Some(Self::groups(GROUP_STATIC)),
             );
         }
         // Draw order is part of the seed contract: objects, then articulations.
         self.objects.clear();
         for (i, o) in self.scene.objects.iter().enumerate() {
-            let dx = rng.symmetric(o.randomize_xy_m);
-            let dy = rng.symmetric(o.randomize_xy_m);
-            let [hx, hy, hz] = o.half_extents_m.map(|v| v as f32);
-            let p = Vector::new(
-                (o.position_m[0] + dx) as f32,
-                (o.position_m[1] + dy) as f32,
-                o.position_m[2] as f32,
-            );
-            let body = physics.insert_body(RigidBodyBuilder::dynamic().translation(p));
-            physics.colliders.insert_with_parent(
-                ColliderBuilder::cuboid(hx, hy, hz)
-                    .mass(o.mass_kg as f32)
-                    .friction(o.friction as f32)
-                    .collision_groups(Self::groups(GROUP_OBJECT))
-                    .user_data(tag(Entity::Object(i))),
-                body,
-                &mut physics.bodies,
+            let body = crate::props::insert_object(
+                &mut physics,
+                o,
+                &mut rng,
+                tag(Entity::Object(i)),
+                Some(Self::groups(GROUP_OBJECT)),
             );
             self.objects.push(body);
         }
