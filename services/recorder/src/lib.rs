@@ -102,22 +102,15 @@ pub async fn run(
     let subscription = subscribe(&session, keys.everything(), 65_536).await?;
     let (rx, stats, guard) = subscription.into_parts();
     let status = mate_mesh::Publisher::declare(&session, keys.recording_status()).await?;
+    let _alive = mate_mesh::declare_alive(&session, &keys, Role::Recorder, &config.id).await?;
+    tracing::info!(out = %config.out_dir.display(), "recorder ready");
     let handle = tokio::runtime::Handle::current();
-    let out_dir = config.out_dir.clone();
-    let alive_keys = keys.clone();
-    let id = config.id.clone();
     let writer = writer::Writer::new(config, keys, session.clone(), stats, status, handle);
     let thread_shutdown = shutdown.clone();
-    let (ready_tx, ready_rx) = tokio::sync::oneshot::channel();
     let thread = std::thread::Builder::new()
         .name("recorder-writer".into())
-        .spawn(move || writer.run(rx, thread_shutdown, ready_tx))
+        .spawn(move || writer.run(rx, thread_shutdown))
         .map_err(RecorderError::Thread)?;
-    // Announce the recorder only once it knows whether it resumes a running episode, so that an
-    // orchestrator waiting for it starts the next episode on a recorder that is listening.
-    let _ = ready_rx.await;
-    let _alive = mate_mesh::declare_alive(&session, &alive_keys, Role::Recorder, &id).await?;
-    tracing::info!(out = %out_dir.display(), "recorder ready");
     shutdown.wait().await;
     drop(guard);
     let _ = tokio::task::spawn_blocking(move || thread.join()).await;

@@ -110,14 +110,9 @@ impl Writer {
         }
     }
 
-    pub fn run(
-        mut self,
-        mut rx: Receiver<Received>,
-        shutdown: Shutdown,
-        ready: tokio::sync::oneshot::Sender<()>,
-    ) {
-        self.resume_if_running();
-        let _ = ready.send(());
+    /// Writes until the channel closes or `shutdown`. A recorder (re)started while an episode runs
+    /// needs no start-up check: the next tick of the unknown episode opens it from the history.
+    pub fn run(mut self, mut rx: Receiver<Received>, shutdown: Shutdown) {
         let mut last_status = Instant::now();
         enum Next {
             Sample(Received),
@@ -422,28 +417,13 @@ impl Writer {
         }
     }
 
-    fn resume_if_running(&mut self) {
-        // At start-up the authority may not be up yet: a short question, no long wait.
-        let Some(status) = self.history_within("", 1, 0, Duration::from_millis(500)) else {
-            return;
-        };
-        if !status.running {
-            return;
-        }
-        if let Some(started) = status.started {
-            tracing::warn!(episode = %started.episode_id, oldest = status.oldest_tick, "an episode is running: resuming it and backfilling from history");
-            self.open_episode(started, Some(status.oldest_tick));
-            self.reconcile();
-        }
-    }
-
     fn adopt_from_history(&mut self, episode_id: &str) {
         let Some(status) = self.history(episode_id, 1, 0) else {
             return;
         };
         if let Some(started) = status.started.filter(|s| s.episode_id == episode_id) {
-            tracing::warn!(episode = %episode_id, "start event missed: opening the episode from history");
-            self.open_episode(started, None);
+            tracing::warn!(episode = %episode_id, "episode already running (start event missed, or recorder restarted): opening it from history and backfilling");
+            self.open_episode(started, Some(status.oldest_tick));
             self.reconcile();
         }
     }
