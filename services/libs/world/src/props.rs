@@ -55,3 +55,39 @@ pub(crate) fn insert_object(
         .insert_with_parent(collider, body, &mut physics.bodies);
     body
 }
+
+/// The pairs of entities touching after a step, each ordered `(a, b)` with `a < b`; contacts with
+/// `floor`, pairs of one entity with itself, and colliders `entity` does not know are left out.
+pub(crate) fn touching<E: Ord + Copy>(
+    physics: &PhysicsWorld,
+    entity: impl Fn(u128) -> Option<E>,
+    floor: E,
+) -> std::collections::BTreeSet<(E, E)> {
+    let of = |h: ColliderHandle| physics.colliders.get(h).and_then(|c| entity(c.user_data));
+    physics
+        .narrow_phase
+        .contact_pairs()
+        .filter(|pair| pair.has_any_active_contact())
+        .filter_map(|pair| Some((of(pair.collider1)?, of(pair.collider2)?)))
+        .filter(|&(a, b)| a != floor && b != floor && a != b)
+        .map(|(a, b)| if a <= b { (a, b) } else { (b, a) })
+        .collect()
+}
+
+/// One contact event per pair that started (acquired) or stopped touching, acquisitions first,
+/// each in pair order.
+pub(crate) fn contact_changes<E: Ord + Copy>(
+    before: &std::collections::BTreeSet<(E, E)>,
+    now: &std::collections::BTreeSet<(E, E)>,
+    mut event: impl FnMut(E, E, bool) -> crate::WorldEvent,
+) -> Vec<crate::WorldEvent> {
+    let acquired = now
+        .difference(before)
+        .map(|&(a, b)| event(a, b, true))
+        .collect::<Vec<_>>();
+    let released = before.difference(now).map(|&(a, b)| event(a, b, false));
+    acquired
+        .into_iter()
+        .chain(released.collect::<Vec<_>>())
+        .collect()
+}

@@ -45,6 +45,19 @@ enum Entity {
     Robot(usize),
 }
 
+/// The entity a collider's user data names (see `ServoWorld::tag`).
+fn untag(data: u128) -> Option<Entity> {
+    let kind = (data >> 64) as u64;
+    let index = (data & u128::from(u64::MAX)) as usize;
+    match kind {
+        0 => Some(Entity::Floor),
+        1 => Some(Entity::Static(index)),
+        2 => Some(Entity::Object(index)),
+        3 => Some(Entity::Robot(index)),
+        _ => None,
+    }
+}
+
 struct RobotSlot {
     body: RigidBodyHandle,
     command: BodyCommand,
@@ -104,19 +117,6 @@ impl ServoWorld {
         };
         world.reset(seed);
         world
-    }
-
-    fn entity_of(&self, collider: ColliderHandle) -> Option<Entity> {
-        let data = self.physics.colliders.get(collider)?.user_data;
-        let kind = (data >> 64) as u64;
-        let index = (data & u128::from(u64::MAX)) as usize;
-        match kind {
-            0 => Some(Entity::Floor),
-            1 => Some(Entity::Static(index)),
-            2 => Some(Entity::Object(index)),
-            3 => Some(Entity::Robot(index)),
-            _ => None,
-        }
     }
 
     fn entity_name(&self, entity: Entity) -> String {
@@ -240,28 +240,11 @@ impl ServoWorld {
     }
 
     fn detect_contacts(&mut self) {
-        let mut now = BTreeSet::new();
-        for pair in self.physics.narrow_phase.contact_pairs() {
-            if !pair.has_any_active_contact() {
-                continue;
-            }
-            let (Some(a), Some(b)) = (
-                self.entity_of(pair.collider1),
-                self.entity_of(pair.collider2),
-            ) else {
-                continue;
-            };
-            if a == Entity::Floor || b == Entity::Floor {
-                continue;
-            }
-            now.insert(if a <= b { (a, b) } else { (b, a) });
-        }
-        for &(a, b) in now.difference(&self.contacts) {
-            self.events.push(self.contact_event(a, b, true));
-        }
-        for &(a, b) in self.contacts.difference(&now) {
-            self.events.push(self.contact_event(a, b, false));
-        }
+        let now = crate::props::touching(&self.physics, untag, Entity::Floor);
+        let events = crate::props::contact_changes(&self.contacts, &now, |a, b, acquired| {
+            self.contact_event(a, b, acquired)
+        });
+        self.events.extend(events);
         self.contacts = now;
     }
 

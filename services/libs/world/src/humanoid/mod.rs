@@ -379,31 +379,11 @@ impl ArticulatedWorld {
     }
 
     fn detect_contacts(&mut self) {
-        let mut now = BTreeSet::new();
-        for pair in self.physics.narrow_phase.contact_pairs() {
-            if !pair.has_any_active_contact() {
-                continue;
-            }
-            let entity = |h: ColliderHandle| {
-                self.physics
-                    .colliders
-                    .get(h)
-                    .and_then(|c| untag(c.user_data))
-            };
-            let (Some(a), Some(b)) = (entity(pair.collider1), entity(pair.collider2)) else {
-                continue;
-            };
-            if a == Entity::Floor || b == Entity::Floor || a == b {
-                continue;
-            }
-            now.insert(if a <= b { (a, b) } else { (b, a) });
-        }
-        for &(a, b) in now.difference(&self.contacts) {
-            self.events.push(self.contact_event(a, b, true));
-        }
-        for &(a, b) in self.contacts.difference(&now) {
-            self.events.push(self.contact_event(a, b, false));
-        }
+        let now = crate::props::touching(&self.physics, untag, Entity::Floor);
+        let events = crate::props::contact_changes(&self.contacts, &now, |a, b, acquired| {
+            self.contact_event(a, b, acquired)
+        });
+        self.events.extend(events);
         self.contacts = now;
     }
 
