@@ -104,10 +104,20 @@ pub fn manifest_for_files(
     files: &[PathBuf],
     params: &Params,
 ) -> Result<(Manifest, Manifest), EaisWorkerError> {
-    let episodes: Vec<EpisodeSignals> = files
-        .iter()
-        .map(|f| signals::read_episode(f).map(|e| e.signals))
-        .collect::<Result<_, _>>()?;
+    manifest_for_files_with_progress(files, params, |_, _| {})
+}
+
+/// [`manifest_for_files`], calling `progress(files read, files)` after each file.
+pub fn manifest_for_files_with_progress(
+    files: &[PathBuf],
+    params: &Params,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<(Manifest, Manifest), EaisWorkerError> {
+    let mut episodes: Vec<EpisodeSignals> = Vec::with_capacity(files.len());
+    for (i, f) in files.iter().enumerate() {
+        episodes.push(signals::read_episode(f)?.signals);
+        progress(i + 1, files.len());
+    }
     Ok((
         mate_eais::compute_manifest(&episodes, params)?,
         mate_eais::uniform_manifest(&episodes, params)?,

@@ -457,8 +457,19 @@ async fn main() -> anyhow::Result<()> {
         } => {
             let files = mate_eais_worker::episode_files(&inputs)?;
             anyhow::ensure!(!files.is_empty(), "no episode files in {inputs:?}");
-            let (eais, flat) =
-                mate_eais_worker::manifest_for_files(&files, &mate_eais::Params::default())?;
+            let (eais, flat) = mate_eais_worker::manifest_for_files_with_progress(
+                &files,
+                &mate_eais::Params::default(),
+                |done, total| {
+                    // A progress line on stderr, redrawn in place; quiet for tiny datasets.
+                    if total >= 20 && (done % 10 == 0 || done == total) {
+                        eprint!("\rreading episodes {done}/{total}");
+                        if done == total {
+                            eprintln!();
+                        }
+                    }
+                },
+            )?;
             mate_eais_worker::write_manifest(&output, &eais)?;
             if let Some(path) = uniform {
                 mate_eais_worker::write_manifest(&path, &flat)?;
