@@ -31,3 +31,36 @@ async fn lockstep_runs_with_the_same_seed_record_identical_world_states() {
         let _ = std::fs::remove_dir_all(dir);
     }
 }
+
+/// Contract: replay(record) == record. Each two-robot scene's lockstep recording, and a realtime
+/// one (where commands may be late or held), is re-run from its applied commands and every world
+/// state must come out byte for byte.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replaying_a_recording_reproduces_every_world_state() {
+    let mut scenes: Vec<String> = std::fs::read_dir(mate_world::scene_dir())
+        .expect("sim-scenes")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
+        .filter(|task| mate_world::load_scene(task).is_ok_and(|s| s.robots.len() == 2))
+        .collect();
+    scenes.sort();
+    let mut runs: Vec<(String, v1::TickMode)> = scenes
+        .into_iter()
+        .map(|t| (t, v1::TickMode::Lockstep))
+        .collect();
+    runs.push(("open-floor".into(), v1::TickMode::Realtime));
+    for (task, mode) in runs {
+        let out = temp_dir("replay");
+        let result = within(120, mate_tests::task_episode(&task, &out, 3, 200, mode))
+            .await
+            .unwrap_or_else(|e| panic!("{task}: {e:#}"));
+        let report = mate::replay::replay_check(result.closed.path.as_ref()).expect("replay");
+        assert!(report.identical(), "{task} {mode:?}: {report}");
+        assert_eq!(
+            report.ticks_compared, result.closed.ticks_expected,
+            "{task}: {report}"
+        );
+        let _ = std::fs::remove_dir_all(out);
+    }
+}

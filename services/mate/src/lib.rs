@@ -7,4 +7,5 @@ pub mod bench;
 pub mod inproc;
 pub mod inspect;
 pub mod orchestrate;
+pub mod replay;
 pub mod verify;

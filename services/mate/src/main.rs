@@ -186,6 +186,13 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Re-run a recorded episode's applied commands and compare every world state byte for byte.
+    Replay {
+        file: PathBuf,
+        /// Compare against the recording (the only mode so far); exit 1 on a mismatch.
+        #[arg(long)]
+        check: bool,
+    },
     /// Rewrite an episode file cut short by a crash into a complete file.
     Recover {
         file: PathBuf,
@@ -441,6 +448,14 @@ async fn main() -> anyhow::Result<()> {
                 print!("{verdict}");
             }
             if !verdict.ok {
+                std::process::exit(1);
+            }
+        }
+        Command::Replay { file, check } => {
+            anyhow::ensure!(check, "only `mate replay --check <file>` is implemented");
+            let report = mate::replay::replay_check(&file)?;
+            println!("{report}");
+            if !report.identical() {
                 std::process::exit(1);
             }
         }

@@ -90,8 +90,8 @@ pub trait World: Send + Sync {
 pub fn open_world(task: &str, seed: u64) -> Result<Box<dyn World>, WorldError> {
     let scene = load_scene(task)?;
     // Task scenes (with stages or a success condition) get the articulated humanoids; the
-    // smoke-test floors keep the servo support model until the articulated world survives the
-    // hostile-command fuzz test (see ARCHITECTURE.md, Decisions).
+    // smoke-test floors keep the cheaper servo support model, which the mesh's own tests and
+    // benchmarks are measured on (see ARCHITECTURE.md, Decisions).
     if scene.stages.is_empty() && scene.success.is_none() {
         Ok(Box::new(ServoWorld::new(scene, seed)))
     } else {

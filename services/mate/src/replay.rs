@@ -1,0 +1,140 @@
+//! `mate replay --check`: re-run a recorded episode's applied commands through a fresh world and
+//! compare every recorded world state byte for byte.
+//!
+//! The recording is the ground truth of what the authority did: each tick's `RobotState` carries
+//! the command status and the command actually applied (after clamping). Replaying applies the
+//! same command for `FRESH`/`LATE`, nothing for `HELD` (zero-order hold), `hold` for
+//! `SAFE_HOLD`, then steps one period, exactly as the tick loop does.
+
+use anyhow::{Context, bail};
+use mate_proto::domain::BodyCommand;
+use mate_proto::v1;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// What a replay found.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    /// Episode id.
+    pub episode_id: String,
+    /// Task and seed replayed.
+    pub task: String,
+    /// Seed replayed.
+    pub seed: u64,
+    /// World states compared.
+    pub ticks_compared: u64,
+    /// First tick whose world state differs, if any.
+    pub first_mismatch: Option<u64>,
+}
+
+impl ReplayReport {
+    /// Whether every recorded world state was reproduced exactly.
+    pub fn identical(&self) -> bool {
+        self.first_mismatch.is_none() && self.ticks_compared > 0
+    }
+}
+
+impl std::fmt::Display for ReplayReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.first_mismatch {
+            None => write!(
+                f,
+                "replay of {} ({} seed {}): {} world states reproduced byte for byte",
+                self.episode_id, self.task, self.seed, self.ticks_compared
+            ),
+            Some(t) => write!(
+                f,
+                "replay of {} ({} seed {}): world state differs at tick {t} (after {} identical)",
+                self.episode_id, self.task, self.seed, self.ticks_compared
+            ),
+        }
+    }
+}
+
+/// Replays `path` and compares (see the module documentation).
+pub fn replay_check(path: &Path) -> anyhow::Result<ReplayReport> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let stream = mcap::MessageStream::new_with_options(
+        &bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )
+    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    let mut started: Option<v1::EpisodeStarted> = None;
+    let mut worlds: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
+    let mut states: BTreeMap<(u64, u32), v1::RobotState> = BTreeMap::new();
+    for message in stream {
+        let Ok(message) = message else { break };
+        match message.channel.schema.as_ref().map(|s| s.name.as_str()) {
+            Some("mate.v1.WorldState") => {
+                let tick = mate_codec::tick_of("mate.v1.WorldState", &message.data).unwrap_or(0);
+                worlds.insert(tick, message.data.into_owned());
+            }
+            Some("mate.v1.RobotState") => {
+                let state: v1::RobotState = mate_codec::decode_untagged(&message.data)?;
+                states.insert((state.tick, state.robot_index), state);
+            }
+            Some("mate.v1.Event") => {
+                if let Ok(v1::Event {
+                    kind: Some(v1::event::Kind::EpisodeStarted(s)),
+                    ..
+                }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
+                {
+                    started = Some(s);
+                }
+            }
+            _ => {}
+        }
+    }
+    let started = started.context("no EpisodeStarted event in the file")?;
+    let Some(&last) = worlds.keys().next_back() else {
+        bail!("no world states in the file")
+    };
+    let period_secs = started.period_nanos as f64 / 1e9;
+    // As the authority: the world of the task, then reset to the episode's seed.
+    let mut world = mate_world::open_world(&started.task, 0)?;
+    world.reset(started.seed);
+    let robots = world.robot_count() as u32;
+    let mut report = ReplayReport {
+        episode_id: started.episode_id.clone(),
+        task: started.task.clone(),
+        seed: started.seed,
+        ticks_compared: 0,
+        first_mismatch: None,
+    };
+    let encode_world = |world: &dyn mate_world::World, tick: u64| {
+        let mut w = world.world_state();
+        w.tick = tick;
+        w.sim_time_nanos = tick * started.period_nanos;
+        mate_codec::encode(&w)
+    };
+    for tick in 0..=last {
+        if tick > 0 {
+            for r in 0..robots {
+                let state = states
+                    .get(&(tick, r))
+                    .with_context(|| format!("robot {r} has no state at tick {tick}"))?;
+                match v1::CommandStatus::try_from(state.command_status) {
+                    Ok(v1::CommandStatus::Fresh | v1::CommandStatus::Late) => {
+                        let wire = state.applied_command.as_ref().with_context(|| {
+                            format!("tick {tick} robot {r}: no applied command")
+                        })?;
+                        world.apply(r as usize, &BodyCommand::try_from(wire)?)?;
+                    }
+                    Ok(v1::CommandStatus::SafeHold) => world.hold(r as usize)?,
+                    _ => {}
+                }
+            }
+            world.step(period_secs);
+            let _ = world.take_events();
+        }
+        let Some(recorded) = worlds.get(&tick) else {
+            bail!("the recording has no world state at tick {tick}: repair it first")
+        };
+        if encode_world(world.as_ref(), tick) != *recorded {
+            report.first_mismatch = Some(tick);
+            return Ok(report);
+        }
+        report.ticks_compared += 1;
+    }
+    Ok(report)
+}
