@@ -270,7 +270,13 @@ impl Inbox {
         }
         if slot.safe_hold {
             match candidate {
-                Some(cmd) if cmd.enable && cmd.seq > slot.hold_seq => {
+                // Only a fresh command releases the hold: one aimed at a tick that passed while the
+                // operator was cut off answers a world that no longer exists.
+                Some(cmd)
+                    if cmd.enable
+                        && cmd.seq > slot.hold_seq
+                        && status == v1::CommandStatus::Fresh =>
+                {
                     slot.safe_hold = false;
                     hold_change = Some(false);
                     return Self::accept(slot, cmd, status, tick, hold_change);
@@ -488,6 +494,36 @@ mod tests {
         assert_eq!(
             (s.status, s.hold_change),
             (v1::CommandStatus::Fresh, Some(false))
+        );
+    }
+
+    #[test]
+    fn a_late_backlog_after_a_freeze_does_not_release_the_hold() {
+        let (mut inbox, claims, token) = setup();
+        inbox
+            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .unwrap();
+        inbox.select(0, 1, true);
+        for t in 2..=14 {
+            inbox.select(0, t, true);
+        }
+        // The gateway wakes up and answers the ticks it slept through, all aimed in the past.
+        for (seq, target) in [(2, 3), (3, 8), (4, 14)] {
+            inbox
+                .offer(Some(0), Some(cmd(seq, target, token)), &claims, 20)
+                .unwrap();
+        }
+        assert_eq!(
+            inbox.select(0, 20, true).status,
+            v1::CommandStatus::SafeHold
+        );
+        inbox
+            .offer(Some(0), Some(cmd(5, 21, token)), &claims, 21)
+            .unwrap();
+        let s = inbox.select(0, 21, true);
+        assert_eq!(
+            (s.status, s.seq, s.hold_change),
+            (v1::CommandStatus::Fresh, 5, Some(false))
         );
     }
 

@@ -1,0 +1,160 @@
+//! A frozen operator (SIGSTOP on its gateway process) puts its robot in safe hold within the
+//! stale limit, the other robot goes on untouched, and after SIGCONT motion resumes only on a
+//! fresh command: nothing the gateway computed for the ticks it slept through is applied.
+
+mod common;
+
+use common::{MATE, Procs, endpoint, mcap_files, spawn, temp_dir};
+use mate_proto::v1;
+use std::process::Command;
+use std::time::Duration;
+
+fn signal(pid: u32, sig: &str) {
+    assert!(
+        Command::new("kill")
+            .arg(sig)
+            .arg(pid.to_string())
+            .status()
+            .expect("kill")
+            .success()
+    );
+}
+
+#[test]
+fn a_frozen_gateway_is_held_and_resumes_only_fresh() {
+    let (ep, out) = (endpoint(), temp_dir("freeze"));
+    let out_arg = out.to_str().expect("utf-8");
+    let mut procs = Procs(Vec::new());
+    procs.0.push(spawn(&[
+        "authority",
+        "--session",
+        "freeze",
+        "--listen",
+        &ep,
+    ]));
+    std::thread::sleep(Duration::from_millis(300));
+    procs.0.push(spawn(&[
+        "recorder",
+        "--session",
+        "freeze",
+        "--connect",
+        &ep,
+        "--out",
+        out_arg,
+    ]));
+    procs.0.push(spawn(&[
+        "gateway",
+        "--session",
+        "freeze",
+        "--connect",
+        &ep,
+        "--robot",
+        "0",
+    ]));
+    procs.0.push(spawn(&[
+        "gateway",
+        "--session",
+        "freeze",
+        "--connect",
+        &ep,
+        "--robot",
+        "1",
+    ]));
+    let frozen = procs.0[2].id();
+    let run = Command::new(MATE)
+        .args([
+            "episode",
+            "--session",
+            "freeze",
+            "--connect",
+            &ep,
+            "--pace",
+            "realtime",
+            "--ticks",
+            "250",
+            "--seed",
+            "2",
+        ])
+        .env("MATE_LOG", "warn")
+        .spawn()
+        .expect("episode");
+    std::thread::sleep(Duration::from_millis(2500));
+    signal(frozen, "-STOP");
+    std::thread::sleep(Duration::from_millis(1200));
+    signal(frozen, "-CONT");
+    let status = run.wait_with_output().expect("episode").status;
+    assert!(status.success());
+    drop(procs);
+
+    let files = mcap_files(&out);
+    let bytes = std::fs::read(&files[0]).expect("read");
+    let mut by_robot: [Vec<(u64, i32, u64)>; 2] = [Vec::new(), Vec::new()];
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        if m.channel
+            .schema
+            .as_ref()
+            .is_some_and(|s| s.name == "mate.v1.RobotState")
+        {
+            let s: v1::RobotState = mate_codec::decode_untagged(&m.data).expect("state");
+            by_robot[s.robot_index as usize].push((
+                s.tick,
+                s.command_status,
+                s.applied_command_seq,
+            ));
+        }
+    }
+    for r in &mut by_robot {
+        // Tick 0 is the initial state, before any command (reported as held).
+        r.retain(|&(tick, _, _)| tick > 0);
+        r.sort();
+    }
+    let status_of =
+        |x: i32| v1::CommandStatus::try_from(x).unwrap_or(v1::CommandStatus::Unspecified);
+    let r0 = &by_robot[0];
+    let hold_start = r0
+        .iter()
+        .position(|&(_, s, _)| status_of(s) == v1::CommandStatus::SafeHold)
+        .expect("robot 0 must go into safe hold");
+    let last_fresh = r0[..hold_start]
+        .iter()
+        .rposition(|&(_, s, _)| status_of(s) == v1::CommandStatus::Fresh)
+        .expect("fresh before the freeze");
+    let gap_ticks = r0[hold_start].0 - r0[last_fresh].0;
+    // Held on the last command for at most the stale limit (12 ticks = 240 ms), then safe hold.
+    assert!(
+        gap_ticks <= 13,
+        "safe hold came {gap_ticks} ticks after the last fresh command"
+    );
+    let release = r0[hold_start..]
+        .iter()
+        .position(|&(_, s, _)| status_of(s) != v1::CommandStatus::SafeHold)
+        .map(|i| i + hold_start)
+        .expect("robot 0 must resume after SIGCONT");
+    assert_eq!(
+        status_of(r0[release].1),
+        v1::CommandStatus::Fresh,
+        "the hold is left only on a fresh command, never on the backlog"
+    );
+    let seq_before = r0[last_fresh].2;
+    assert!(
+        r0[release..].iter().all(|&(_, _, seq)| seq > seq_before),
+        "a command from before the gap was applied after it"
+    );
+    let r1 = &by_robot[1];
+    assert!(
+        r1.iter()
+            .all(|&(_, s, _)| status_of(s) != v1::CommandStatus::SafeHold),
+        "the other robot must not be held"
+    );
+    let fresh = r1
+        .iter()
+        .filter(|&&(_, s, _)| status_of(s) == v1::CommandStatus::Fresh)
+        .count();
+    assert!(
+        fresh * 100 >= (r1.len() - 1) * 90,
+        "robot 1 fresh on {fresh} of {} ticks",
+        r1.len()
+    );
+    let _ = std::fs::remove_dir_all(out);
+}
