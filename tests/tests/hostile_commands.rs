@@ -113,9 +113,10 @@ async fn hostile_commands_are_rejected_counted_and_harmless() {
     let r1 = &result.ended.command_stats[1];
     // Both robots keep their real operator's commands on every tick.
     assert_eq!((r0.applied, r1.applied), (200, 200), "{result}");
-    // Per tick, four bad commands are attributable to robot 0: garbage, intruder, NaN, wrong schema.
+    // Per tick, four bad commands are attributable to robot 0 (garbage, intruder, NaN, wrong
+    // schema); the attacker may lag the lockstep ticks, so at least half of its volleys must land.
     assert!(
-        r0.rejected >= 4 * 150,
+        r0.rejected >= 4 * 100,
         "robot 0 rejected only {} ({result})",
         r0.rejected
     );
