@@ -90,6 +90,14 @@ pub fn world_states(path: &Path) -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// Scene files with exactly `robots` robots (every task of two humanoids), sorted.
+pub fn scenes_with_robots(robots: usize) -> Vec<String> {
+    mate_world::scene_names()
+        .into_iter()
+        .filter(|task| mate_world::load_scene(task).is_ok_and(|s| s.robots.len() == robots))
+        .collect()
+}
+
 /// Path of the repository root.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")

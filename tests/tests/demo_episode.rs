@@ -45,14 +45,7 @@ async fn demo_episode_decodes_completely_with_third_party_reader() {
 /// third-party reader decodes completely.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_scene_records_an_episode_the_third_party_reader_decodes() {
-    let dir = mate_world::scene_dir();
-    let mut scenes: Vec<String> = std::fs::read_dir(&dir)
-        .expect("sim-scenes")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
-        .collect();
-    scenes.sort();
+    let scenes = mate_world::scene_names();
     assert!(!scenes.is_empty());
     for task in scenes {
         let robots = mate_world::load_scene(&task).expect("scene").robots.len();

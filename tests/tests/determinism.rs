@@ -37,14 +37,7 @@ async fn lockstep_runs_with_the_same_seed_record_identical_world_states() {
 /// state must come out byte for byte.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replaying_a_recording_reproduces_every_world_state() {
-    let mut scenes: Vec<String> = std::fs::read_dir(mate_world::scene_dir())
-        .expect("sim-scenes")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
-        .filter(|task| mate_world::load_scene(task).is_ok_and(|s| s.robots.len() == 2))
-        .collect();
-    scenes.sort();
+    let scenes = mate_tests::scenes_with_robots(2);
     let mut runs: Vec<(String, v1::TickMode)> = scenes
         .into_iter()
         .map(|t| (t, v1::TickMode::Lockstep))

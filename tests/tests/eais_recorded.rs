@@ -9,15 +9,7 @@ use mate_tests::{repo_root, task_episode, temp_dir, within};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn eais_on_recorded_episodes_matches_the_python_reference() {
-    let dir = mate_world::scene_dir();
-    let mut scenes: Vec<String> = std::fs::read_dir(&dir)
-        .expect("sim-scenes")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
-        .filter(|task| mate_world::load_scene(task).is_ok_and(|s| s.robots.len() == 2))
-        .collect();
-    scenes.sort();
+    let scenes = mate_tests::scenes_with_robots(2);
     assert!(!scenes.is_empty());
     let out = temp_dir("eais-recorded");
     let mut files = Vec::new();

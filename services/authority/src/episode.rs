@@ -198,7 +198,7 @@ impl Ticker {
         };
         if task != self.task {
             let world = mate_world::open_world(&task, start.seed)
-                .map_err(|e| format!("{e}: {}", error_chain(&e)))?;
+                .map_err(|e| mate_mesh::error_chain(&e))?;
             if world.robot_count() != self.world.robot_count() {
                 return Err(format!(
                     "task {task} has {} robots; this authority was started with {} (restart it with --task {task})",
@@ -484,14 +484,4 @@ impl Ticker {
         self.episode = None;
         Ok(())
     }
-}
-
-fn error_chain(err: &dyn std::error::Error) -> String {
-    let mut out = Vec::new();
-    let mut source = err.source();
-    while let Some(e) = source {
-        out.push(e.to_string());
-        source = e.source();
-    }
-    out.join(": ")
 }

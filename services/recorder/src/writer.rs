@@ -5,7 +5,7 @@ use crate::file::EpisodeFile;
 use crate::foxglove_view;
 use crate::manifest::{EpisodeFacts, scene_metadata};
 use mate_keyspace::{Key, Keys};
-use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, query, wall_nanos};
+use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, error_chain, query, wall_nanos};
 use mate_proto::v1;
 use mcap::Attachment;
 use mcap::records::Metadata;
@@ -74,16 +74,6 @@ fn fingerprint(topic: &str, tick: u64, payload: &[u8]) -> u64 {
     tick.hash(&mut h);
     payload.hash(&mut h);
     h.finish()
-}
-
-fn chain(err: &dyn std::error::Error) -> String {
-    let mut out = vec![err.to_string()];
-    let mut source = err.source();
-    while let Some(e) = source {
-        out.push(e.to_string());
-        source = e.source();
-    }
-    out.join(": ")
 }
 
 impl Writer {
@@ -311,7 +301,7 @@ impl Writer {
             }
         }
         if let Err(err) = result {
-            let text = chain(&err);
+            let text = error_chain(&err);
             tracing::error!(error = %text, "episode file write failed; the episode is marked incomplete");
             open.write_error = Some(text);
         }
@@ -342,7 +332,7 @@ impl Writer {
         match result {
             Ok(reply) => Some(reply),
             Err(err) => {
-                tracing::warn!(error = %chain(&err), "history not available");
+                tracing::warn!(error = %error_chain(&err), "history not available");
                 None
             }
         }
@@ -453,7 +443,7 @@ impl Writer {
         let scene = self
             .handle
             .block_on(query::<_, v1::SceneDescription>(&self.session, &self.keys.control_scene(), &v1::SceneDescription::default(), Duration::from_secs(2)))
-            .map_err(|err| tracing::warn!(error = %chain(&err), "scene not available; recording without it"))
+            .map_err(|err| tracing::warn!(error = %error_chain(&err), "scene not available; recording without it"))
             .ok();
         // Never overwrite: a restarted recorder writes the next free `{episode}.r{n}.mcap`.
         let mut path = self
@@ -490,7 +480,7 @@ impl Writer {
                     foxglove_scene_written: false,
                 });
             }
-            Err(err) => tracing::error!(error = %chain(&err), "cannot record episode"),
+            Err(err) => tracing::error!(error = %error_chain(&err), "cannot record episode"),
         }
     }
 
@@ -537,7 +527,7 @@ impl Writer {
             injected_losses: self.injected_losses,
         };
         if let Err(err) = self.handle.block_on(self.status.put(&status)) {
-            tracing::debug!(error = %chain(&err), "status not published");
+            tracing::debug!(error = %error_chain(&err), "status not published");
         }
     }
 
@@ -609,7 +599,7 @@ impl Writer {
             // readable (`mate verify`, `mate recover`).
             complete = false;
         } else if let Err(err) = open.file.finish(metadata, attachments) {
-            tracing::error!(episode = %episode_id, error = %chain(&err), "episode file not finalized");
+            tracing::error!(episode = %episode_id, error = %error_chain(&err), "episode file not finalized");
             complete = false;
         }
         tracing::info!(episode = %episode_id, recorded, missing = missing.len(), repaired = open.repaired, complete, "episode closed");
@@ -633,7 +623,7 @@ impl Writer {
             publisher.put(&notice).await
         });
         if let Err(err) = result {
-            tracing::warn!(error = %chain(&err), "cannot publish the episode-closed notice");
+            tracing::warn!(error = %error_chain(&err), "cannot publish the episode-closed notice");
         }
     }
 }

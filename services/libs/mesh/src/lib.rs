@@ -395,6 +395,18 @@ pub async fn wait_for_alive(
     }
 }
 
+/// An error with all its causes, `outer: cause: root cause`, for logs and replies (errors keep
+/// their cause in `source()`, never in their own message).
+pub fn error_chain(err: &dyn std::error::Error) -> String {
+    let mut out = vec![err.to_string()];
+    let mut source = err.source();
+    while let Some(e) = source {
+        out.push(e.to_string());
+        source = e.source();
+    }
+    out.join(": ")
+}
+
 /// Wall clock, UNIX nanoseconds.
 pub fn wall_nanos() -> u64 {
     std::time::SystemTime::now()

@@ -23,7 +23,9 @@ mod servo;
 pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
 pub use humanoid::ArticulatedWorld;
 pub use rng::SplitMix64;
-pub use scene::{Scene, SceneError, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir};
+pub use scene::{
+    Scene, SceneError, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir, scene_names,
+};
 pub use servo::ServoWorld;
 
 use mate_proto::domain::BodyCommand;

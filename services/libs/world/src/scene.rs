@@ -334,6 +334,20 @@ pub fn scene_dir() -> PathBuf {
     PathBuf::from("/usr/share/mate/sim-scenes")
 }
 
+/// The task names of every scene file under [`scene_dir`] (file stems), sorted.
+pub fn scene_names() -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir(scene_dir()) else {
+        return Vec::new();
+    };
+    let mut names: Vec<String> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
+        .collect();
+    names.sort();
+    names
+}
+
 /// Loads the scene of task `task` (a file stem under [`scene_dir`]) or a path to a `.toml` file.
 pub fn load_scene(task: &str) -> Result<Scene, SceneError> {
     let path = if task.ends_with(".toml") {
