@@ -70,6 +70,30 @@ pub(crate) struct ArmJoint {
     pub setpoint_rad: f32,
 }
 
+impl ArmJoint {
+    /// A motor on `joint` moving `body`, gains from the robot file scaled by `kp_scale` and
+    /// `kd_scale`, its setpoint starting at the joint's default.
+    fn new(
+        joint: &mate_kinematics::Joint,
+        handle: MultibodyJointHandle,
+        body: RigidBodyHandle,
+        kp_scale: f64,
+        kd_scale: f64,
+    ) -> Self {
+        Self {
+            link: joint.child_link,
+            handle,
+            body,
+            lower_rad: joint.lower_rad as f32,
+            upper_rad: joint.upper_rad as f32,
+            kp: (joint.kp_n_m_per_rad * kp_scale) as f32,
+            kd: (joint.kd_n_m_s_per_rad * kd_scale) as f32,
+            max_rate_radps: rate_limit(joint),
+            setpoint_rad: joint.default_rad as f32,
+        }
+    }
+}
+
 /// One arm: 7 joints, then fingers and thumb.
 pub(crate) struct Arm {
     pub joints: Vec<ArmJoint>,
@@ -429,17 +453,7 @@ fn build_arm(
         );
         let handle = insert_revolute(physics, parent, body, j, &j.parent_from_joint);
         if let Some(handle) = handle {
-            joints.push(ArmJoint {
-                link: j.child_link,
-                handle,
-                body,
-                lower_rad: j.lower_rad as f32,
-                upper_rad: j.upper_rad as f32,
-                kp: j.kp_n_m_per_rad as f32,
-                kd: j.kd_n_m_s_per_rad as f32,
-                max_rate_radps: rate_limit(j),
-                setpoint_rad: j.default_rad as f32,
-            });
+            joints.push(ArmJoint::new(j, handle, body, 1.0, 1.0));
         }
         parent = body;
         parent_link = j.child_link;
@@ -498,17 +512,7 @@ fn build_arm(
         &links_f,
     );
     if let Some(h) = insert_revolute(physics, palm, fingers, i0, &axis_frame) {
-        joints.push(ArmJoint {
-            link: i0.child_link,
-            handle: h,
-            body: fingers,
-            lower_rad: i0.lower_rad as f32,
-            upper_rad: i0.upper_rad as f32,
-            kp: (i0.kp_n_m_per_rad * 4.0) as f32,
-            kd: (i0.kd_n_m_s_per_rad * 2.0) as f32,
-            max_rate_radps: rate_limit(i0),
-            setpoint_rad: i0.default_rad as f32,
-        });
+        joints.push(ArmJoint::new(i0, h, fingers, 4.0, 2.0));
     }
     // Thumb: thumb_1's frame with thumb_0 at 0; thumb_2 rigid on it.
     let thumb_frame = t0.parent_from_joint * t1.parent_from_joint;
@@ -524,17 +528,7 @@ fn build_arm(
         &links_t,
     );
     if let Some(h) = insert_revolute(physics, palm, thumb, t1, &thumb_frame) {
-        joints.push(ArmJoint {
-            link: t1.child_link,
-            handle: h,
-            body: thumb,
-            lower_rad: t1.lower_rad as f32,
-            upper_rad: t1.upper_rad as f32,
-            kp: (t1.kp_n_m_per_rad * 4.0) as f32,
-            kd: (t1.kd_n_m_s_per_rad * 2.0) as f32,
-            max_rate_radps: rate_limit(t1),
-            setpoint_rad: t1.default_rad as f32,
-        });
+        joints.push(ArmJoint::new(t1, h, thumb, 4.0, 2.0));
     }
     let (close_sign, close_range_rad) = if i0.lower_rad.abs() > i0.upper_rad.abs() {
         (-1.0, i0.lower_rad.abs())
