@@ -39,7 +39,7 @@ const SOLVER_ITERATIONS: usize = 4;
 const CASTER_RADIUS_M: f32 = 0.05;
 
 pub(crate) const GROUP_FLOOR: Group = Group::GROUP_1;
-const GROUP_STATIC: Group = Group::GROUP_2;
+pub(crate) const GROUP_STATIC: Group = Group::GROUP_2;
 const GROUP_OBJECT: Group = Group::GROUP_3;
 const GROUP_ARTIC: Group = Group::GROUP_4;
 
@@ -510,6 +510,9 @@ impl World for ArticulatedWorld {
                 robot.follow_mount(&mut self.physics, torso, sub_dt);
             }
             self.physics.step();
+            for robot in &self.robots {
+                robot.limit_arm_speeds(&mut self.physics);
+            }
         }
         let t1 = std::time::Instant::now();
         let model = Arc::clone(&self.model);

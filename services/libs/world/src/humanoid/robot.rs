@@ -23,17 +23,18 @@
 //!   commands.
 
 use super::convert::{iso_to_pose, shape_of};
-use super::{Entity, GROUP_FLOOR, robot_group, tag};
+use super::{Entity, GROUP_FLOOR, GROUP_STATIC, robot_group, tag};
 use mate_kinematics::{JointSlot, RobotModel};
 use mate_proto::domain::BodyCommand;
 use mate_proto::{BODY_JOINTS, HAND_JOINTS};
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 
-/// Horizontal force, vertical force and yaw torque limits of the base support (N, N, N·m).
+/// Horizontal and vertical force limits of the base support (N).
 const MAX_BASE_FORCE_N: f32 = 500.0;
 const MAX_LIFT_FORCE_N: f32 = 800.0;
-const MAX_BASE_TORQUE_NM: f32 = 150.0;
+/// Largest yaw acceleration of the base support (rad/s²).
+const MAX_YAW_ACCEL_RADPS2: f32 = 6.0;
 /// Smallest principal moment given to a physics link (kg·m²).
 const INERTIA_FLOOR_KG_M2: f32 = 2e-4;
 /// Largest slew rate of an arm motor's setpoint (rad/s). A commanded target may jump across a
@@ -43,6 +44,9 @@ const INERTIA_FLOOR_KG_M2: f32 = 2e-4;
 /// diverge to inf and NaN within a tick. The setpoint is slewed instead, like the kinematic
 /// joints' servo; 10 rad/s is far above teleoperated arm speeds.
 const MAX_ARM_SETPOINT_RATE_RADPS: f64 = 10.0;
+/// Largest arm joint speed the physics keeps (rad/s); the G1's fastest arm joints are rated
+/// 37 rad/s (`sim-scenes/robots/g1.toml`).
+const MAX_ARM_JOINT_SPEED_RADPS: f32 = 40.0;
 /// Body joints driven by the arm multibodies, in SDK order (left 15..22, right 22..29).
 pub(crate) const ARM_START: [usize; 2] = [15, 22];
 /// Hand joint offsets within a hand (Dex3 order).
@@ -140,18 +144,24 @@ fn arm_links(model: &RobotModel) -> Vec<bool> {
     on_arm
 }
 
+/// A collider of robot `r`'s link. Base colliders (pelvis, legs, torso) touch everything but
+/// the floor and the robot itself; arm colliders (`on_arm`) touch objects, articulations and
+/// other robots only. Arms hang from a mount that is placed, not driven (see
+/// [`Robot::follow_mount`]), so a fast torso can sweep a hand deep into a table or the floor
+/// within a substep; those contacts' impulses drove the arm multibody to NaN in the fuzz test.
+/// Tables still stop the robot (its torso and legs), and hands interact with what they handle.
 fn collider_for(
     model: &RobotModel,
     link: usize,
     shape_index: usize,
     body_from_shape: &Isometry3<f64>,
     r: usize,
-    floor_too: bool,
+    on_arm: bool,
 ) -> ColliderBuilder {
     let c = &model.links()[link].collisions[shape_index];
     let (shape, shape_fix) = shape_of(&c.shape);
-    let filter = if floor_too {
-        Group::ALL ^ robot_group(r)
+    let filter = if on_arm {
+        Group::ALL ^ robot_group(r) ^ GROUP_FLOOR ^ GROUP_STATIC
     } else {
         Group::ALL ^ robot_group(r) ^ GROUP_FLOOR
     };
@@ -263,7 +273,7 @@ impl Robot {
         let Some(body) = physics.bodies.get_mut(self.base) else {
             return;
         };
-        let (yaw, _) = super::convert::yaw_and_tilt(body.rotation());
+        let (yaw, tilt) = super::convert::yaw_and_tilt(body.rotation());
         let (s, c) = yaw.sin_cos();
         let cmd = &self.command;
         let vx = (c * cmd.base_vx_mps - s * cmd.base_vy_mps) as f32;
@@ -279,11 +289,19 @@ impl Robot {
         let max_v = MAX_LIFT_FORCE_N * dt;
         let iz = (m * (vz_target - v.z)).clamp(-max_v, max_v);
         body.apply_impulse(Vector::new(ix, iy, iz), true);
-        let inertia = body.mass_properties().local_mprops.principal_inertia().z;
+        // Yaw: a velocity servo limited in angular acceleration. Roll and pitch stay zero: the
+        // balance controller keeps the pelvis level. (A torque impulse scaled by the principal
+        // moment about z was wrong here: the base's principal frame is not aligned with z, and
+        // with roll and pitch locked the yaw response had the opposite sign and 7× the size of
+        // the command, spinning and tipping walking robots. Regression test
+        // `yaw_rate_follows_the_command`.)
         let w = body.angvel();
-        let max_ang = MAX_BASE_TORQUE_NM * dt;
-        let it = (inertia * (cmd.base_yaw_rate_radps as f32 - w.z)).clamp(-max_ang, max_ang);
-        body.apply_torque_impulse(Vector::new(0.0, 0.0, it), true);
+        let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
+        let wz = w.z + (cmd.base_yaw_rate_radps as f32 - w.z).clamp(-max_dw, max_dw);
+        body.set_angvel(Vector::new(0.0, 0.0, wz), true);
+        if tilt > 1e-6 {
+            body.set_rotation(Rotation::from_rotation_z(yaw as f32), true);
+        }
     }
 
     /// Moves the arm mount to where the torso will be after a substep of `dt` seconds.
@@ -295,8 +313,34 @@ impl Robot {
         let next_rot = Rotation::from_scaled_axis(w * dt) * *base.rotation();
         let next = Pose::from_parts(base.translation() + base.linvel() * dt, next_rot);
         let target = next * *base_from_torso;
+        // Placed, not driven: rapier (0.36) rewrites a multibody's root body from the root
+        // link's pose after its forward kinematics, which resets a kinematic root's
+        // `next_kinematic_position` to where it was, so a driven mount never moves and the arms
+        // stay behind a walking base (regression test `arms_follow_a_walking_base`). The root
+        // link reads the body's current pose, so the mount is put where the torso will be.
         if let Some(mount) = physics.bodies.get_mut(self.mount) {
-            mount.set_next_kinematic_position(target);
+            mount.set_position(target, true);
+        }
+    }
+
+    /// Caps the arms' joint speeds at [`MAX_ARM_JOINT_SPEED_RADPS`] (a non-finite speed becomes
+    /// zero). Both arms hang from the torso mount, so they are one multibody. Extreme base and
+    /// waist motion (the fuzz test's flipping commands) moves the mount a few centimetres per
+    /// substep without a velocity the multibody sees; the arm's contact and limit impulses then
+    /// fed on each other from 35 to 340 rad/s within a tick and to NaN in the next. Real arms
+    /// cannot move at those speeds, so the cap only cuts runaways.
+    pub fn limit_arm_speeds(&self, physics: &mut PhysicsWorld) {
+        let Some(first) = self.arms[0].joints.first() else {
+            return;
+        };
+        if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
+            for v in mb.generalized_velocity_mut().iter_mut() {
+                *v = if v.is_finite() {
+                    v.clamp(-MAX_ARM_JOINT_SPEED_RADPS, MAX_ARM_JOINT_SPEED_RADPS)
+                } else {
+                    0.0
+                };
+            }
         }
     }
 

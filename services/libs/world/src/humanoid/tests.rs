@@ -183,3 +183,86 @@ fn arm_targets_flipping_between_joint_limits_keep_the_multibody_finite() {
     // The slewed setpoints keep the arms at servo speeds, far from a divergence.
     assert!(max_speed < 100.0, "a body spun at {max_speed} rad/s");
 }
+
+/// Regression: the arm multibodies are rooted on a kinematic mount that follows the base; a
+/// mount moved with `set_next_kinematic_position` stayed where it was (rapier resets a
+/// multibody root's next pose), so a walking robot left its arms behind and was dragged over.
+#[test]
+fn arms_follow_a_walking_base() {
+    let run = |vx: f64, wz: f64| {
+        let mut w = world("bottle-handoff", 1);
+        let model = Arc::clone(&w.model);
+        let c = BodyCommand {
+            base_vx_mps: vx,
+            base_yaw_rate_radps: wz,
+            base_height_m: model.standing_base_height_m(),
+            body_target_rad: model.default_body(),
+            hand_target_rad: model.default_hands(),
+            ..BodyCommand::default()
+        };
+        for _ in 0..100 {
+            w.apply(1, &c).unwrap();
+            w.step(0.02);
+        }
+        let s = w.world_state();
+        let pelvis = body(&s, "robot1/pelvis").world_from_body.unwrap();
+        let p = pos(body(&s, "robot1/right_wrist_yaw_link"));
+        let b = pelvis.position_m.unwrap();
+        let q = pelvis.orientation.unwrap();
+        let iso = nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(b.x, b.y, b.z),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                q.w, q.x, q.y, q.z,
+            )),
+        );
+        (
+            (iso.inverse() * nalgebra::Point3::new(p[0], p[1], p[2])).coords,
+            [b.x, b.y],
+        )
+    };
+    let (standing, start) = run(0.0, 0.0);
+    let (walking, end) = run(0.3, 0.3);
+    let walked = (end[0] - start[0]).hypot(end[1] - start[1]);
+    assert!(walked > 0.25, "the base walked only {walked} m");
+    let lag = (walking - standing).norm();
+    assert!(
+        lag < 0.02,
+        "walking moved the wrist {lag} m in the base frame"
+    );
+}
+
+/// Regression: the base's yaw servo applied a torque impulse scaled by the principal moment
+/// about z; the base's principal frame is not aligned with z, and a commanded -0.3 rad/s turned
+/// the robot at +2.1 rad/s while roll and pitch crept in.
+#[test]
+fn yaw_rate_follows_the_command() {
+    for wz in [-0.3, 0.5] {
+        let mut w = world("bottle-handoff", 1);
+        let model = Arc::clone(&w.model);
+        let c = BodyCommand {
+            base_vx_mps: 0.2,
+            base_yaw_rate_radps: wz,
+            base_height_m: model.standing_base_height_m(),
+            body_target_rad: model.default_body(),
+            hand_target_rad: model.default_hands(),
+            ..BodyCommand::default()
+        };
+        for _ in 0..50 {
+            w.apply(1, &c).unwrap();
+            w.step(0.02);
+        }
+        let rs = w.robot_state(1).unwrap();
+        let measured = rs.base_angular_velocity_radps.unwrap();
+        assert!(
+            (measured.z - wz).abs() < 0.02,
+            "commanded {wz}, turning at {}",
+            measured.z
+        );
+        assert!(
+            measured.x.abs() < 1e-3 && measured.y.abs() < 1e-3,
+            "{measured:?}"
+        );
+        let g = rs.projected_gravity.unwrap();
+        assert!(g.z < -0.999, "base tilted: gravity in base {g:?}");
+    }
+}
