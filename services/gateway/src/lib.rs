@@ -57,6 +57,14 @@ pub enum GatewayError {
     /// A Zenoh operation failed.
     #[error("mesh failure")]
     Mesh(#[from] MeshError),
+    /// The scene the authority runs cannot drive this gateway's operator source.
+    #[error("scene `{task}` cannot be scripted: {reason}")]
+    Scene {
+        /// The scene's task.
+        task: String,
+        /// Why.
+        reason: String,
+    },
     /// The authority refused the claim.
     #[error("claim of robot {robot} as `{device}` refused: {reason}")]
     Refused {
@@ -104,6 +112,45 @@ async fn clock_exchange(
         t2: reply.server_send_nanos,
         t3,
     })
+}
+
+/// The operator source for the claimed role: the task's scripted pilot where the scene has one
+/// (`mate-pilot`), else the open-floor role script.
+fn source_for(
+    scene: &v1::SceneDescription,
+    role: &str,
+    config: &GatewayConfig,
+) -> Result<Box<dyn OperatorSource>, GatewayError> {
+    if !mate_pilot::TaskPilot::supports(&scene.task) {
+        return Ok(Box::new(operator::Scripted::new(
+            role,
+            config.seed,
+            config.robot,
+            0.02,
+        )));
+    }
+    let fail = |reason: String| GatewayError::Scene {
+        task: scene.task.clone(),
+        reason,
+    };
+    let parsed =
+        mate_world::Scene::from_toml_str(&scene.scene_toml, std::path::Path::new(&scene.task))
+            .map_err(|e| fail(e.to_string()))?;
+    let robot_file = scene
+        .robot_files
+        .first()
+        .ok_or_else(|| fail("the authority sent no robot description".into()))?;
+    let model = mate_kinematics::RobotModel::from_toml_str(&robot_file.text)
+        .map_err(|e| fail(format!("robot description `{}`: {e}", robot_file.name)))?;
+    let height_m = model.standing_base_height_m();
+    let pilot = mate_pilot::TaskPilot::new(
+        &parsed,
+        std::sync::Arc::new(model),
+        config.robot as usize,
+        config.seed,
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    Ok(Box::new(operator::Task::new(pilot, height_m)))
 }
 
 /// Claims robot `config.robot` for `config.device_id`; a refusal is an error carrying the reason.
@@ -157,8 +204,7 @@ pub async fn run(
         Duration::from_secs(5),
     )
     .await?;
-    let period_secs = 0.02;
-    let source = operator::Scripted::new(&claimed.role, config.seed, config.robot, period_secs);
+    let source = source_for(&scene, &claimed.role, &config)?;
     tracing::info!(robot = config.robot, device = %config.device_id, role = %claimed.role, task = %scene.task, "claimed");
     let report = drive(
         &session,
@@ -166,7 +212,7 @@ pub async fn run(
         &config,
         claimed.claim_token,
         filter,
-        Box::new(source),
+        source,
         shutdown,
     )
     .await;
@@ -204,6 +250,11 @@ pub async fn drive(
         Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
     let mut ticks = subscribe(session, keys.tick(), 256).await?;
     let mut states = subscribe(session, keys.robot_state(config.robot), 256).await?;
+    let mut worlds = if source.wants_world() {
+        Some(subscribe(session, keys.world_state(), 256).await?)
+    } else {
+        None
+    };
     // Clock refresh runs beside the command loop so that a slow exchange never delays a command.
     let (clock_tx, clock_rx) = tokio::sync::watch::channel(filter.estimate());
     let refresher = {
@@ -243,6 +294,17 @@ pub async fn drive(
                 while let Ok(s) = states.rx.try_recv() {
                     if let Ok(state) = s.decode::<v1::RobotState>() {
                         latest_state = Some(state);
+                    }
+                }
+                if let Some(worlds) = worlds.as_mut() {
+                    let mut latest = None;
+                    while let Ok(w) = worlds.rx.try_recv() {
+                        if let Ok(world) = w.decode::<v1::WorldState>() {
+                            latest = Some(world);
+                        }
+                    }
+                    if let Some(world) = latest {
+                        source.observe_world(&world);
                     }
                 }
                 let target_tick = tick.seq + 1;

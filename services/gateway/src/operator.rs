@@ -2,7 +2,9 @@
 //!
 //! A source is asked once per tick for the command aimed at the next tick, given the robot's
 //! latest state. [`Scripted`] plays a deterministic role script (a function of tick, seed and
-//! role only), which is what makes lockstep episodes reproducible bit for bit.
+//! role only), which is what makes lockstep episodes reproducible bit for bit. [`Task`] plays a
+//! task scene's role with `mate-pilot` (reaching, grasping, carrying, pushing, holding doors
+//! through the IK), from the robot's and the world's state of the tick.
 
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
@@ -13,6 +15,59 @@ use std::f64::consts::PI;
 pub trait OperatorSource: Send {
     /// The command for `target_tick`, knowing the robot's latest state (if any yet).
     fn command(&mut self, target_tick: u64, state: Option<&v1::RobotState>) -> BodyCommand;
+
+    /// Whether the source reads world states (the gateway then subscribes to them).
+    fn wants_world(&self) -> bool {
+        false
+    }
+
+    /// The world state of the latest tick, given before [`OperatorSource::command`] is asked
+    /// for the command answering that tick.
+    fn observe_world(&mut self, _world: &v1::WorldState) {}
+}
+
+/// A task scene's scripted role (`mate-pilot`). Without the robot and world state of the tick
+/// it answers (a tick whose states were lost), it repeats its previous command.
+#[derive(Debug)]
+pub struct Task {
+    pilot: mate_pilot::TaskPilot,
+    world: Option<v1::WorldState>,
+    last: BodyCommand,
+}
+
+impl Task {
+    /// The pilot playing `pilot`'s role.
+    pub fn new(pilot: mate_pilot::TaskPilot, standing_height_m: f64) -> Self {
+        Self {
+            pilot,
+            world: None,
+            last: BodyCommand {
+                base_height_m: standing_height_m,
+                ..BodyCommand::default()
+            },
+        }
+    }
+}
+
+impl OperatorSource for Task {
+    fn command(&mut self, target_tick: u64, state: Option<&v1::RobotState>) -> BodyCommand {
+        if let (Some(robot), Some(world)) = (state, self.world.as_ref())
+            && world.tick == robot.tick
+        {
+            self.last = self
+                .pilot
+                .command(target_tick, &mate_pilot::Observation { robot, world });
+        }
+        self.last.clone()
+    }
+
+    fn wants_world(&self) -> bool {
+        true
+    }
+
+    fn observe_world(&mut self, world: &v1::WorldState) {
+        self.world = Some(world.clone());
+    }
 }
 
 /// A scripted operator for one role of the open-floor scene: `pusher` walks into the crate and

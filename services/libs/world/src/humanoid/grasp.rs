@@ -14,6 +14,9 @@ use rapier3d::prelude::*;
 
 /// A hand counts as closed from this fraction of its finger range.
 const CLOSED_FRACTION: f64 = 0.5;
+/// Ticks after a release during which the releasing robot still does not touch the object:
+/// the fingers overlapped it while it was held, and touching at once would kick it away.
+const RELEASE_GRACE_TICKS: u32 = 25;
 
 impl ArticulatedWorld {
     fn body_of(&self, e: Entity) -> Option<RigidBodyHandle> {
@@ -42,12 +45,30 @@ impl ArticulatedWorld {
 
     pub(crate) fn update_grasps(&mut self) {
         for r in 0..self.robots.len() {
+            let before = self.robots[r].released.len();
+            self.robots[r].released.retain_mut(|(_, ticks)| {
+                *ticks = ticks.saturating_sub(1);
+                *ticks > 0
+            });
+            if self.robots[r].released.len() != before {
+                let objects: Vec<Entity> = (0..self.objects.len())
+                    .map(Entity::Object)
+                    .chain((0..self.artics.len()).map(Entity::Artic))
+                    .collect();
+                for e in objects {
+                    self.set_held_collisions(e);
+                }
+            }
+        }
+        for r in 0..self.robots.len() {
             for side in 0..2 {
                 let closed = self.robots[r].closure(side) >= CLOSED_FRACTION;
                 match (self.robots[r].grasps[side], closed) {
                     (Some((joint, held)), false) => {
                         self.physics.remove_impulse_joint(joint);
                         self.robots[r].grasps[side] = None;
+                        self.robots[r].released.push((held, RELEASE_GRACE_TICKS));
+                        self.set_held_collisions(held);
                         self.push_grasp_event(r, side, held, false);
                     }
                     (None, true) => {
@@ -66,10 +87,63 @@ impl ArticulatedWorld {
                             .contacts_enabled(false);
                         let handle = self.physics.insert_impulse_joint(palm, body, joint);
                         self.robots[r].grasps[side] = Some((handle, target));
+                        self.set_held_collisions(target);
                         self.push_grasp_event(r, side, target, true);
                     }
                     _ => {}
                 }
+            }
+        }
+    }
+
+    /// A held object collides neither with static geometry and the floor nor with the robots
+    /// holding it, and collides with everything again once nobody holds it. The fixed joint
+    /// makes it part of the hand: left in contact with the closing fingers, or pressed into a
+    /// table by the arm's position motors, it closed a loop of contacts and motors through the
+    /// arm multibody that diverged (NaN panics inside rapier's motor constraint while walking
+    /// with a bottle). Placing lowers the object to just above the surface and lets go.
+    /// A held articulation (door, cart, bed) keeps its contacts with the world and with the
+    /// holders' hands but not with the holders' bodies: gripped rigidly, a cart that yawed into the pusher's legs lifted the
+    /// robot onto it and the solver diverged. For [`RELEASE_GRACE_TICKS`] after a release the
+    /// releasing robot still does not touch what it let go of.
+    fn set_held_collisions(&mut self, e: Entity) {
+        let Some(body) = self.body_of(e) else {
+            return;
+        };
+        let (member, carried) = match e {
+            Entity::Object(_) => (super::GROUP_OBJECT, true),
+            Entity::Artic(_) => (super::GROUP_ARTIC, false),
+            _ => return,
+        };
+        let mut filter = Group::ALL;
+        for (r, robot) in self.robots.iter().enumerate() {
+            if robot.grasps.iter().any(|g| g.is_some_and(|(_, h)| h == e)) {
+                if carried {
+                    filter = filter
+                        & !super::robot_group(r)
+                        & !super::GROUP_STATIC
+                        & !super::GROUP_FLOOR;
+                } else {
+                    // Its hands still touch it (the second hand must reach it to grip).
+                    filter = filter & !super::robot_base_group(r);
+                }
+            } else if robot.released.iter().any(|(h, _)| *h == e) {
+                filter = filter & !super::robot_group(r);
+            }
+        }
+        let colliders: Vec<ColliderHandle> = self
+            .physics
+            .bodies
+            .get(body)
+            .map(|b| b.colliders().to_vec())
+            .unwrap_or_default();
+        for c in colliders {
+            if let Some(collider) = self.physics.colliders.get_mut(c) {
+                collider.set_collision_groups(InteractionGroups::new(
+                    member,
+                    filter,
+                    InteractionTestMode::And,
+                ));
             }
         }
     }

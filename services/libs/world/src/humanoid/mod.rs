@@ -40,12 +40,25 @@ const CASTER_RADIUS_M: f32 = 0.05;
 
 pub(crate) const GROUP_FLOOR: Group = Group::GROUP_1;
 pub(crate) const GROUP_STATIC: Group = Group::GROUP_2;
-const GROUP_OBJECT: Group = Group::GROUP_3;
-const GROUP_ARTIC: Group = Group::GROUP_4;
+pub(crate) const GROUP_OBJECT: Group = Group::GROUP_3;
+pub(crate) const GROUP_ARTIC: Group = Group::GROUP_4;
 
-/// The collision group of robot `r` (its parts never collide with each other).
+/// Robots per articulated world with distinct collision groups (more share groups).
+const ROBOT_GROUP_SLOTS: usize = 12;
+
+/// The collision group of robot `r`'s base colliders (pelvis, legs, torso).
+pub(crate) fn robot_base_group(r: usize) -> Group {
+    Group::from_bits_truncate(1 << (8 + (r % ROBOT_GROUP_SLOTS)))
+}
+
+/// The collision group of robot `r`'s arm and hand colliders.
+pub(crate) fn robot_arm_group(r: usize) -> Group {
+    Group::from_bits_truncate(1 << (8 + ROBOT_GROUP_SLOTS + (r % ROBOT_GROUP_SLOTS)))
+}
+
+/// Every collider of robot `r` (its parts never collide with each other).
 pub(crate) fn robot_group(r: usize) -> Group {
-    Group::from_bits_truncate(1 << (8 + (r % 24)))
+    robot_base_group(r) | robot_arm_group(r)
 }
 
 /// What a collider belongs to.
@@ -512,6 +525,41 @@ impl World for ArticulatedWorld {
             self.physics.step();
             for robot in &self.robots {
                 robot.limit_arm_speeds(&mut self.physics);
+            }
+            if std::env::var("NANDBG").is_ok() {
+                for (h, b) in self.physics.bodies.iter() {
+                    if !(b.translation().is_finite()
+                        && b.linvel().is_finite()
+                        && b.angvel().is_finite())
+                    {
+                        eprintln!(
+                            "non-finite body {:?} user {:?}",
+                            h,
+                            b.colliders()
+                                .first()
+                                .and_then(|c| self.physics.colliders.get(*c))
+                                .and_then(|c| untag(c.user_data))
+                        );
+                    }
+                }
+                for robot in &self.robots {
+                    if let Some((mb, _)) = robot.arms[0]
+                        .joints
+                        .first()
+                        .and_then(|j| self.physics.multibody_joints.get(j.handle))
+                    {
+                        let v = mb.generalized_velocity();
+                        if v.iter().any(|x| !x.is_finite() || x.abs() > 39.0) {
+                            eprintln!("mb vel {:?}", v.as_slice());
+                        }
+                        for l in 0..mb.num_links() {
+                            let c = mb.link(l).map(|l| l.joint.coords()[3]);
+                            if c.is_some_and(|c| !c.is_finite()) {
+                                eprintln!("mb link {l} coord NaN");
+                            }
+                        }
+                    }
+                }
             }
         }
         let t1 = std::time::Instant::now();

@@ -23,7 +23,9 @@
 //!   commands.
 
 use super::convert::{iso_to_pose, shape_of};
-use super::{Entity, GROUP_FLOOR, GROUP_STATIC, robot_group, tag};
+use super::{
+    Entity, GROUP_FLOOR, GROUP_STATIC, robot_arm_group, robot_base_group, robot_group, tag,
+};
 use mate_kinematics::{JointSlot, RobotModel};
 use mate_proto::domain::BodyCommand;
 use mate_proto::{BODY_JOINTS, HAND_JOINTS};
@@ -124,6 +126,8 @@ pub(crate) struct Robot {
     pub q_hands: [f64; HAND_JOINTS],
     /// Active grasp of each hand: the fixed joint and the held entity.
     pub grasps: [Option<(ImpulseJointHandle, Entity)>; 2],
+    /// Objects this robot let go of recently and the ticks until its hands touch them again.
+    pub released: Vec<(Entity, u32)>,
     /// Height at which the base is considered fallen (m).
     pub fall_height_m: f64,
 }
@@ -170,7 +174,11 @@ fn collider_for(
         .density(0.0)
         .friction(1.0)
         .collision_groups(InteractionGroups::new(
-            robot_group(r),
+            if on_arm {
+                robot_arm_group(r)
+            } else {
+                robot_base_group(r)
+            },
             filter,
             InteractionTestMode::And,
         ))
@@ -264,6 +272,7 @@ impl Robot {
             qd_body: [0.0; BODY_JOINTS],
             q_hands,
             grasps: [None, None],
+            released: Vec::new(),
             fall_height_m,
         }
     }
