@@ -6,8 +6,15 @@
 //! the command aimed at the next tick and publishes it on its robot's `cmd` key, stamped with
 //! the target tick, its wall time and the offset estimate so the authority can measure its age.
 //! A refused claim ends the gateway with the authority's reason before any command is sent.
+//!
+//! Operator sources: the scripted roles ([`operator::Scripted`]), the operator console served
+//! over HTTP + WebSocket ([`console`], commands retargeted through the IK in [`retarget`]) and
+//! the replay of a recorded robot's commands ([`replay::Replay`]).
 
+pub mod console;
 pub mod operator;
+pub mod replay;
+pub mod retarget;
 
 use mate_keyspace::{Keys, Role};
 use mate_mesh::clock::{ClockFilter, ClockSample};
@@ -15,6 +22,7 @@ use mate_mesh::{MeshConfig, MeshError, Publisher, Shutdown, query, subscribe, wa
 use mate_proto::v1;
 use operator::OperatorSource;
 use serde::Deserialize;
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// Gateway settings (`mate gateway --config gateway.toml`).
@@ -33,6 +41,11 @@ pub struct GatewayConfig {
     pub seed: u64,
     /// How long to wait for the authority at start-up (s).
     pub connect_timeout_secs: f64,
+    /// Serve the operator console on this address (e.g. `127.0.0.1:8080`) and take the
+    /// commands from it; `None` (the default) runs the scripted operator.
+    pub console_bind: Option<String>,
+    /// Replay the commands robot `robot` received in this episode file instead.
+    pub replay_file: Option<PathBuf>,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -46,6 +59,8 @@ impl Default for GatewayConfig {
             operator: "scripted".into(),
             seed: 0,
             connect_timeout_secs: 10.0,
+            console_bind: None,
+            replay_file: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -67,6 +82,18 @@ pub enum GatewayError {
         /// The authority's reason.
         reason: String,
     },
+    /// The operator console could not start.
+    #[error("operator console failed")]
+    Console(#[from] console::ConsoleError),
+    /// The recording to replay could not be loaded.
+    #[error("cannot replay")]
+    Replay(#[from] replay::ReplayError),
+    /// The retargeting IK could not be built.
+    #[error("cannot build the retargeter")]
+    Retarget(#[from] retarget::RetargetError),
+    /// Both a console and a replay were asked for.
+    #[error("a gateway takes its commands from one source: console or replay, not both")]
+    TwoSources,
 }
 
 /// What a gateway did, reported when it stops.
@@ -136,7 +163,8 @@ pub async fn claim(
     }
 }
 
-/// Runs the gateway with the scripted operator of its robot's role until `shutdown`.
+/// Runs the gateway until `shutdown`, with the operator source its config names: the console,
+/// a replay, or (by default) the scripted operator of its robot's role.
 pub async fn run(
     config: GatewayConfig,
     session: mate_mesh::Session,
@@ -158,7 +186,44 @@ pub async fn run(
     )
     .await?;
     let period_secs = 0.02;
-    let source = operator::Scripted::new(&claimed.role, config.seed, config.robot, period_secs);
+    let (telemetry_tx, telemetry_rx) =
+        tokio::sync::watch::channel(console::DriveTelemetry::default());
+    let source: Box<dyn OperatorSource> = match (&config.console_bind, &config.replay_file) {
+        (Some(_), Some(_)) => return Err(GatewayError::TwoSources),
+        (Some(bind), None) => {
+            let (input_tx, input_rx) =
+                tokio::sync::watch::channel(console::source::StampedInput::default());
+            let (status_tx, status_rx) =
+                tokio::sync::watch::channel(console::source::SourceStatus::default());
+            let source = console::source::ConsoleSource::new(input_rx, status_tx, period_secs)?;
+            let links = console::ConsoleLinks {
+                input: std::sync::Arc::new(input_tx),
+                source_status: status_rx,
+                telemetry: telemetry_rx,
+            };
+            console::serve(
+                bind,
+                session.clone(),
+                keys.clone(),
+                config.robot,
+                links,
+                shutdown.clone(),
+            )
+            .await?;
+            Box::new(source)
+        }
+        (None, Some(file)) => {
+            let replay = replay::Replay::from_file(file, config.robot)?;
+            tracing::info!(file = %file.display(), commands = replay.len(), last_tick = replay.last_tick(), "replaying");
+            Box::new(replay)
+        }
+        (None, None) => Box::new(operator::Scripted::new(
+            &claimed.role,
+            config.seed,
+            config.robot,
+            period_secs,
+        )),
+    };
     tracing::info!(robot = config.robot, device = %config.device_id, role = %claimed.role, task = %scene.task, "claimed");
     let report = drive(
         &session,
@@ -166,7 +231,8 @@ pub async fn run(
         &config,
         claimed.claim_token,
         filter,
-        Box::new(source),
+        source,
+        Some(telemetry_tx),
         shutdown,
     )
     .await;
@@ -188,7 +254,26 @@ pub async fn run(
     report
 }
 
-/// The command loop: one command per received tick, clock refreshed every second.
+/// Jitter allowance of the realtime lead (ns).
+const LEAD_MARGIN_NANOS: i64 = 10_000_000;
+
+/// How many ticks beyond `tick + 1` a realtime command must aim so that it arrives before its
+/// tick: the command answering tick `n` reaches the authority about one round trip after tick
+/// `n` was published, and tick `n + 1 + k` is stepped `(1 + k)` periods after it. On a LAN the
+/// lead is 0; across a wide-area link (80 ms round trip at 50 Hz) it is 4. Lockstep and batch
+/// episodes wait for the command of `n + 1`, so they never lead (and stay reproducible).
+pub fn lead_ticks(tick: &v1::Tick, round_trip_nanos: i64) -> u64 {
+    if tick.mode != v1::TickMode::Realtime as i32 || tick.period_nanos == 0 {
+        return 0;
+    }
+    let needed = round_trip_nanos.max(0) + LEAD_MARGIN_NANOS;
+    let periods = (needed as u64).div_ceil(tick.period_nanos);
+    periods.saturating_sub(1)
+}
+
+/// The command loop: one command per received tick, clock refreshed every second; what it
+/// does is reported on `telemetry` (the console's status bar) when given.
+#[allow(clippy::too_many_arguments)]
 pub async fn drive(
     session: &mate_mesh::Session,
     keys: &Keys,
@@ -196,6 +281,7 @@ pub async fn drive(
     token: u64,
     mut filter: ClockFilter,
     mut source: Box<dyn OperatorSource>,
+    telemetry: Option<tokio::sync::watch::Sender<console::DriveTelemetry>>,
     shutdown: Shutdown,
 ) -> Result<GatewayReport, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
@@ -245,9 +331,11 @@ pub async fn drive(
                         latest_state = Some(state);
                     }
                 }
-                let target_tick = tick.seq + 1;
+                let estimate = *clock_rx.borrow();
+                let lead = lead_ticks(&tick, estimate.map_or(0, |e| e.delay_nanos));
+                let target_tick = tick.seq + 1 + lead;
                 let body = source.command(target_tick, latest_state.as_ref().filter(|s| s.tick == tick.seq));
-                let offset = clock_rx.borrow().map_or(0, |e| e.offset_nanos);
+                let offset = estimate.map_or(0, |e| e.offset_nanos);
                 seq += 1;
                 let command = v1::Command {
                     robot_index: config.robot,
@@ -262,6 +350,14 @@ pub async fn drive(
                 };
                 publisher.put(&command).await?;
                 report.commands_sent += 1;
+                if let Some(telemetry) = &telemetry {
+                    telemetry.send_replace(console::DriveTelemetry {
+                        clock_offset_nanos: offset,
+                        clock_delay_nanos: estimate.map_or(0, |e| e.delay_nanos),
+                        commands_sent: report.commands_sent,
+                        lead_ticks: lead,
+                    });
+                }
             }
         }
     }
@@ -271,4 +367,22 @@ pub async fn drive(
         report.clock_delay_nanos = estimate.delay_nanos;
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn realtime_commands_lead_by_the_round_trip_and_lockstep_never_does() {
+        let tick = |mode: v1::TickMode| v1::Tick {
+            mode: mode as i32,
+            period_nanos: 20_000_000,
+            ..v1::Tick::default()
+        };
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Realtime), 300_000), 0);
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Realtime), 80_000_000), 4);
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Lockstep), 80_000_000), 0);
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Batch), 80_000_000), 0);
+    }
 }

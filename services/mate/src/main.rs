@@ -137,7 +137,8 @@ enum Command {
         #[arg(long)]
         task: Option<String>,
     },
-    /// An operator gateway driving one robot with a scripted operator.
+    /// An operator gateway driving one robot: scripted (default), from the operator console
+    /// (--console), or replaying a recorded robot's commands (--replay).
     Gateway {
         #[command(flatten)]
         mesh: MeshArgs,
@@ -147,6 +148,12 @@ enum Command {
         device: Option<String>,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Serve the operator console on ADDR (e.g. 127.0.0.1:8080) and drive from it.
+        #[arg(long, value_name = "ADDR")]
+        console: Option<String>,
+        /// Replay this robot's commands from an episode file.
+        #[arg(long, value_name = "MCAP")]
+        replay: Option<PathBuf>,
     },
     /// The recorder.
     Recorder {
@@ -372,13 +379,23 @@ async fn main() -> anyhow::Result<()> {
             robot,
             device,
             seed,
+            console,
+            replay,
         } => {
             init_tracing("info");
+            let kind = match (&console, &replay) {
+                (Some(_), _) => "console",
+                (None, Some(_)) => "replay",
+                (None, None) => "scripted",
+            };
             let cfg = mate_gateway::GatewayConfig {
                 session: mesh.session.clone(),
                 robot,
-                device_id: device.unwrap_or_else(|| format!("scripted-{robot}")),
+                device_id: device.unwrap_or_else(|| format!("{kind}-{robot}")),
+                operator: kind.into(),
                 seed,
+                console_bind: console,
+                replay_file: replay,
                 ..Default::default()
             };
             let session = open(&mesh).await?;

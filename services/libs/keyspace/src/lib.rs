@@ -153,6 +153,11 @@ impl Keys {
         Ok(format!("{}/robot/{robot}/camera/{camera}", self.prefix))
     }
 
+    /// `robot/{r}/camera/*`: every camera stream of one robot (its operator console).
+    pub fn robot_cameras(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/camera/*", self.prefix)
+    }
+
     /// `robot/*/camera/*`: every camera stream.
     pub fn camera_all(&self) -> String {
         format!("{}/robot/*/camera/*", self.prefix)

@@ -1,0 +1,600 @@
+//! The operator console: an HTTP + WebSocket server inside the gateway, and the page it serves.
+//!
+//! `GET /` is one self-contained page (`index.html`, compiled in with `include_str!`, no
+//! front-end build step). `GET /ws` is a WebSocket:
+//! - browser → gateway, JSON text: `{"type":"desktop",…}` ([`DesktopInput`]), `{"type":"xr",…}`
+//!   ([`XrFrame`], sent at the headset's frame rate), `{"type":"calibrate"}` and
+//!   `{"type":"episode","action":"ready"|"start"|"stop"|"discard"|"reset", "ticks":…,"seed":…}`;
+//! - gateway → browser: a JSON `status` text message 20 times a second (tick, command age and
+//!   status, clock offset, episode state, stage, warnings, episode counter and amortized time
+//!   per successful episode, base pose and joints), and each new camera frame of the robot as a
+//!   binary message `[u32 LE header length][header JSON][image bytes]`.
+//!
+//! WebXR needs a secure context: `http://localhost` is one, so the page works on the machine
+//! running the gateway (and on a headset whose port is forwarded to it, e.g. `adb reverse
+//! tcp:8080 tcp:8080`). For a headset on the network, put a TLS reverse proxy in front (see
+//! the README); the gateway itself serves plain HTTP.
+
+pub mod source;
+
+use axum::extract::State;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::response::{Html, IntoResponse};
+use axum::routing::get;
+use futures_util::{SinkExt, StreamExt};
+use mate_keyspace::Keys;
+use mate_mesh::{MeshError, Shutdown, query, subscribe, subscribe_latest};
+use mate_proto::v1;
+use serde::Deserialize;
+use serde_json::json;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+use crate::retarget::{DesktopInput, XrFrame};
+use source::{OperatorInput, SourceStatus, StampedInput};
+
+/// The page, served as is.
+pub const INDEX_HTML: &str = include_str!("index.html");
+
+/// What the command loop tells the console (clock estimate, commands sent).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DriveTelemetry {
+    /// Authority minus gateway clock (ns).
+    pub clock_offset_nanos: i64,
+    /// Round trip of the best clock sample (ns).
+    pub clock_delay_nanos: i64,
+    /// Commands published.
+    pub commands_sent: u64,
+    /// How many ticks ahead the last command aimed (realtime lead over the round trip).
+    pub lead_ticks: u64,
+}
+
+/// Why the console could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ConsoleError {
+    /// The bind address is taken or invalid.
+    #[error("cannot listen on {addr}")]
+    Bind {
+        /// The address asked for.
+        addr: String,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A subscription failed.
+    #[error("mesh failure")]
+    Mesh(#[from] MeshError),
+}
+
+/// The channels between the console, the command loop and the console's operator source.
+#[derive(Clone)]
+pub struct ConsoleLinks {
+    /// Browser input, read by [`source::ConsoleSource`].
+    pub input: Arc<watch::Sender<StampedInput>>,
+    /// What the source did last tick.
+    pub source_status: watch::Receiver<SourceStatus>,
+    /// What the command loop reports.
+    pub telemetry: watch::Receiver<DriveTelemetry>,
+}
+
+#[derive(Clone)]
+struct Ctx {
+    session: mate_mesh::Session,
+    keys: Keys,
+    robot: u32,
+    links: ConsoleLinks,
+    status: watch::Receiver<Arc<String>>,
+    camera: watch::Receiver<Option<Arc<Vec<u8>>>>,
+    episodes: Arc<std::sync::Mutex<EpisodeBook>>,
+}
+
+/// Episode bookkeeping of this console: counts and the amortized wall time per success.
+///
+/// As in the paper's collection-efficiency figure, the time of a successful episode runs from
+/// the end of the previous episode (or the console's first start) to its end, so it includes the
+/// virtual reset and set-up; failed and discarded attempts are excluded (their span is dropped).
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct EpisodeBook {
+    /// Operator pressed "ready".
+    pub ready: bool,
+    /// Episodes started (seen on the event stream).
+    pub started: u64,
+    /// Episodes that ended in success.
+    pub succeeded: u64,
+    /// Episodes that ran their planned ticks without a success condition.
+    pub completed: u64,
+    /// Episodes that failed.
+    pub failed: u64,
+    /// Episodes discarded from this console.
+    pub discarded: u64,
+    /// Episodes stopped otherwise.
+    pub stopped: u64,
+    /// Sum of the successful episodes' spans (s).
+    pub success_secs: f64,
+    /// Start of the current span.
+    span_start: Option<Instant>,
+    /// Episode this console asked to discard.
+    discard_pending: Option<String>,
+    /// Current episode and whether it runs.
+    pub episode_id: String,
+    /// "idle", "running" or the last outcome.
+    pub state: String,
+    /// Last stage reached.
+    pub stage: String,
+}
+
+impl EpisodeBook {
+    fn on_event(&mut self, event: &v1::Event) {
+        use v1::event::Kind;
+        match &event.kind {
+            Some(Kind::EpisodeStarted(s)) => {
+                self.started += 1;
+                self.episode_id = s.episode_id.clone();
+                self.state = "running".into();
+                self.stage.clear();
+                self.span_start.get_or_insert_with(Instant::now);
+            }
+            Some(Kind::EpisodeEnded(e)) => {
+                let outcome = v1::EpisodeOutcome::try_from(e.outcome)
+                    .unwrap_or(v1::EpisodeOutcome::Unspecified);
+                let discarded = self.discard_pending.take().as_deref() == Some(&e.episode_id);
+                let span = self.span_start.map(|s| s.elapsed().as_secs_f64());
+                self.state = if discarded {
+                    self.discarded += 1;
+                    "discarded".into()
+                } else {
+                    match outcome {
+                        v1::EpisodeOutcome::Success => {
+                            self.succeeded += 1;
+                            self.success_secs += span.unwrap_or(0.0);
+                            "success".into()
+                        }
+                        v1::EpisodeOutcome::Completed => {
+                            self.completed += 1;
+                            "completed".into()
+                        }
+                        v1::EpisodeOutcome::Failure => {
+                            self.failed += 1;
+                            format!("failed: {}", e.reason)
+                        }
+                        _ => {
+                            self.stopped += 1;
+                            "stopped".into()
+                        }
+                    }
+                };
+                self.span_start = Some(Instant::now());
+                self.ready = false;
+            }
+            Some(Kind::Stage(s)) => self.stage = format!("{} {}", s.stage, s.name),
+            _ => {}
+        }
+    }
+
+    /// Mean wall time per successful episode (s), once there is one.
+    pub fn amortized_secs(&self) -> Option<f64> {
+        (self.succeeded > 0).then(|| self.success_secs / self.succeeded as f64)
+    }
+}
+
+/// Starts the console on `bind` for robot `robot`; runs until `shutdown`. Returns the bound
+/// address (port 0 picks a free one).
+pub async fn serve(
+    bind: &str,
+    session: mate_mesh::Session,
+    keys: Keys,
+    robot: u32,
+    links: ConsoleLinks,
+    shutdown: Shutdown,
+) -> Result<SocketAddr, ConsoleError> {
+    let listener = tokio::net::TcpListener::bind(bind)
+        .await
+        .map_err(|source| ConsoleError::Bind {
+            addr: bind.to_owned(),
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(|source| ConsoleError::Bind {
+        addr: bind.to_owned(),
+        source,
+    })?;
+    let (status_tx, status_rx) = watch::channel(Arc::new(String::new()));
+    let (camera_tx, camera_rx) = watch::channel(None);
+    let episodes = Arc::new(std::sync::Mutex::new(EpisodeBook {
+        state: "idle".into(),
+        ..EpisodeBook::default()
+    }));
+    let ctx = Ctx {
+        session: session.clone(),
+        keys: keys.clone(),
+        robot,
+        links: links.clone(),
+        status: status_rx,
+        camera: camera_rx,
+        episodes: episodes.clone(),
+    };
+    // Subscriptions are declared before the server answers, so the first page load sees data.
+    let ticks = subscribe_latest(&session, keys.tick()).await?;
+    let state = subscribe_latest(&session, keys.robot_state(robot)).await?;
+    let cameras = subscribe_latest(&session, keys.robot_cameras(robot)).await?;
+    let events = subscribe(&session, keys.world_events(), 256).await?;
+    let monitor = Monitor {
+        ticks,
+        state,
+        cameras,
+        events,
+        links,
+        episodes,
+        status_tx,
+        camera_tx,
+        robot,
+    };
+    tokio::spawn(monitor.run(shutdown.clone()));
+    let app = axum::Router::new()
+        .route("/", get(|| async { Html(INDEX_HTML) }))
+        .route("/ws", get(ws_upgrade))
+        .with_state(ctx);
+    tokio::spawn(async move {
+        let served = axum::serve(listener, app)
+            .with_graceful_shutdown(async move { shutdown.wait().await })
+            .await;
+        if let Err(err) = served {
+            tracing::warn!(error = %err, "console server stopped");
+        }
+    });
+    tracing::info!(%addr, robot, "operator console at http://{addr}/");
+    Ok(addr)
+}
+
+struct Monitor {
+    ticks: mate_mesh::Latest,
+    state: mate_mesh::Latest,
+    cameras: mate_mesh::Latest,
+    events: mate_mesh::Subscription,
+    links: ConsoleLinks,
+    episodes: Arc<std::sync::Mutex<EpisodeBook>>,
+    status_tx: watch::Sender<Arc<String>>,
+    camera_tx: watch::Sender<Option<Arc<Vec<u8>>>>,
+    robot: u32,
+}
+
+impl Monitor {
+    /// Folds the mesh streams into the status message (20 Hz) and the newest camera frame.
+    async fn run(mut self, shutdown: Shutdown) {
+        let mut every = tokio::time::interval(Duration::from_millis(50));
+        every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            tokio::select! {
+                _ = shutdown.wait() => break,
+                Some(sample) = self.events.rx.recv() => {
+                    if let Ok(event) = sample.decode::<v1::Event>()
+                        && let Ok(mut book) = self.episodes.lock()
+                    {
+                        book.on_event(&event);
+                    }
+                }
+                Ok(()) = self.cameras.rx.changed() => {
+                    let frame = self.cameras.rx.borrow_and_update().as_ref()
+                        .and_then(|s| s.decode::<v1::CameraFrame>().ok());
+                    if let Some(frame) = frame {
+                        self.camera_tx.send_replace(Some(Arc::new(camera_message(&frame))));
+                    }
+                }
+                _ = every.tick() => {
+                    let status = self.status();
+                    self.status_tx.send_replace(Arc::new(status.to_string()));
+                }
+            }
+        }
+    }
+
+    fn status(&self) -> serde_json::Value {
+        let tick = self
+            .ticks
+            .rx
+            .borrow()
+            .as_ref()
+            .and_then(|s| s.decode::<v1::Tick>().ok());
+        let state = self
+            .state
+            .rx
+            .borrow()
+            .as_ref()
+            .and_then(|s| s.decode::<v1::RobotState>().ok());
+        let source = self.links.source_status.borrow().clone();
+        let telemetry = *self.links.telemetry.borrow();
+        let book = self.episodes.lock().map(|b| b.clone()).unwrap_or_default();
+        let mut warnings: Vec<String> = Vec::new();
+        let command_status = state.as_ref().map_or(v1::CommandStatus::Unspecified, |s| {
+            v1::CommandStatus::try_from(s.command_status).unwrap_or(v1::CommandStatus::Unspecified)
+        });
+        match command_status {
+            v1::CommandStatus::SafeHold => warnings.push("SAFE HOLD: no fresh command".into()),
+            v1::CommandStatus::Late => warnings.push("commands arrive late".into()),
+            _ => {}
+        }
+        if source.input_stale {
+            warnings.push("operator input stale: base stopped".into());
+        }
+        if source.ik_failed {
+            warnings.push("IK step failed: posture held".into());
+        }
+        if tick.is_none() {
+            warnings.push("no tick from the authority".into());
+        }
+        let base = state
+            .as_ref()
+            .and_then(|s| s.world_from_base.as_ref())
+            .map(|p| {
+                let (x, y, z) = p
+                    .position_m
+                    .as_ref()
+                    .map_or((0.0, 0.0, 0.0), |v| (v.x, v.y, v.z));
+                let yaw = p.orientation.as_ref().map_or(0.0, |q| {
+                    (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+                });
+                json!({"x_m": x, "y_m": y, "z_m": z, "yaw_rad": yaw})
+            });
+        json!({
+            "type": "status",
+            "robot": self.robot,
+            "tick": tick.as_ref().map(|t| t.seq),
+            "mode": tick.as_ref().map(|t| v1::TickMode::try_from(t.mode).map(|m| m.as_str_name()).unwrap_or("?")),
+            "episode_id": tick.as_ref().map(|t| t.episode_id.clone()),
+            "episode_state": book.state,
+            "stage": book.stage,
+            "ready": book.ready,
+            "command_status": command_status.as_str_name(),
+            "command_age_ms": state.as_ref().map(|s| s.command_age_nanos as f64 / 1e6),
+            "applied_seq": state.as_ref().map(|s| s.applied_command_seq),
+            "clock_offset_ms": telemetry.clock_offset_nanos as f64 / 1e6,
+            "clock_delay_ms": telemetry.clock_delay_nanos as f64 / 1e6,
+            "commands_sent": telemetry.commands_sent,
+            "lead_ticks": telemetry.lead_ticks,
+            "input_mode": source.mode,
+            "input_age_ms": source.input_age_ms,
+            "ik_solve_us": source.ik_solve_us,
+            "wrist_error_m": source.wrist_error_m,
+            "base": base,
+            "body_rad": state.as_ref().map(|s| s.body_joint_position_rad.clone()),
+            "warnings": warnings,
+            "episodes": {
+                "started": book.started,
+                "succeeded": book.succeeded,
+                "completed": book.completed,
+                "failed": book.failed,
+                "discarded": book.discarded,
+                "stopped": book.stopped,
+                "amortized_secs": book.amortized_secs(),
+            },
+        })
+    }
+}
+
+/// `[u32 LE header length][header JSON][image bytes]`.
+fn camera_message(frame: &v1::CameraFrame) -> Vec<u8> {
+    let header = json!({
+        "tick": frame.tick,
+        "camera": frame.camera,
+        "format": frame.format,
+        "width": frame.width,
+        "height": frame.height,
+    })
+    .to_string();
+    let mut out = Vec::with_capacity(4 + header.len() + frame.data.len());
+    out.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    out.extend_from_slice(header.as_bytes());
+    out.extend_from_slice(&frame.data);
+    out
+}
+
+async fn ws_upgrade(ws: WebSocketUpgrade, State(ctx): State<Ctx>) -> impl IntoResponse {
+    ws.on_upgrade(move |socket| client(socket, ctx))
+}
+
+/// A browser message.
+#[derive(Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+enum ClientMessage {
+    Desktop(DesktopInput),
+    Xr(XrFrame),
+    Calibrate,
+    Episode {
+        action: String,
+        #[serde(default)]
+        ticks: u64,
+        #[serde(default)]
+        seed: u64,
+    },
+}
+
+/// One browser connection: status and frames out, input and episode control in.
+async fn client(socket: WebSocket, mut ctx: Ctx) {
+    let (mut tx, mut rx) = socket.split();
+    // The status channel's current value was already seen by earlier clients: show it anyway.
+    ctx.status.mark_changed();
+    loop {
+        tokio::select! {
+            changed = ctx.status.changed() => {
+                if changed.is_err() { break }
+                let text = ctx.status.borrow_and_update().as_str().to_owned();
+                if tx.send(Message::Text(text.into())).await.is_err() { break }
+            }
+            changed = ctx.camera.changed() => {
+                if changed.is_err() { break }
+                let frame = ctx.camera.borrow_and_update().clone();
+                if let Some(frame) = frame
+                    && tx.send(Message::Binary(frame.as_ref().clone().into())).await.is_err()
+                {
+                    break;
+                }
+            }
+            incoming = rx.next() => {
+                let Some(Ok(message)) = incoming else { break };
+                let Message::Text(text) = message else { continue };
+                match serde_json::from_str::<ClientMessage>(text.as_str()) {
+                    Ok(message) => {
+                        if let Some(reply) = handle(&ctx, message).await
+                            && tx.send(Message::Text(reply.to_string().into())).await.is_err()
+                        {
+                            break;
+                        }
+                    }
+                    Err(err) => tracing::debug!(error = %err, "console message not understood"),
+                }
+            }
+        }
+    }
+}
+
+async fn handle(ctx: &Ctx, message: ClientMessage) -> Option<serde_json::Value> {
+    match message {
+        ClientMessage::Desktop(d) => {
+            let calibration = ctx.links.input.borrow().calibration;
+            ctx.links.input.send_replace(StampedInput {
+                input: OperatorInput::Desktop(d),
+                received: Instant::now(),
+                calibration,
+            });
+            None
+        }
+        ClientMessage::Xr(x) => {
+            let calibration = ctx.links.input.borrow().calibration;
+            ctx.links.input.send_replace(StampedInput {
+                input: OperatorInput::Xr(x),
+                received: Instant::now(),
+                calibration,
+            });
+            None
+        }
+        ClientMessage::Calibrate => {
+            ctx.links.input.send_modify(|s| s.calibration += 1);
+            None
+        }
+        ClientMessage::Episode {
+            action,
+            ticks,
+            seed,
+        } => Some(episode_control(ctx, &action, ticks, seed).await),
+    }
+}
+
+/// Episode control on the authority's `control/episode`; "ready" and "discard" are the
+/// console's own: start is refused until the operator is ready, and discard stops the episode
+/// with the reason "discarded by operator" and keeps it out of the success count.
+async fn episode_control(ctx: &Ctx, action: &str, ticks: u64, seed: u64) -> serde_json::Value {
+    use v1::episode_control::Action;
+    let request = match action {
+        "ready" => {
+            if let Ok(mut book) = ctx.episodes.lock() {
+                book.ready = !book.ready;
+            }
+            return json!({"type": "reply", "action": action, "ok": true});
+        }
+        "start" => {
+            let ready = ctx.episodes.lock().map(|b| b.ready).unwrap_or(false);
+            if !ready {
+                return json!({"type": "reply", "action": action, "ok": false, "reason": "press ready first"});
+            }
+            Action::Start(v1::EpisodeStart {
+                seed,
+                mode: v1::TickMode::Realtime as i32,
+                ticks,
+                ..v1::EpisodeStart::default()
+            })
+        }
+        "stop" => Action::Stop(v1::EpisodeStop {
+            reason: format!("stopped from the console of robot {}", ctx.robot),
+        }),
+        "discard" => {
+            if let Ok(mut book) = ctx.episodes.lock() {
+                book.discard_pending = Some(book.episode_id.clone());
+            }
+            Action::Stop(v1::EpisodeStop {
+                reason: "discarded by operator".into(),
+            })
+        }
+        "reset" => Action::Reset(v1::EpisodeReset { seed }),
+        other => {
+            return json!({"type": "reply", "action": other, "ok": false, "reason": "unknown action"});
+        }
+    };
+    let reply: Result<v1::EpisodeControlReply, _> = query(
+        &ctx.session,
+        &ctx.keys.control_episode(),
+        &v1::EpisodeControl {
+            action: Some(request),
+        },
+        Duration::from_secs(5),
+    )
+    .await;
+    match reply {
+        Ok(r) => {
+            json!({"type": "reply", "action": action, "ok": r.ok, "reason": r.reason, "episode_id": r.episode_id})
+        }
+        Err(err) => {
+            json!({"type": "reply", "action": action, "ok": false, "reason": err.to_string()})
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ended(id: &str, outcome: v1::EpisodeOutcome) -> v1::Event {
+        v1::Event {
+            kind: Some(v1::event::Kind::EpisodeEnded(v1::EpisodeEnded {
+                episode_id: id.into(),
+                outcome: outcome as i32,
+                ..v1::EpisodeEnded::default()
+            })),
+            ..v1::Event::default()
+        }
+    }
+
+    fn started(id: &str) -> v1::Event {
+        v1::Event {
+            kind: Some(v1::event::Kind::EpisodeStarted(v1::EpisodeStarted {
+                episode_id: id.into(),
+                ..v1::EpisodeStarted::default()
+            })),
+            ..v1::Event::default()
+        }
+    }
+
+    #[test]
+    fn only_successes_count_toward_the_amortized_time() {
+        let mut book = EpisodeBook::default();
+        book.on_event(&started("a"));
+        book.on_event(&ended("a", v1::EpisodeOutcome::Failure));
+        assert_eq!(book.amortized_secs(), None);
+        book.on_event(&started("b"));
+        book.discard_pending = Some("b".into());
+        book.on_event(&ended("b", v1::EpisodeOutcome::Success));
+        assert_eq!((book.discarded, book.succeeded), (1, 0));
+        book.on_event(&started("c"));
+        std::thread::sleep(Duration::from_millis(20));
+        book.on_event(&ended("c", v1::EpisodeOutcome::Success));
+        assert_eq!((book.started, book.succeeded, book.failed), (3, 1, 1));
+        let secs = book.amortized_secs().expect("one success");
+        assert!((0.02..1.0).contains(&secs), "{secs}");
+    }
+
+    #[test]
+    fn camera_messages_carry_their_header_length() {
+        let frame = v1::CameraFrame {
+            format: "mono8".into(),
+            width: 2,
+            height: 1,
+            data: vec![7, 9],
+            ..v1::CameraFrame::default()
+        };
+        let m = camera_message(&frame);
+        let n = u32::from_le_bytes([m[0], m[1], m[2], m[3]]) as usize;
+        let header: serde_json::Value = serde_json::from_slice(&m[4..4 + n]).expect("json");
+        assert_eq!(header["format"], "mono8");
+        assert_eq!(&m[4 + n..], &[7, 9]);
+    }
+}
