@@ -1,6 +1,8 @@
 //! A frozen operator (SIGSTOP on its gateway process) puts its robot in safe hold within the
 //! stale limit, the other robot goes on untouched, and after SIGCONT motion resumes only on a
 //! fresh command: nothing the gateway computed for the ticks it slept through is applied.
+//! A killed gateway (SIGKILL) replaced by a new process that claims the same robot (a rejoin)
+//! gives the same: safe hold within the stale limit, then only the new process's commands.
 
 mod common;
 
@@ -86,6 +88,13 @@ fn a_frozen_gateway_is_held_and_resumes_only_fresh() {
     assert!(status.success());
     drop(procs);
 
+    check_hold_and_fresh_resume(&out);
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Robot 0 went into safe hold within the stale limit and left it only on a fresh command newer
+/// than anything before the gap; robot 1 was never held and its commands kept their order.
+fn check_hold_and_fresh_resume(out: &std::path::Path) {
     let files = mcap_files(&out);
     let bytes = std::fs::read(&files[0]).expect("read");
     let mut by_robot: [Vec<(u64, i32, u64)>; 2] = [Vec::new(), Vec::new()];
@@ -130,7 +139,7 @@ fn a_frozen_gateway_is_held_and_resumes_only_fresh() {
         .iter()
         .position(|&(_, s, _)| status_of(s) != v1::CommandStatus::SafeHold)
         .map(|i| i + hold_start)
-        .expect("robot 0 must resume after SIGCONT");
+        .expect("robot 0 must resume");
     assert_eq!(
         status_of(r0[release].1),
         v1::CommandStatus::Fresh,
@@ -153,5 +162,69 @@ fn a_frozen_gateway_is_held_and_resumes_only_fresh() {
         r1.windows(2).all(|w| w[1].2 >= w[0].2),
         "robot 1's applied commands went backwards"
     );
+}
+
+#[test]
+fn a_killed_gateway_is_held_and_a_rejoining_one_drives_fresh() {
+    let (ep, out) = (endpoint(), temp_dir("rejoin"));
+    let out_arg = out.to_str().expect("utf-8");
+    let mut procs = Procs(Vec::new());
+    procs.0.push(spawn(&[
+        "authority",
+        "--session",
+        "rejoin",
+        "--listen",
+        &ep,
+    ]));
+    std::thread::sleep(Duration::from_millis(300));
+    procs.0.push(spawn(&[
+        "recorder",
+        "--session",
+        "rejoin",
+        "--connect",
+        &ep,
+        "--out",
+        out_arg,
+    ]));
+    let gateway = |robot: &str| {
+        spawn(&[
+            "gateway",
+            "--session",
+            "rejoin",
+            "--connect",
+            &ep,
+            "--robot",
+            robot,
+        ])
+    };
+    procs.0.push(gateway("0"));
+    procs.0.push(gateway("1"));
+    let run = Command::new(MATE)
+        .args([
+            "episode",
+            "--session",
+            "rejoin",
+            "--connect",
+            &ep,
+            "--pace",
+            "realtime",
+            "--ticks",
+            "300",
+            "--seed",
+            "3",
+        ])
+        .env("MATE_LOG", "warn")
+        .spawn()
+        .expect("episode");
+    std::thread::sleep(Duration::from_millis(2500));
+    signal(procs.0[2].id(), "-KILL");
+    let _ = procs.0[2].wait();
+    std::thread::sleep(Duration::from_millis(1000));
+    // The same device id claims robot 0 again: the authority rotates the token.
+    procs.0.push(gateway("0"));
+    let status = run.wait_with_output().expect("episode").status;
+    assert!(status.success());
+    drop(procs);
+    check_hold_and_fresh_resume(&out);
     let _ = std::fs::remove_dir_all(out);
 }

@@ -1,0 +1,419 @@
+//! The operator console end to end in a real browser: headless Chromium opens the console that
+//! `mate gateway --console` serves, starts an episode from its buttons, drives robot 0 with key
+//! presses (Chrome DevTools Protocol `Input.dispatchKeyEvent`), feeds synthetic XR poses through
+//! the page's XR path (JS → WebSocket → gateway → IK), discards the episode, and keeps a
+//! screenshot. Checked: the robot's state in the mesh changes (base moves forward under `W`, the
+//! left arm moves under the XR reach), a camera frame is drawn, the recording holds what the page
+//! asked for, and the episode counter counts the discard.
+
+mod common;
+
+use common::{Procs, endpoint, mcap_files, spawn, temp_dir};
+use futures_util::{SinkExt, StreamExt};
+use mate_proto::v1;
+use serde_json::{Value, json};
+use std::io::{Read, Write};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// A minimal DevTools Protocol client: one page target, request/response by id.
+struct Cdp {
+    ws: Ws,
+    next_id: u64,
+}
+
+impl Cdp {
+    async fn call(&mut self, method: &str, params: Value) -> Value {
+        self.next_id += 1;
+        let id = self.next_id;
+        let request = json!({"id": id, "method": method, "params": params}).to_string();
+        self.ws
+            .send(Message::Text(request.into()))
+            .await
+            .expect("cdp send");
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let msg = tokio::time::timeout(left, self.ws.next())
+                .await
+                .unwrap_or_else(|_| panic!("no answer to {method}"))
+                .expect("cdp closed")
+                .expect("cdp read");
+            let Message::Text(text) = msg else { continue };
+            let v: Value = serde_json::from_str(text.as_str()).expect("cdp json");
+            if v["id"] == id {
+                assert!(v.get("error").is_none(), "{method} failed: {v}");
+                return v["result"].clone();
+            }
+        }
+    }
+
+    /// Evaluates `expr` in the page and returns its value (promises awaited).
+    async fn eval(&mut self, expr: &str) -> Value {
+        let r = self
+            .call(
+                "Runtime.evaluate",
+                json!({"expression": expr, "returnByValue": true, "awaitPromise": true}),
+            )
+            .await;
+        assert!(r.get("exceptionDetails").is_none(), "{expr}: {r}");
+        r["result"]["value"].clone()
+    }
+
+    /// Polls `expr` until it is true.
+    async fn wait_for(&mut self, expr: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while Instant::now() < deadline {
+            if self.eval(expr).await == Value::Bool(true) {
+                return;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        let status = self.eval("JSON.stringify(mateConsole.lastStatus)").await;
+        panic!("timed out waiting for `{expr}`; last status {status}");
+    }
+
+    async fn key(&mut self, kind: &str, code: &str, key: &str, vk: u32) {
+        self.call(
+            "Input.dispatchKeyEvent",
+            json!({"type": kind, "code": code, "key": key, "windowsVirtualKeyCode": vk}),
+        )
+        .await;
+    }
+
+    async fn base(&mut self) -> (f64, f64, f64) {
+        let b = self.eval("mateConsole.lastStatus.base").await;
+        let f = |k: &str| b[k].as_f64().expect("base field");
+        (f("x_m"), f("y_m"), f("yaw_rad"))
+    }
+}
+
+/// `GET path` on 127.0.0.1:`port`, the body as text. Reads until the body has its
+/// `Content-Length` (DevTools' HTTP server keeps the connection open) or the server closes.
+fn http_get(port: u16, path: &str) -> Option<String> {
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(2))).ok()?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
+    )
+    .ok()?;
+    let mut data = Vec::new();
+    let mut buf = [0u8; 8192];
+    loop {
+        let n = match s.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => n,
+        };
+        data.extend_from_slice(&buf[..n]);
+        let text = String::from_utf8_lossy(&data);
+        if let Some((head, body)) = text.split_once("\r\n\r\n") {
+            let length = head.lines().find_map(|l| {
+                let (k, v) = l.split_once(':')?;
+                k.eq_ignore_ascii_case("content-length")
+                    .then(|| v.trim().parse::<usize>().ok())?
+            });
+            if length.is_some_and(|n| body.len() >= n) {
+                break;
+            }
+        }
+    }
+    let text = String::from_utf8_lossy(&data).into_owned();
+    text.split_once("\r\n\r\n").map(|(_, body)| body.to_owned())
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("port")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+/// The Chromium binary, if one is installed.
+fn chromium() -> Option<String> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|b| {
+            Command::new(b)
+                .arg("--version")
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success())
+        })
+        .map(str::to_owned)
+}
+
+struct Browser(Child);
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_console_drives_the_robot_from_a_real_browser() {
+    let Some(chrome) = chromium() else {
+        eprintln!(
+            "SKIPPED: no Chromium on this machine (`apt-get install chromium`; .ci/run installs it)"
+        );
+        return;
+    };
+    let (ep, out) = (endpoint(), temp_dir("console"));
+    let out_arg = out.to_str().expect("utf-8").to_owned();
+    let console_port = free_port();
+    let console_addr = format!("127.0.0.1:{console_port}");
+    let mut procs = Procs(Vec::new());
+    procs.0.push(spawn(&[
+        "authority",
+        "--session",
+        "console",
+        "--listen",
+        &ep,
+    ]));
+    std::thread::sleep(Duration::from_millis(300));
+    for args in [
+        vec!["recorder", "--out", &out_arg],
+        vec!["renderer"],
+        vec!["gateway", "--robot", "0", "--console", &console_addr],
+        vec!["gateway", "--robot", "1"],
+    ] {
+        let mut full = args.clone();
+        full.extend(["--session", "console", "--connect", &ep]);
+        procs.0.push(spawn(&full));
+    }
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while http_get(console_port, "/").is_none_or(|b| !b.contains("MATE operator console")) {
+        assert!(Instant::now() < deadline, "the console never answered");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+
+    let devtools_port = free_port();
+    let profile = out.join("chromium-profile");
+    let browser = Browser(
+        Command::new(&chrome)
+            .args([
+                "--headless=new",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-dev-shm-usage",
+                "--no-first-run",
+                "--window-size=1280,720",
+                &format!("--remote-debugging-port={devtools_port}"),
+                &format!("--user-data-dir={}", profile.display()),
+                &format!("http://{console_addr}/"),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start chromium"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let page_ws = loop {
+        let targets = http_get(devtools_port, "/json/list")
+            .and_then(|b| serde_json::from_str::<Value>(&b).ok());
+        let page = targets.as_ref().and_then(|t| {
+            t.as_array()?
+                .iter()
+                .find(|t| t["type"] == "page")
+                .and_then(|t| t["webSocketDebuggerUrl"].as_str().map(str::to_owned))
+        });
+        if let Some(url) = page {
+            break url;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "chromium's DevTools never answered"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let (ws, _) = tokio_tungstenite::connect_async(page_ws.as_str())
+        .await
+        .expect("devtools websocket");
+    let mut cdp = Cdp { ws, next_id: 0 };
+
+    // The page is up, connected and showing the mesh's ticks.
+    cdp.wait_for(
+        "!!(window.mateConsole && mateConsole.connected && mateConsole.lastStatus)",
+        Duration::from_secs(20),
+    )
+    .await;
+    // Episode control from the page: ready, then start (realtime, 1500 ticks = 30 s at most).
+    cdp.eval("document.getElementById('ticks').value = 1500; document.getElementById('start').click(); true")
+        .await;
+    cdp.wait_for(
+        "mateConsole.lastReply && mateConsole.lastReply.action === 'start' && !mateConsole.lastReply.ok",
+        Duration::from_secs(10),
+    )
+    .await;
+    cdp.eval("document.getElementById('ready').click(); true")
+        .await;
+    cdp.wait_for(
+        "mateConsole.lastStatus.ready === true",
+        Duration::from_secs(5),
+    )
+    .await;
+    cdp.eval("document.getElementById('start').click(); true")
+        .await;
+    cdp.wait_for(
+        "mateConsole.lastStatus.episode_state === 'running' && mateConsole.lastStatus.tick > 10 && !!mateConsole.lastStatus.base",
+        Duration::from_secs(20),
+    )
+    .await;
+
+    // Keys: hold W for 2 s, the robot walks forward.
+    let (x0, y0, yaw0) = cdp.base().await;
+    cdp.key("keyDown", "KeyW", "w", 87).await;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    cdp.key("keyUp", "KeyW", "w", 87).await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (x1, y1, _) = cdp.base().await;
+    let forward = (x1 - x0) * yaw0.cos() + (y1 - y0) * yaw0.sin();
+    assert!(
+        forward > 0.3,
+        "holding W must walk the robot forward: moved {forward:.3} m"
+    );
+    cdp.wait_for("mateConsole.framesDrawn > 0", Duration::from_secs(10))
+        .await;
+
+    // Synthetic XR feed at 60 Hz through the page's XR path: neutral pose, then the left hand
+    // reaches 15 cm forward and 10 cm up with the trigger pulled.
+    let left_arm_before = cdp
+        .eval("mateConsole.lastStatus.body_rad.slice(15, 22)")
+        .await;
+    cdp.eval(
+        r#"(() => {
+        const id = (p) => ({ p, q: [0, 0, 0, 1] });
+        const neutral = { head: id([0, 1.6, 0]), left: id([-0.2, 1.2, -0.3]), right: id([0.2, 1.2, -0.3]) };
+        const reach = { ...neutral, left: id([-0.2, 1.3, -0.45]), left_grip: 1 };
+        let n = 0;
+        window.xrFeed = setInterval(() => { mateConsole.injectXrFrame(n++ < 10 ? neutral : reach); }, 16);
+        return true;
+    })()"#,
+    )
+    .await;
+    cdp.wait_for(
+        "mateConsole.lastStatus.input_mode === 'xr' && mateConsole.xrFramesSent > 90",
+        Duration::from_secs(10),
+    )
+    .await;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let left_arm_after = cdp
+        .eval("mateConsole.lastStatus.body_rad.slice(15, 22)")
+        .await;
+    let moved: f64 = left_arm_before
+        .as_array()
+        .expect("joints")
+        .iter()
+        .zip(left_arm_after.as_array().expect("joints"))
+        .map(|(a, b)| (a.as_f64().unwrap_or(0.0) - b.as_f64().unwrap_or(0.0)).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        moved > 0.05,
+        "the XR reach must move the robot's left arm (max joint change {moved:.3} rad)"
+    );
+    cdp.eval("clearInterval(window.xrFeed); true").await;
+
+    // A frame is drawn: the view canvas holds an image that is not one flat colour.
+    let drawn = cdp
+        .eval(
+            r#"(() => { const c = document.getElementById('view');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+            let lo = 255, hi = 0; for (let i = 0; i < d.length; i += 4) { lo = Math.min(lo, d[i]); hi = Math.max(hi, d[i]); }
+            return { frames: mateConsole.framesDrawn, format: mateConsole.frameFormat, contrast: hi - lo }; })()"#,
+        )
+        .await;
+    assert!(drawn["contrast"].as_u64().unwrap_or(0) > 20, "{drawn}");
+    let shot = cdp
+        .call("Page.captureScreenshot", json!({"format": "png"}))
+        .await;
+    let png = base64_decode(shot["data"].as_str().expect("screenshot"));
+    assert!(png.starts_with(b"\x89PNG"), "a PNG screenshot");
+    let artifacts = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("console-artifacts");
+    std::fs::create_dir_all(&artifacts).expect("artifacts dir");
+    let shot_path = artifacts.join("console.png");
+    std::fs::write(&shot_path, &png).expect("write screenshot");
+    println!(
+        "console screenshot: {} ({} bytes; frames drawn {}, format {})",
+        shot_path.display(),
+        png.len(),
+        drawn["frames"],
+        drawn["format"]
+    );
+
+    // Discard from the page: the episode ends and the counter says so.
+    cdp.eval("document.getElementById('discard').click(); true")
+        .await;
+    cdp.wait_for(
+        "mateConsole.lastStatus.episode_state === 'discarded' && mateConsole.lastStatus.episodes.discarded === 1",
+        Duration::from_secs(10),
+    )
+    .await;
+    drop(cdp);
+    drop(browser);
+    // Let the recorder close the file.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let file = loop {
+        let files = mcap_files(&out);
+        let closed = files
+            .iter()
+            .find(|f| std::fs::read(f).is_ok_and(|b| b.len() > 8 && b.ends_with(b"\x89MCAP0\r\n")));
+        if let Some(f) = closed {
+            break f.clone();
+        }
+        assert!(Instant::now() < deadline, "the episode file was not closed");
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    drop(procs);
+
+    let bytes = std::fs::read(&file).expect("read");
+    let mut walked = false;
+    let mut gripped = false;
+    let mut reason = String::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        match m.channel.schema.as_ref().map(|s| s.name.as_str()) {
+            Some("mate.v1.RobotState") => {
+                let s: v1::RobotState = mate_codec::decode_untagged(&m.data).expect("state");
+                let applied = s.applied_command.unwrap_or_default();
+                if s.robot_index == 0 {
+                    walked |= applied.base_vx_mps > 0.5;
+                    // Left hand closed by the XR trigger (left hand joints are 0..7).
+                    gripped |= applied
+                        .hand_joint_target_rad
+                        .iter()
+                        .take(7)
+                        .any(|v| v.abs() > 0.3);
+                }
+            }
+            Some("mate.v1.Event") => {
+                if let Ok(v1::Event {
+                    kind: Some(v1::event::Kind::EpisodeEnded(e)),
+                    ..
+                }) = mate_codec::decode_untagged::<v1::Event>(&m.data)
+                {
+                    reason = e.reason;
+                }
+            }
+            _ => {}
+        }
+    }
+    assert!(walked, "the recording holds robot 0's walk command");
+    assert!(gripped, "the recording holds the XR trigger's hand closure");
+    assert_eq!(reason, "discarded by operator");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+fn base64_decode(text: &str) -> Vec<u8> {
+    use base64::Engine;
+    base64::engine::general_purpose::STANDARD
+        .decode(text)
+        .expect("base64")
+}
