@@ -1,4 +1,5 @@
-//! Retargeting benchmark: `cargo run --release -p mate-gateway --example retarget_bench [STEPS]`.
+//! Retargeting benchmark: `cargo run -p mate-gateway --example retarget_bench [STEPS]` (the
+//! workspace's one profile: dependencies at opt-level 3).
 //!
 //! Times one retargeting step (XR poses → three frame tasks + posture → Clarabel QP → 78-D
 //! command) on a synthetic 50 Hz headset trajectory, and the desktop path, beside the bare IK
@@ -29,9 +30,11 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    // Hands on 10 cm circles in front of the operator, head nodding and turning.
+    // Hands on 5 cm circles 5 cm above the calibration pose (the G1's default arm posture reaches
+    // up and sideways easily; 10 cm down or forward leaves 1-4 cm of error at the limits), the
+    // head turning ±0.3 rad.
     let mut xr_us = Vec::with_capacity(steps);
-    let mut max_err_m: f64 = 0.0;
+    let mut errors_m = Vec::with_capacity(steps);
     for k in 0..steps {
         let t = k as f64 * 0.02;
         let (s, c) = (t * 2.0).sin_cos();
@@ -42,11 +45,11 @@ fn main() -> ExitCode {
                 q: [0.0, (yaw / 2.0).sin(), 0.0, (yaw / 2.0).cos()],
             }),
             left: Some(XrPose {
-                p: [-0.2 + 0.1 * c, 1.2 + 0.1 * s, -0.35],
+                p: [-0.2 + 0.05 * c, 1.25 + 0.05 * s, -0.35],
                 q: [0.0, 0.0, 0.0, 1.0],
             }),
             right: Some(XrPose {
-                p: [0.2 + 0.1 * s, 1.2 + 0.1 * c, -0.35],
+                p: [0.2 + 0.05 * s, 1.25 + 0.05 * c, -0.35],
                 q: [0.0, 0.0, 0.0, 1.0],
             }),
             left_grip: s.abs(),
@@ -58,7 +61,7 @@ fn main() -> ExitCode {
         xr_us.push(start.elapsed().as_secs_f64() * 1e6);
         std::hint::black_box(cmd);
         if k > 50 {
-            max_err_m = max_err_m.max(report.left_wrist_error_m.max(report.right_wrist_error_m));
+            errors_m.push(report.left_wrist_error_m.max(report.right_wrist_error_m));
         }
     }
     let mut desktop_us = Vec::with_capacity(steps);
@@ -93,8 +96,9 @@ fn main() -> ExitCode {
     let base = ik.waist_and_arms;
     println!("retargeting, {steps} steps each, 17 IK variables (waist + arms):");
     println!(
-        "  XR (head + 2 wrists + posture):  p50 {xr50:.1} µs  p99 {xr99:.1} µs  (worst wrist error after warm-up {:.1} mm)",
-        max_err_m * 1e3
+        "  XR (head + 2 wrists + posture):  p50 {xr50:.1} µs  p99 {xr99:.1} µs  (wrist error after warm-up: p50 {:.1} mm, max {:.1} mm)",
+        percentile(&mut errors_m, 0.5) * 1e3,
+        percentile(&mut errors_m, 1.0) * 1e3
     );
     println!("  desktop (2 wrists + posture):    p50 {d50:.1} µs  p99 {d99:.1} µs");
     println!(

@@ -252,8 +252,8 @@ impl Retargeter {
                 self.default_targets[2],
             ),
         ] {
-            for axis in 0..3 {
-                let v = clamp_unit(rate[axis]);
+            for (axis, &r) in rate.iter().enumerate() {
+                let v = clamp_unit(r);
                 let home = default.translation.vector[axis];
                 let moved = target.translation.vector[axis] + v * step;
                 target.translation.vector[axis] = moved.clamp(home - reach, home + reach);

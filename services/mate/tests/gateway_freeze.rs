@@ -95,7 +95,7 @@ fn a_frozen_gateway_is_held_and_resumes_only_fresh() {
 /// Robot 0 went into safe hold within the stale limit and left it only on a fresh command newer
 /// than anything before the gap; robot 1 was never held and its commands kept their order.
 fn check_hold_and_fresh_resume(out: &std::path::Path) {
-    let files = mcap_files(&out);
+    let files = mcap_files(out);
     let bytes = std::fs::read(&files[0]).expect("read");
     let mut by_robot: [Vec<(u64, i32, u64)>; 2] = [Vec::new(), Vec::new()];
     for m in mcap::MessageStream::new(&bytes).expect("mcap") {
