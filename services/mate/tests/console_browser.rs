@@ -1,7 +1,8 @@
 //! The operator console end to end in a real browser: headless Chromium opens the console that
 //! `mate gateway --console` serves, starts an episode from its buttons, drives robot 0 with key
-//! presses (Chrome DevTools Protocol `Input.dispatchKeyEvent`), feeds synthetic XR poses through
-//! the page's XR path (JS → WebSocket → gateway → IK), discards the episode, and keeps a
+//! presses (Chrome DevTools Protocol `Input.dispatchKeyEvent`), feeds synthetic XR frames
+//! (objects shaped like WebXR's `XRFrame`) through the page's XR input step (pose extraction →
+//! WebSocket → gateway → IK), discards the episode, and keeps a
 //! screenshot. Checked: the robot's state in the mesh changes (base moves forward under `W`, the
 //! left arm moves under the XR reach), a camera frame is drawn, the recording holds what the page
 //! asked for, and the episode counter counts the discard.
@@ -283,18 +284,31 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     cdp.wait_for("mateConsole.framesDrawn > 0", Duration::from_secs(10))
         .await;
 
-    // Synthetic XR feed at 60 Hz through the page's XR path: neutral pose, then the left hand
-    // reaches 15 cm forward and 10 cm up with the trigger pulled.
+    // Synthetic XR feed at 60 Hz through the page's XR input step: objects shaped like WebXR's
+    // XRFrame (viewer pose, a left controller with grip space and trigger, a tracked right hand
+    // with joint poses), neutral first, then the left controller reaches 15 cm forward and 10 cm
+    // up with its trigger pulled while the right hand pinches.
     let left_arm_before = cdp
         .eval("mateConsole.lastStatus.body_rad.slice(15, 22)")
         .await;
     cdp.eval(
         r#"(() => {
-        const id = (p) => ({ p, q: [0, 0, 0, 1] });
-        const neutral = { head: id([0, 1.6, 0]), left: id([-0.2, 1.2, -0.3]), right: id([0.2, 1.2, -0.3]) };
-        const reach = { ...neutral, left: id([-0.2, 1.3, -0.45]), left_grip: 1 };
+        const t = (x, y, z) => ({ transform: { position: { x, y, z }, orientation: { x: 0, y: 0, z: 0, w: 1 } } });
+        const frame = (reach) => {
+          const joints = { "wrist": t(0.2, 1.2, -0.3), "thumb-tip": t(0.25, 1.25, -0.38),
+                           "index-finger-tip": reach ? t(0.25, 1.25, -0.39) : t(0.25, 1.33, -0.42) };
+          const left = { handedness: "left", gripSpace: "left-grip",
+                         gamepad: { buttons: [{ value: reach ? 1 : 0 }], axes: [0, 0, 0, 0] } };
+          const right = { handedness: "right", hand: { get: (name) => name } };
+          return {
+            session: { inputSources: [left, right] },
+            getViewerPose: () => t(0, 1.6, 0),
+            getPose: (space) => space === "left-grip" ? (reach ? t(-0.2, 1.3, -0.45) : t(-0.2, 1.2, -0.3)) : null,
+            getJointPose: (name) => joints[name] || null,
+          };
+        };
         let n = 0;
-        window.xrFeed = setInterval(() => { mateConsole.injectXrFrame(n++ < 10 ? neutral : reach); }, 16);
+        window.xrFeed = setInterval(() => { mateConsole.injectXrFrame(frame(n++ >= 10)); }, 16);
         return true;
     })()"#,
     )
@@ -376,6 +390,7 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     let bytes = std::fs::read(&file).expect("read");
     let mut walked = false;
     let mut gripped = false;
+    let mut pinched = false;
     let mut reason = String::new();
     for m in mcap::MessageStream::new(&bytes).expect("mcap") {
         let m = m.expect("message");
@@ -390,6 +405,12 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
                         .hand_joint_target_rad
                         .iter()
                         .take(7)
+                        .any(|v| v.abs() > 0.3);
+                    // Right hand (joints 7..14) closed by the tracked hand's pinch.
+                    pinched |= applied
+                        .hand_joint_target_rad
+                        .iter()
+                        .skip(7)
                         .any(|v| v.abs() > 0.3);
                 }
             }
@@ -407,6 +428,10 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     }
     assert!(walked, "the recording holds robot 0's walk command");
     assert!(gripped, "the recording holds the XR trigger's hand closure");
+    assert!(
+        pinched,
+        "the recording holds the tracked hand's pinch closure"
+    );
     assert_eq!(reason, "discarded by operator");
     let _ = std::fs::remove_dir_all(out);
 }
