@@ -44,6 +44,8 @@ pub struct GatewayConfig {
     /// Serve the operator console on this address (e.g. `127.0.0.1:8080`) and take the
     /// commands from it; `None` (the default) runs the scripted operator.
     pub console_bind: Option<String>,
+    /// Serve the console over HTTPS with this certificate chain and key (PEM); both or neither.
+    pub console_tls: Option<console::TlsFiles>,
     /// Replay the commands robot `robot` received in this episode file instead.
     pub replay_file: Option<PathBuf>,
     /// How to join the mesh.
@@ -60,6 +62,7 @@ impl Default for GatewayConfig {
             seed: 0,
             connect_timeout_secs: 10.0,
             console_bind: None,
+            console_tls: None,
             replay_file: None,
             mesh: MeshConfig::default(),
         }
@@ -203,6 +206,7 @@ pub async fn run(
             };
             console::serve(
                 bind,
+                config.console_tls.as_ref(),
                 session.clone(),
                 keys.clone(),
                 config.robot,

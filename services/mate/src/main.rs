@@ -151,6 +151,12 @@ enum Command {
         /// Serve the operator console on ADDR (e.g. 127.0.0.1:8080) and drive from it.
         #[arg(long, value_name = "ADDR")]
         console: Option<String>,
+        /// Serve the console over HTTPS with this certificate chain (PEM; needs --console-key).
+        #[arg(long, value_name = "PEM", requires = "console_key")]
+        console_cert: Option<PathBuf>,
+        /// The certificate's private key (PEM).
+        #[arg(long, value_name = "PEM", requires = "console_cert")]
+        console_key: Option<PathBuf>,
         /// Replay this robot's commands from an episode file.
         #[arg(long, value_name = "MCAP")]
         replay: Option<PathBuf>,
@@ -380,6 +386,8 @@ async fn main() -> anyhow::Result<()> {
             device,
             seed,
             console,
+            console_cert,
+            console_key,
             replay,
         } => {
             init_tracing("info");
@@ -395,6 +403,9 @@ async fn main() -> anyhow::Result<()> {
                 operator: kind.into(),
                 seed,
                 console_bind: console,
+                console_tls: console_cert
+                    .zip(console_key)
+                    .map(|(cert, key)| mate_gateway::console::TlsFiles { cert, key }),
                 replay_file: replay,
                 ..Default::default()
             };

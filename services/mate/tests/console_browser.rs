@@ -196,49 +196,8 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
         std::thread::sleep(Duration::from_millis(100));
     }
 
-    let devtools_port = free_port();
-    let profile = out.join("chromium-profile");
-    let browser = Browser(
-        Command::new(&chrome)
-            .args([
-                "--headless=new",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-dev-shm-usage",
-                "--no-first-run",
-                "--window-size=1280,720",
-                &format!("--remote-debugging-port={devtools_port}"),
-                &format!("--user-data-dir={}", profile.display()),
-                &format!("http://{console_addr}/"),
-            ])
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start chromium"),
-    );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let page_ws = loop {
-        let targets = http_get(devtools_port, "/json/list")
-            .and_then(|b| serde_json::from_str::<Value>(&b).ok());
-        let page = targets.as_ref().and_then(|t| {
-            t.as_array()?
-                .iter()
-                .find(|t| t["type"] == "page")
-                .and_then(|t| t["webSocketDebuggerUrl"].as_str().map(str::to_owned))
-        });
-        if let Some(url) = page {
-            break url;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "chromium's DevTools never answered"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    };
-    let (ws, _) = tokio_tungstenite::connect_async(page_ws.as_str())
-        .await
-        .expect("devtools websocket");
-    let mut cdp = Cdp { ws, next_id: 0 };
+    let (browser, mut cdp) =
+        open_page(&chrome, &out, &format!("http://{console_addr}/"), &[]).await;
 
     // The page is up, connected and showing the mesh's ticks.
     cdp.wait_for(
@@ -433,6 +392,161 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
         "the recording holds the tracked hand's pinch closure"
     );
     assert_eq!(reason, "discarded by operator");
+    let _ = std::fs::remove_dir_all(out);
+}
+
+/// Starts headless Chromium on `url` and connects to its page over the DevTools protocol.
+async fn open_page(
+    chrome: &str,
+    dir: &std::path::Path,
+    url: &str,
+    extra: &[&str],
+) -> (Browser, Cdp) {
+    let devtools_port = free_port();
+    let profile = dir.join(format!("chromium-profile-{devtools_port}"));
+    let browser = Browser(
+        Command::new(chrome)
+            .args([
+                "--headless=new",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-dev-shm-usage",
+                "--no-first-run",
+                "--window-size=1280,720",
+                &format!("--remote-debugging-port={devtools_port}"),
+                &format!("--user-data-dir={}", profile.display()),
+            ])
+            .args(extra)
+            .arg(url)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start chromium"),
+    );
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let page_ws = loop {
+        let targets = http_get(devtools_port, "/json/list")
+            .and_then(|b| serde_json::from_str::<Value>(&b).ok());
+        let page = targets.as_ref().and_then(|t| {
+            t.as_array()?
+                .iter()
+                .find(|t| t["type"] == "page")
+                .and_then(|t| t["webSocketDebuggerUrl"].as_str().map(str::to_owned))
+        });
+        if let Some(url) = page {
+            break url;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "chromium's DevTools never answered"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let (ws, _) = tokio_tungstenite::connect_async(page_ws.as_str())
+        .await
+        .expect("devtools websocket");
+    (browser, Cdp { ws, next_id: 0 })
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_console_serves_https_and_wss_as_a_secure_context() {
+    let Some(chrome) = chromium() else {
+        eprintln!(
+            "SKIPPED: no Chromium on this machine (`apt-get install chromium`; .ci/run installs it)"
+        );
+        return;
+    };
+    let (ep, out) = (endpoint(), temp_dir("console-tls"));
+    let (cert, key) = (out.join("cert.pem"), out.join("key.pem"));
+    let made = Command::new("openssl")
+        .args([
+            "req",
+            "-x509",
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+            "-nodes",
+            "-days",
+            "1",
+            "-subj",
+            "/CN=localhost",
+            "-addext",
+            "subjectAltName=IP:127.0.0.1,DNS:localhost",
+            "-keyout",
+        ])
+        .arg(&key)
+        .arg("-out")
+        .arg(&cert)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .expect("openssl must be installed (.ci/run installs it)");
+    assert!(made.success(), "self-signed certificate");
+    let console_addr = format!("127.0.0.1:{}", free_port());
+    let mut procs = Procs(Vec::new());
+    procs
+        .0
+        .push(spawn(&["authority", "--session", "tls", "--listen", &ep]));
+    std::thread::sleep(Duration::from_millis(300));
+    let (cert_arg, key_arg) = (
+        cert.to_str().expect("utf-8").to_owned(),
+        key.to_str().expect("utf-8").to_owned(),
+    );
+    procs.0.push(spawn(&[
+        "gateway",
+        "--robot",
+        "0",
+        "--session",
+        "tls",
+        "--connect",
+        &ep,
+        "--console",
+        &console_addr,
+        "--console-cert",
+        &cert_arg,
+        "--console-key",
+        &key_arg,
+    ]));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::net::TcpStream::connect(&console_addr).is_err() {
+        assert!(Instant::now() < deadline, "the console never listened");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Plain HTTP on the TLS port gets no page.
+    assert!(
+        http_get(
+            console_addr
+                .rsplit(':')
+                .next()
+                .and_then(|p| p.parse().ok())
+                .expect("port"),
+            "/"
+        )
+        .is_none_or(|b| !b.contains("MATE operator console")),
+        "the TLS console answered plain HTTP"
+    );
+    // The certificate is self-signed, so the browser is told to accept it; the page is then a
+    // secure context (WebXR's requirement) and its WebSocket is wss:.
+    let (browser, mut cdp) = open_page(
+        &chrome,
+        &out,
+        &format!("https://{console_addr}/"),
+        &["--ignore-certificate-errors"],
+    )
+    .await;
+    cdp.wait_for(
+        "!!(window.mateConsole && mateConsole.connected && mateConsole.lastStatus)",
+        Duration::from_secs(20),
+    )
+    .await;
+    let secure = cdp
+        .eval("[window.isSecureContext, location.protocol]")
+        .await;
+    assert_eq!(secure, json!([true, "https:"]));
+    drop(cdp);
+    drop(browser);
+    drop(procs);
     let _ = std::fs::remove_dir_all(out);
 }
 

@@ -12,10 +12,11 @@
 //!
 //! WebXR needs a secure context: `http://localhost` is one, so the page works on the machine
 //! running the gateway (and on a headset whose port is forwarded to it, e.g. `adb reverse
-//! tcp:8080 tcp:8080`). For a headset on the network, put a TLS reverse proxy in front (see
-//! the README); the gateway itself serves plain HTTP.
+//! tcp:8080 tcp:8080`). For a headset on the network, give the console a certificate and key
+//! ([`tls`], `--console-cert`/`--console-key`) and it serves HTTPS and `wss:`.
 
 pub mod source;
+pub mod tls;
 
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
@@ -66,6 +67,19 @@ pub enum ConsoleError {
     /// A subscription failed.
     #[error("mesh failure")]
     Mesh(#[from] MeshError),
+    /// The certificate or key could not be used.
+    #[error("console TLS set-up failed")]
+    Tls(#[from] tls::TlsError),
+}
+
+/// A PEM certificate chain and its private key.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsFiles {
+    /// Certificate chain (PEM).
+    pub cert: std::path::PathBuf,
+    /// Private key (PEM).
+    pub key: std::path::PathBuf,
 }
 
 /// The channels between the console, the command loop and the console's operator source.
@@ -179,10 +193,11 @@ impl EpisodeBook {
     }
 }
 
-/// Starts the console on `bind` for robot `robot`; runs until `shutdown`. Returns the bound
-/// address (port 0 picks a free one).
+/// Starts the console on `bind` for robot `robot` (HTTPS when `tls` is given); runs until
+/// `shutdown`. Returns the bound address (port 0 picks a free one).
 pub async fn serve(
     bind: &str,
+    tls: Option<&TlsFiles>,
     session: mate_mesh::Session,
     keys: Keys,
     robot: u32,
@@ -199,6 +214,8 @@ pub async fn serve(
         addr: bind.to_owned(),
         source,
     })?;
+    // Checked before anything is spawned, so a bad certificate fails the gateway at start-up.
+    let acceptor = tls.map(|t| tls::acceptor(&t.cert, &t.key)).transpose()?;
     let (status_tx, status_rx) = watch::channel(Arc::new(String::new()));
     let (camera_tx, camera_rx) = watch::channel(None);
     let episodes = Arc::new(std::sync::Mutex::new(EpisodeBook {
@@ -235,15 +252,35 @@ pub async fn serve(
         .route("/", get(|| async { Html(INDEX_HTML) }))
         .route("/ws", get(ws_upgrade))
         .with_state(ctx);
-    tokio::spawn(async move {
-        let served = axum::serve(listener, app)
-            .with_graceful_shutdown(async move { shutdown.wait().await })
-            .await;
-        if let Err(err) = served {
-            tracing::warn!(error = %err, "console server stopped");
+    let scheme = if acceptor.is_some() { "https" } else { "http" };
+    match acceptor {
+        Some(acceptor) => {
+            let listener =
+                tls::TlsListener::new(listener, acceptor).map_err(|source| ConsoleError::Bind {
+                    addr: bind.to_owned(),
+                    source,
+                })?;
+            tokio::spawn(async move {
+                let served = axum::serve(listener, app)
+                    .with_graceful_shutdown(async move { shutdown.wait().await })
+                    .await;
+                if let Err(err) = served {
+                    tracing::warn!(error = %err, "console server stopped");
+                }
+            });
         }
-    });
-    tracing::info!(%addr, robot, "operator console at http://{addr}/");
+        None => {
+            tokio::spawn(async move {
+                let served = axum::serve(listener, app)
+                    .with_graceful_shutdown(async move { shutdown.wait().await })
+                    .await;
+                if let Err(err) = served {
+                    tracing::warn!(error = %err, "console server stopped");
+                }
+            });
+        }
+    }
+    tracing::info!(%addr, robot, "operator console at {scheme}://{addr}/");
     Ok(addr)
 }
 
