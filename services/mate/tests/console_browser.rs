@@ -5,7 +5,9 @@
 //! WebSocket → gateway → IK), discards the episode, and keeps a
 //! screenshot. Checked: the robot's state in the mesh changes (base moves forward under `W`, the
 //! left arm moves under the XR reach), a camera frame is drawn, the recording holds what the page
-//! asked for, and the episode counter counts the discard.
+//! asked for, and the episode counter counts the discard. A second test serves the console over
+//! HTTPS (a secure context, as WebXR needs) and shows a side-by-side stereo JPEG whole and as
+//! its left eye.
 
 mod common;
 
@@ -544,6 +546,62 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
         .eval("[window.isSecureContext, location.protocol]")
         .await;
     assert_eq!(secure, json!([true, "https:"]));
+
+    // The stereo renderer's format: a side-by-side JPEG (here a 640×320 JPEG the browser itself
+    // encodes from its page) published on robot 0's `head_stereo` camera reaches the page as a
+    // decoded image, shown whole, and as the left half only in left-eye mode.
+    let jpeg = cdp
+        .call(
+            "Page.captureScreenshot",
+            json!({"format": "jpeg", "quality": 80,
+                   "clip": {"x": 0, "y": 0, "width": 640, "height": 320, "scale": 1}}),
+        )
+        .await;
+    let jpeg = base64_decode(jpeg["data"].as_str().expect("jpeg"));
+    assert!(jpeg.starts_with(&[0xFF, 0xD8]), "a JPEG");
+    let mesh = mate_mesh::MeshConfig {
+        mode: mate_mesh::Mode::Peer,
+        connect: vec![ep.clone()],
+        listen: Vec::new(),
+        scouting: false,
+        zenoh_config: None,
+        cfg: Vec::new(),
+    };
+    let session = mesh.open().await.expect("zenoh session");
+    let keys = mate_keyspace::Keys::new("tls").expect("keys");
+    let camera: mate_mesh::Publisher<v1::CameraFrame> =
+        mate_mesh::Publisher::declare(&session, keys.camera(0, "head_stereo").expect("camera key"))
+            .await
+            .expect("camera publisher");
+    let frame = v1::CameraFrame {
+        tick: 1,
+        robot_index: 0,
+        camera: "head_stereo".into(),
+        format: "jpeg".into(),
+        width: 640,
+        height: 320,
+        data: jpeg,
+        renderer_id: "console-test".into(),
+    };
+    let publishing = tokio::spawn(async move {
+        loop {
+            camera.put(&frame).await.expect("publish frame");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    });
+    cdp.wait_for(
+        "mateConsole.frameFormat === 'jpeg' && mateConsole.frameSize[0] === 640 && document.getElementById('view').width === 640",
+        Duration::from_secs(10),
+    )
+    .await;
+    cdp.eval("document.getElementById('eye').click(); true")
+        .await;
+    cdp.wait_for(
+        "document.getElementById('view').width === 320 && document.getElementById('view').height === 320",
+        Duration::from_secs(5),
+    )
+    .await;
+    publishing.abort();
     drop(cdp);
     drop(browser);
     drop(procs);
