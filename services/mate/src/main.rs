@@ -84,11 +84,12 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         seed: u64,
         /// Task (a scene under sim-scenes/).
-        #[arg(long, default_value = "open-floor")]
+        #[arg(long, default_value = "bottle-handoff")]
         task: String,
-        /// Ticks to run (50 per second of sim time).
-        #[arg(long, default_value_t = 500)]
-        ticks: u64,
+        /// Ticks to run (50 per second of sim time); default: the scene's duration (a task ends
+        /// earlier on success or failure).
+        #[arg(long)]
+        ticks: Option<u64>,
         /// Pacing.
         #[arg(long, value_enum, default_value = "lockstep")]
         pace: PaceArg,
@@ -268,6 +269,12 @@ fn drain_on_signals(shutdown: Shutdown) {
     });
 }
 
+/// Ticks in a scene's planned duration (50 Hz).
+fn scene_ticks(task: &str) -> anyhow::Result<u64> {
+    let scene = mate_world::load_scene(task).with_context(|| format!("scene `{task}`"))?;
+    Ok((scene.scene.duration_secs * 50.0).round() as u64)
+}
+
 async fn open(mesh: &MeshArgs) -> anyhow::Result<mate_mesh::Session> {
     mesh.config().open().await.context("cannot join the mesh")
 }
@@ -284,6 +291,10 @@ async fn main() -> anyhow::Result<()> {
             pace,
         } => {
             init_tracing("warn");
+            let ticks = match ticks {
+                Some(ticks) => ticks,
+                None => scene_ticks(&task)?,
+            };
             let session = MeshConfig::embedded().open().await?;
             let plan = MeshPlan {
                 session: "demo".into(),

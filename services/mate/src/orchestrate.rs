@@ -79,6 +79,9 @@ impl fmt::Display for EpisodeResult {
             c.missing_ticks.len(),
             self.ended.last_tick
         )?;
+        let outcome =
+            v1::EpisodeOutcome::try_from(self.ended.outcome).map_or("unknown", |o| o.as_str_name());
+        writeln!(f, "  outcome   {outcome} ({})", self.ended.reason)?;
         writeln!(f, "  robots    {}", self.started.robots.len())?;
         writeln!(
             f,

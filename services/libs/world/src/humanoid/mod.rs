@@ -122,6 +122,8 @@ pub struct ArticulatedWorld {
     task: task::TaskState,
     /// Time spent in the last step's physics and in its bookkeeping (s), for the benchmark.
     pub(crate) last_step_profile: [f64; 2],
+    /// The solver panicked: the world no longer steps (see [`World::step`]).
+    diverged: bool,
 }
 
 impl ArticulatedWorld {
@@ -139,6 +141,7 @@ impl ArticulatedWorld {
             events: Vec::new(),
             task: task::TaskState::default(),
             last_step_profile: [0.0; 2],
+            diverged: false,
         };
         world.build(seed);
         world
@@ -167,6 +170,7 @@ impl ArticulatedWorld {
     }
 
     fn build(&mut self, seed: u64) {
+        self.diverged = false;
         let mut rng = SplitMix64::new(seed);
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
@@ -508,7 +512,7 @@ impl World for ArticulatedWorld {
     fn step(&mut self, dt_secs: f64) {
         // Joint and articulation velocities are differences over `dt_secs`: a zero, negative or
         // non-finite step would put inf or NaN into the state. Such a step advances nothing.
-        if !(dt_secs > 0.0 && dt_secs.is_finite()) {
+        if !(dt_secs > 0.0 && dt_secs.is_finite()) || self.diverged {
             return;
         }
         let t0 = std::time::Instant::now();
@@ -522,44 +526,21 @@ impl World for ArticulatedWorld {
                 robot.drive_base(&mut self.physics, sub_dt);
                 robot.follow_mount(&mut self.physics, torso, sub_dt);
             }
-            self.physics.step();
+            // rapier panics (a NaN reaching a motor constraint's clamp) rather than returning an
+            // error when its solver diverges. The authority must outlive that: the episode ends
+            // as a failure, the world stops moving, and the published state stays finite.
+            let physics = &mut self.physics;
+            let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| physics.step()));
+            if stepped.is_err() {
+                self.diverged = true;
+                self.task.outcome.get_or_insert((
+                    v1::EpisodeOutcome::Failure,
+                    "physics diverged (solver panic); the world is frozen".to_owned(),
+                ));
+                return;
+            }
             for robot in &self.robots {
                 robot.limit_arm_speeds(&mut self.physics);
-            }
-            if std::env::var("NANDBG").is_ok() {
-                for (h, b) in self.physics.bodies.iter() {
-                    if !(b.translation().is_finite()
-                        && b.linvel().is_finite()
-                        && b.angvel().is_finite())
-                    {
-                        eprintln!(
-                            "non-finite body {:?} user {:?}",
-                            h,
-                            b.colliders()
-                                .first()
-                                .and_then(|c| self.physics.colliders.get(*c))
-                                .and_then(|c| untag(c.user_data))
-                        );
-                    }
-                }
-                for robot in &self.robots {
-                    if let Some((mb, _)) = robot.arms[0]
-                        .joints
-                        .first()
-                        .and_then(|j| self.physics.multibody_joints.get(j.handle))
-                    {
-                        let v = mb.generalized_velocity();
-                        if v.iter().any(|x| !x.is_finite() || x.abs() > 39.0) {
-                            eprintln!("mb vel {:?}", v.as_slice());
-                        }
-                        for l in 0..mb.num_links() {
-                            let c = mb.link(l).map(|l| l.joint.coords()[3]);
-                            if c.is_some_and(|c| !c.is_finite()) {
-                                eprintln!("mb link {l} coord NaN");
-                            }
-                        }
-                    }
-                }
             }
         }
         let t1 = std::time::Instant::now();

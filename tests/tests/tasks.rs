@@ -1,0 +1,116 @@
+//! The five collaboration tasks, end to end through the mesh: both roles scripted
+//! (`mate-pilot` in the gateways), lockstep, recorded. Each episode must end in success, its
+//! recording must show the hand contacts and grasps of the right robots and the partner's action
+//! changing the focal robot's world, and replaying its commands must reproduce it byte for byte.
+//! (The 10-seed success rates are `mate-pilot`'s own test, `tests/success_rates.rs`.)
+
+use mate_codec::decode_untagged;
+use mate_proto::v1;
+use mate_tests::{messages, task_episode, temp_dir, within};
+
+/// Grasp changes in a recording: (robot, body, attached), in log-time order.
+fn grasps(path: &std::path::Path) -> Vec<(u32, String, bool)> {
+    let mut events: Vec<(u64, v1::Event)> = messages(path, "mate.v1.Event")
+        .into_iter()
+        .map(|(t, p)| (t, decode_untagged::<v1::Event>(&p).expect("event")))
+        .collect();
+    events.sort_by_key(|(t, _)| *t);
+    events
+        .into_iter()
+        .filter_map(|(_, e)| match e.kind {
+            Some(v1::event::Kind::Grasp(g)) => Some((g.robot_index, g.body, g.attached)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Articulation coordinate `name` at the first and last world state.
+fn articulation_span(path: &std::path::Path, name: &str) -> (f64, f64) {
+    let states: Vec<v1::WorldState> = messages(path, "mate.v1.WorldState")
+        .into_iter()
+        .map(|(_, p)| decode_untagged::<v1::WorldState>(&p).expect("world state"))
+        .collect();
+    let at = |s: &v1::WorldState| {
+        s.articulations
+            .iter()
+            .find(|a| a.name == name)
+            .map_or(f64::NAN, |a| a.position)
+    };
+    let first = states.iter().min_by_key(|s| s.tick).expect("states");
+    let last = states.iter().max_by_key(|s| s.tick).expect("states");
+    (at(first), at(last))
+}
+
+fn attached(g: &[(u32, String, bool)], robot: u32, body: &str) -> bool {
+    g.iter().any(|(r, b, a)| *r == robot && b == body && *a)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_task_succeeds_with_its_scripted_operators_and_replays_exactly() {
+    // Robot 0 is the partner, robot 1 the focal robot, in every task scene.
+    for task in mate_pilot::tasks::TASKS {
+        let scene = mate_world::load_scene(task).expect("scene");
+        assert_eq!(scene.robots[0].role, "partner", "{task}");
+        assert_eq!(scene.robots[1].role, "focal", "{task}");
+        let ticks = (scene.scene.duration_secs * 50.0) as u64;
+        let out = temp_dir(&format!("task-{task}"));
+        let result = within(
+            300,
+            task_episode(task, &out, 1, ticks, v1::TickMode::Lockstep),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("{task}: {e:#}"));
+        assert_eq!(
+            result.ended.outcome,
+            v1::EpisodeOutcome::Success as i32,
+            "{task}: {result}"
+        );
+        assert!(result.closed.complete, "{task}: {result}");
+        let path = std::path::Path::new(&result.closed.path);
+        let g = grasps(path);
+        match *task {
+            "bottle-handoff" | "bottle-relay" => {
+                // The bottle passes from the partner's hand to the focal robot's, and the focal
+                // robot lets go of it at the end.
+                let first_partner = g
+                    .iter()
+                    .position(|(r, b, a)| *r == 0 && b == "bottle" && *a);
+                let first_focal = g
+                    .iter()
+                    .position(|(r, b, a)| *r == 1 && b == "bottle" && *a);
+                assert!(
+                    matches!((first_partner, first_focal), (Some(p), Some(f)) if p < f),
+                    "{task}: {g:?}"
+                );
+                assert_eq!(
+                    g.last(),
+                    Some(&(1, "bottle".to_owned(), false)),
+                    "{task}: {g:?}"
+                );
+            }
+            "bottle-into-cart" => {
+                assert!(
+                    attached(&g, 0, "cart") && attached(&g, 1, "bottle"),
+                    "{g:?}"
+                );
+                let (x0, x1) = articulation_span(path, "cart/x");
+                assert!(x1 - x0 > 0.5, "the partner moved the cart {x0} → {x1}");
+            }
+            "coke-in-refrigerator" | "push-hospital-bed" => {
+                assert!(attached(&g, 0, "door"), "{task}: {g:?}");
+                let (d0, d1) = articulation_span(path, "door");
+                assert!(d0.abs() < 0.05 && d1 > 1.2, "{task}: door {d0} → {d1}");
+                let focal_body = if *task == "push-hospital-bed" {
+                    "bed"
+                } else {
+                    "coke"
+                };
+                assert!(attached(&g, 1, focal_body), "{task}: {g:?}");
+            }
+            other => panic!("no expectations for task {other}"),
+        }
+        let report = mate::replay::replay_check(path).expect("replay");
+        assert!(report.identical(), "{task}: {report:?}");
+        let _ = std::fs::remove_dir_all(out);
+    }
+}
