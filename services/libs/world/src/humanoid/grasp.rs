@@ -125,10 +125,10 @@ impl ArticulatedWorld {
                         & !super::GROUP_FLOOR;
                 } else {
                     // Its hands still touch it (the second hand must reach it to grip).
-                    filter = filter & !super::robot_base_group(r);
+                    filter &= !super::robot_base_group(r);
                 }
             } else if robot.released.iter().any(|(h, _)| *h == e) {
-                filter = filter & !super::robot_group(r);
+                filter &= !super::robot_group(r);
             }
         }
         let colliders: Vec<ColliderHandle> = self
