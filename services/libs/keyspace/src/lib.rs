@@ -153,6 +153,16 @@ impl Keys {
         Ok(format!("{}/robot/{robot}/camera/{camera}", self.prefix))
     }
 
+    /// `robot/{r}/calibration/{name}` — `mate.v1.CameraCalibration`, renderer → all, reliable,
+    /// once a second per rendered stream: how to read the frames of `robot/{r}/camera/{name}`.
+    pub fn camera_calibration(&self, robot: u32, camera: &str) -> Result<String, KeyError> {
+        check_id("camera name", camera)?;
+        Ok(format!(
+            "{}/robot/{robot}/calibration/{camera}",
+            self.prefix
+        ))
+    }
+
     /// `robot/*/camera/*`: every camera stream.
     pub fn camera_all(&self) -> String {
         format!("{}/robot/*/camera/*", self.prefix)
@@ -242,6 +252,8 @@ pub enum Key {
     RobotState(u32),
     /// `robot/{r}/camera/{name}`.
     Camera(u32, String),
+    /// `robot/{r}/calibration/{name}`.
+    CameraCalibration(u32, String),
     /// `world/state`.
     WorldState,
     /// `world/events`.
@@ -295,6 +307,9 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
         ["robot", r, "camera", name] if valid_chunk(name) => {
             Key::Camera(robot_index(r).ok_or_else(unknown)?, (*name).to_owned())
         }
+        ["robot", r, "calibration", name] if valid_chunk(name) => {
+            Key::CameraCalibration(robot_index(r).ok_or_else(unknown)?, (*name).to_owned())
+        }
         ["world", "state"] => Key::WorldState,
         ["world", "events"] => Key::WorldEvents,
         ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
@@ -330,6 +345,10 @@ mod tests {
             (
                 k.camera(1, "head_stereo").unwrap(),
                 Key::Camera(1, "head_stereo".into()),
+            ),
+            (
+                k.camera_calibration(1, "head_stereo").unwrap(),
+                Key::CameraCalibration(1, "head_stereo".into()),
             ),
             (k.world_state(), Key::WorldState),
             (k.world_events(), Key::WorldEvents),
