@@ -8,4 +8,5 @@ pub mod inproc;
 pub mod inspect;
 pub mod orchestrate;
 pub mod replay;
+pub mod rerender;
 pub mod verify;

@@ -186,6 +186,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Re-render a recorded episode's world states through new cameras (and colours) into a
+    /// new MCAP file with the new camera channels.
+    Render {
+        /// The episode file.
+        file: PathBuf,
+        /// The cameras (TOML, see `mate::rerender`).
+        #[arg(long)]
+        cameras: PathBuf,
+        /// Colours (TOML, see `mate_render::Appearance`).
+        #[arg(long)]
+        appearance: Option<PathBuf>,
+        /// Output file (default: `<file stem>.render.mcap` beside it).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Render workers (threads, each with its own renderer).
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
+        /// Frames per lease handed to a worker.
+        #[arg(long, default_value_t = 30)]
+        chunk_frames: usize,
+    },
     /// Re-run a recorded episode's applied commands and compare every world state byte for byte.
     Replay {
         file: PathBuf,
@@ -450,6 +471,32 @@ async fn main() -> anyhow::Result<()> {
             if !verdict.ok {
                 std::process::exit(1);
             }
+        }
+        Command::Render {
+            file,
+            cameras,
+            appearance,
+            out,
+            workers,
+            chunk_frames,
+        } => {
+            let read = |p: &PathBuf| {
+                std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
+            };
+            let cameras = mate::rerender::CamerasFile::from_toml_str(&read(&cameras)?)?;
+            let appearance: mate_render::Appearance = match &appearance {
+                Some(p) => toml::from_str(&read(p)?).context("not an appearance file")?,
+                None => Default::default(),
+            };
+            let out = out.unwrap_or_else(|| file.with_extension("render.mcap"));
+            let options = mate::rerender::RenderOptions {
+                workers,
+                chunk_frames,
+                ..Default::default()
+            };
+            let report = mate::rerender::rerender(&file, &cameras, &appearance, &out, &options)?;
+            println!("{}", out.display());
+            println!("{report}");
         }
         Command::Replay { file, check } => {
             anyhow::ensure!(check, "only `mate replay --check <file>` is implemented");
