@@ -7,7 +7,8 @@
 //! 2. motion-to-frame latency on loopback: the mesh (authority, scripted gateways, recorder, one
 //!    renderer) on one session, an observer on a second session joined over loopback TCP; for
 //!    every frame the observer receives, the time from receiving the tick it shows to receiving
-//!    the frame (p50, p90, p99), in a `realtime` episode.
+//!    the frame (p50, p90, p99), in a `realtime` episode of `open-floor` (the scripted operators
+//!    topple the G1 of the task scenes within seconds).
 //!
 //! `cargo run -p mate --example render_bench -- [ticks] [repeats]`
 
@@ -141,7 +142,7 @@ async fn latency(ticks: u64) {
     std::fs::create_dir_all(&out).unwrap();
     let plan = MeshPlan {
         session: "rbench".into(),
-        task: "bottle-handoff".into(),
+        task: "open-floor".into(),
         out_dir: Some(out.clone()),
         gateways: vec![0, 1],
         seed: 1,
