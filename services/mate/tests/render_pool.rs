@@ -1,7 +1,8 @@
 //! The renderer pool over loopback, every service its own process: two workers share the two
 //! robots' live head-camera streams by rendezvous hashing; killing one (SIGKILL) mid-episode
 //! moves its stream to the other without a gap of 1 s or more, and in `realtime` each stream
-//! carries 30 fps ± 10 % of wall time, each frame stamped with a tick that was published.
+//! carries 30 fps ± 10 % of wall time, each frame stamped with a tick that was published. The
+//! recording then goes through `mate render`, which gives it a frame for every camera tick.
 
 mod common;
 
@@ -231,5 +232,53 @@ fn killing_one_of_two_workers_leaves_no_stream_without_frames_for_a_second() {
     }
     assert!(frames > 200, "{frames} frames recorded");
     assert!(calibrations >= 2, "{calibrations} calibrations recorded");
+    // The offline pass over the same recording (`mate render`, as for lockstep and batch runs)
+    // replaces the live channel with a frame for every camera tick of every robot.
+    let cameras = out.join("cameras.toml");
+    std::fs::write(
+        &cameras,
+        "[[camera]]\nname = \"head_stereo\"\nstereo = { width_px = 160, height_px = 120 }\n",
+    )
+    .expect("cameras");
+    let rendered = out.join("rerendered.mcap");
+    let status = Command::new(MATE)
+        .args([
+            "render",
+            files[0].to_str().expect("utf-8"),
+            "--workers",
+            "2",
+            "--cameras",
+        ])
+        .arg(&cameras)
+        .arg("--out")
+        .arg(&rendered)
+        .env("MATE_LOG", "warn")
+        .status()
+        .expect("mate render");
+    assert!(status.success());
+    let bytes = std::fs::read(&rendered).expect("read");
+    let mut world_ticks = Vec::new();
+    let mut frame_ticks: BTreeMap<u32, Vec<u64>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).expect("mcap") {
+        let m = m.expect("message");
+        match m.channel.schema.as_ref().map(|s| s.name.clone()).as_deref() {
+            Some("mate.v1.WorldState") => {
+                world_ticks.push(mate_codec::tick_of("mate.v1.WorldState", &m.data).expect("tick"))
+            }
+            Some("mate.v1.CameraFrame") => {
+                let f: v1::CameraFrame = mate_codec::decode_untagged(&m.data).expect("frame");
+                assert_eq!(f.width, 320, "a live frame survived the re-render");
+                frame_ticks.entry(f.robot_index).or_default().push(f.tick);
+            }
+            _ => {}
+        }
+    }
+    world_ticks.sort();
+    world_ticks.dedup();
+    let expected = mate::rerender::camera_ticks(&world_ticks, 20_000_000, 30.0);
+    assert!(expected.len() > 200);
+    for robot in [0, 1] {
+        assert_eq!(frame_ticks.get(&robot), Some(&expected), "robot {robot}");
+    }
     let _ = std::fs::remove_dir_all(out);
 }
