@@ -34,6 +34,7 @@ fn every_service_config_parses() {
             .to_owned();
         let result = match name.as_str() {
             "authority" => toml::from_str::<mate_authority::AuthorityConfig>(&text).map(|_| ()),
+            "renderer" => toml::from_str::<mate_renderer::RendererConfig>(&text).map(|_| ()),
             other => panic!("no parser registered for deploy/config/{other}.toml"),
         };
         result.unwrap_or_else(|e| panic!("{}: {e}", path.display()));

@@ -161,6 +161,10 @@ enum Command {
         mesh: MeshArgs,
         #[arg(long, default_value = "renderer-0")]
         id: String,
+        /// TOML config (mate_renderer::RendererConfig: fps, stereo rig, JPEG quality); flags
+        /// override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// The EAIS worker.
     EaisWorker {
@@ -420,13 +424,18 @@ async fn main() -> anyhow::Result<()> {
             drain_on_signals(shutdown.clone());
             mate_recorder::run(cfg, session, shutdown).await?;
         }
-        Command::Renderer { mesh, id } => {
+        Command::Renderer { mesh, id, config } => {
             init_tracing("info");
-            let cfg = mate_renderer::RendererConfig {
-                session: mesh.session.clone(),
-                id,
-                ..Default::default()
+            let mut cfg: mate_renderer::RendererConfig = match config {
+                Some(path) => toml::from_str(
+                    &std::fs::read_to_string(&path)
+                        .with_context(|| format!("cannot read {}", path.display()))?,
+                )
+                .with_context(|| format!("invalid config {}", path.display()))?,
+                None => Default::default(),
             };
+            cfg.session = mesh.session.clone();
+            cfg.id = id;
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
             drain_on_signals(shutdown.clone());
