@@ -190,6 +190,19 @@ fn killing_one_of_two_workers_leaves_no_stream_without_frames_for_a_second() {
             println!("robot {robot}: {fps:.1} fps");
             assert!((27.0..=33.0).contains(&fps), "robot {robot}: {fps:.1} fps");
         }
+        // Before the kill, once both workers know each other, one worker renders the stream:
+        // every frame from the same worker, no tick twice.
+        let start = mine[0].at + Duration::from_secs(1);
+        let steady: Vec<&&Seen> = mine
+            .iter()
+            .filter(|s| s.at > start && s.at < killed_at)
+            .collect();
+        assert!(
+            steady
+                .windows(2)
+                .all(|w| w[0].renderer == w[1].renderer && w[0].tick != w[1].tick),
+            "robot {robot}: rendered twice at once"
+        );
         // After the move, the survivor renders it.
         let late: Vec<&&Seen> = mine
             .iter()
