@@ -10,7 +10,7 @@
 //!    the frame (p50, p90, p99), in a `realtime` episode of `open-floor` (the scripted operators
 //!    topple the G1 of the task scenes within seconds).
 //!
-//! `cargo run -p mate --example render_bench -- [ticks] [repeats]`
+//! `cargo run -p mate --example render_pool_bench -- [ticks] [repeats]`
 
 #![allow(clippy::unwrap_used, clippy::print_stdout)]
 
