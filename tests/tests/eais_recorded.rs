@@ -1,7 +1,8 @@
 //! EAIS on recorded episodes agrees with the independent Python reference
 //! (`tests/eais_reference/eais_ref.py`): the recorder's MCAP files go through the EAIS worker's
 //! signal extraction, then both implementations score the same signals. Every two-robot scene of
-//! `sim-scenes/` is recorded, so each task joins the comparison as it lands.
+//! `sim-scenes/` is recorded (the five tasks as whole episodes), so each task joins the
+//! comparison as it lands.
 
 use mate_eais::{Manifest, Params, compare_manifests, compute_manifest, signals_to_reference_json};
 use mate_proto::v1;
@@ -14,10 +15,17 @@ async fn eais_on_recorded_episodes_matches_the_python_reference() {
     let out = temp_dir("eais-recorded");
     let mut files = Vec::new();
     for task in &scenes {
+        // Task scenes run whole episodes (to success or failure); the others 400 ticks.
+        let scene = mate_world::load_scene(task).expect("scene");
+        let ticks = if scene.success.is_some() {
+            (scene.scene.duration_secs * 50.0) as u64
+        } else {
+            400
+        };
         for seed in [1, 2] {
             let result = within(
-                180,
-                task_episode(task, &out, seed, 400, v1::TickMode::Lockstep),
+                300,
+                task_episode(task, &out, seed, ticks, v1::TickMode::Lockstep),
             )
             .await
             .unwrap_or_else(|e| panic!("{task}: {e:#}"));

@@ -175,6 +175,10 @@ enum Command {
         mesh: MeshArgs,
         #[arg(long, default_value = "renderer-0")]
         id: String,
+        /// TOML config (mate_renderer::RendererConfig: fps, stereo rig, JPEG quality); flags
+        /// override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// The EAIS worker.
     EaisWorker {
@@ -199,6 +203,27 @@ enum Command {
         files: Vec<PathBuf>,
         #[arg(long)]
         json: bool,
+    },
+    /// Re-render a recorded episode's world states through new cameras (and colours) into a
+    /// new MCAP file with the new camera channels.
+    Render {
+        /// The episode file.
+        file: PathBuf,
+        /// The cameras (TOML, see `mate::rerender`).
+        #[arg(long)]
+        cameras: PathBuf,
+        /// Colours (TOML, see `mate_render::Appearance`).
+        #[arg(long)]
+        appearance: Option<PathBuf>,
+        /// Output file (default: `<file stem>.render.mcap` beside it).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Render workers (threads, each with its own renderer).
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
+        /// Frames per lease handed to a worker.
+        #[arg(long, default_value_t = 30)]
+        chunk_frames: usize,
     },
     /// Re-run a recorded episode's applied commands and compare every world state byte for byte.
     Replay {
@@ -438,13 +463,18 @@ async fn main() -> anyhow::Result<()> {
             drain_on_signals(shutdown.clone());
             mate_recorder::run(cfg, session, shutdown).await?;
         }
-        Command::Renderer { mesh, id } => {
+        Command::Renderer { mesh, id, config } => {
             init_tracing("info");
-            let cfg = mate_renderer::RendererConfig {
-                session: mesh.session.clone(),
-                id,
-                ..Default::default()
+            let mut cfg: mate_renderer::RendererConfig = match config {
+                Some(path) => toml::from_str(
+                    &std::fs::read_to_string(&path)
+                        .with_context(|| format!("cannot read {}", path.display()))?,
+                )
+                .with_context(|| format!("invalid config {}", path.display()))?,
+                None => Default::default(),
             };
+            cfg.session = mesh.session.clone();
+            cfg.id = id;
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
             drain_on_signals(shutdown.clone());
@@ -489,6 +519,32 @@ async fn main() -> anyhow::Result<()> {
             if !verdict.ok {
                 std::process::exit(1);
             }
+        }
+        Command::Render {
+            file,
+            cameras,
+            appearance,
+            out,
+            workers,
+            chunk_frames,
+        } => {
+            let read = |p: &PathBuf| {
+                std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
+            };
+            let cameras = mate::rerender::CamerasFile::from_toml_str(&read(&cameras)?)?;
+            let appearance: mate_render::Appearance = match &appearance {
+                Some(p) => toml::from_str(&read(p)?).context("not an appearance file")?,
+                None => Default::default(),
+            };
+            let out = out.unwrap_or_else(|| file.with_extension("render.mcap"));
+            let options = mate::rerender::RenderOptions {
+                workers,
+                chunk_frames,
+                ..Default::default()
+            };
+            let report = mate::rerender::rerender(&file, &cameras, &appearance, &out, &options)?;
+            println!("{}", out.display());
+            println!("{report}");
         }
         Command::Replay { file, check } => {
             anyhow::ensure!(check, "only `mate replay --check <file>` is implemented");

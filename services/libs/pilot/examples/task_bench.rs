@@ -17,9 +17,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let model = Arc::new(
-        RobotModel::load(mate_world::scene_dir().join("robots").join("g1.toml")).unwrap(),
-    );
+    let model =
+        Arc::new(RobotModel::load(mate_world::scene_dir().join("robots").join("g1.toml")).unwrap());
     println!("task episode tick cost, seed 1, medians over the episode (ms)");
     println!(
         "{:<22} {:>6} {:>8} {:>8} {:>8} {:>10}",
@@ -38,7 +37,13 @@ fn main() {
             let state = world.world_state();
             for (r, p) in pilots.iter_mut().enumerate() {
                 let rs = world.robot_state(r).unwrap();
-                let c = p.command(tick + 1, &Observation { robot: &rs, world: &state });
+                let c = p.command(
+                    tick + 1,
+                    &Observation {
+                        robot: &rs,
+                        world: &state,
+                    },
+                );
                 world.apply(r, &c).unwrap();
             }
             let t1 = Instant::now();

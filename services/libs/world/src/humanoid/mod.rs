@@ -158,6 +158,16 @@ impl ArticulatedWorld {
         Ok(Self::new(scene, Arc::new(model), seed))
     }
 
+    /// The physics diverged: the episode fails with `why`, the world stops stepping, and what it
+    /// publishes stays the last finite state (published states are sanitised).
+    fn diverge(&mut self, why: &str) {
+        self.diverged = true;
+        self.task.outcome.get_or_insert((
+            v1::EpisodeOutcome::Failure,
+            format!("physics diverged ({why}); the world is frozen"),
+        ));
+    }
+
     fn slot(&self, robot: usize) -> Result<&Robot, WorldError> {
         self.robots.get(robot).ok_or(WorldError::NoSuchRobot {
             robot,
@@ -532,15 +542,16 @@ impl World for ArticulatedWorld {
             let physics = &mut self.physics;
             let stepped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| physics.step()));
             if stepped.is_err() {
-                self.diverged = true;
-                self.task.outcome.get_or_insert((
-                    v1::EpisodeOutcome::Failure,
-                    "physics diverged (solver panic); the world is frozen".to_owned(),
-                ));
+                self.diverge("the solver panicked");
                 return;
             }
+            let mut finite = true;
             for robot in &self.robots {
-                robot.limit_arm_speeds(&mut self.physics);
+                finite &= robot.limit_arm_speeds(&mut self.physics);
+            }
+            if !finite {
+                self.diverge("an arm's joint state stopped being finite");
+                return;
             }
         }
         let t1 = std::time::Instant::now();

@@ -338,19 +338,26 @@ impl Robot {
     /// substep without a velocity the multibody sees; the arm's contact and limit impulses then
     /// fed on each other from 35 to 340 rad/s within a tick and to NaN in the next. Real arms
     /// cannot move at those speeds, so the cap only cuts runaways.
-    pub fn limit_arm_speeds(&self, physics: &mut PhysicsWorld) {
+    ///
+    /// Returns false when a joint coordinate is no longer finite: the arm has diverged.
+    pub fn limit_arm_speeds(&self, physics: &mut PhysicsWorld) -> bool {
         let Some(first) = self.arms[0].joints.first() else {
-            return;
+            return true;
         };
-        if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
-            for v in mb.generalized_velocity_mut().iter_mut() {
-                *v = if v.is_finite() {
-                    v.clamp(-MAX_ARM_JOINT_SPEED_RADPS, MAX_ARM_JOINT_SPEED_RADPS)
-                } else {
-                    0.0
-                };
-            }
+        let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) else {
+            return true;
+        };
+        for v in mb.generalized_velocity_mut().iter_mut() {
+            *v = if v.is_finite() {
+                v.clamp(-MAX_ARM_JOINT_SPEED_RADPS, MAX_ARM_JOINT_SPEED_RADPS)
+            } else {
+                0.0
+            };
         }
+        (0..mb.num_links()).all(|l| {
+            mb.link(l)
+                .is_none_or(|link| link.joint.coords().iter().all(|c| c.is_finite()))
+        })
     }
 
     /// Slews every arm motor's setpoint towards the command for a tick of `dt` seconds.

@@ -80,6 +80,11 @@ pub(crate) fn clamp_command(model: &RobotModel, command: &BodyCommand) -> (BodyC
     (c, clamped)
 }
 
+/// `v`, or 0 where it is not finite (published states never carry NaN or infinities).
+fn finite(v: f64) -> f64 {
+    if v.is_finite() { v } else { 0.0 }
+}
+
 fn finite_or_zero(v: f32) -> f64 {
     if v.is_finite() { f64::from(v) } else { 0.0 }
 }
@@ -138,9 +143,9 @@ impl ArticulatedWorld {
             world_from_base: base.world_from_body,
             base_linear_velocity_mps: base.linear_velocity_mps,
             base_angular_velocity_radps: base.angular_velocity_radps,
-            body_joint_position_rad: slot.q_body.to_vec(),
-            body_joint_velocity_radps: slot.qd_body.to_vec(),
-            hand_joint_position_rad: slot.q_hands.to_vec(),
+            body_joint_position_rad: slot.q_body.iter().map(|v| finite(*v)).collect(),
+            body_joint_velocity_radps: slot.qd_body.iter().map(|v| finite(*v)).collect(),
+            hand_joint_position_rad: slot.q_hands.iter().map(|v| finite(*v)).collect(),
             // Roll and pitch of the base are held by the support model: gravity is straight down.
             projected_gravity: Some(vec3(0.0, 0.0, -1.0)),
             applied_command: Some(v1::WholeBodyCommand::from(&slot.command)),

@@ -126,6 +126,9 @@ fn extreme_commands_never_make_the_world_non_finite() {
         }
     }
     assert!(clamped > 10_000, "only {clamped} values clamped");
+    // Flailing can still end the episode (a fall, or the arm solver diverging and freezing the
+    // world); whatever happened, nothing non-finite was published.
+    eprintln!("fuzzed episode outcome: {:?}", w.outcome());
 }
 
 /// Regression: arm targets that jump between the joint limits every tick (what a clamped ±1e300
