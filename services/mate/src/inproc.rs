@@ -82,7 +82,18 @@ impl InProcessMesh {
             let (s, d) = (session.clone(), shutdown.clone());
             services.push((
                 "renderer",
-                tokio::spawn(async move { Ok(mate_renderer::run(renderer, s, d).await?) }),
+                tokio::spawn(async move {
+                    // In the all-in-one mesh, a machine without a Vulkan device (no GPU driver,
+                    // no Mesa lavapipe) still runs the episode, without camera streams; a
+                    // standalone `mate renderer` fails instead.
+                    match mate_renderer::run(renderer, s, d).await {
+                        Err(mate_renderer::RendererError::Render(why)) => {
+                            tracing::warn!(%why, "no camera streams: the renderer cannot render here (install mesa-vulkan-drivers for a CPU Vulkan device)");
+                            Ok(())
+                        }
+                        other => Ok(other?),
+                    }
+                }),
             ));
         }
         let gateways = spawn_gateways(session, plan, &shutdown);
