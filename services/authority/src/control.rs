@@ -116,6 +116,17 @@ fn robot_files() -> Vec<v1::NamedFile> {
     files
 }
 
+/// The robot named by a per-robot control key (`control/claim/{r}`, `control/leave/{r}`).
+fn key_robot(query: &zenoh::query::Query) -> Option<u32> {
+    match mate_keyspace::parse(query.key_expr().as_str()) {
+        Ok(mate_keyspace::ParsedKey {
+            key: mate_keyspace::Key::ControlRobot(_, robot),
+            ..
+        }) => Some(robot),
+        _ => None,
+    }
+}
+
 pub(crate) struct Control {
     shared: Arc<Shared>,
     claim: Served,
@@ -184,6 +195,11 @@ impl Control {
         let Ok(req) = query_payload::<v1::ClaimRequest>(query) else {
             return reply_error(query, "malformed ClaimRequest").await;
         };
+        // Routers' access control admits a gateway only on its own robot's claim key, so the
+        // key and the request must name the same robot.
+        if key_robot(query) != Some(req.robot_index) {
+            return reply_error(query, "the claim key names another robot than the request").await;
+        }
         let session_ok = if req.session == self.shared.session_id {
             Ok(())
         } else {
@@ -238,6 +254,9 @@ impl Control {
         let Ok(req) = query_payload::<v1::LeaveRequest>(query) else {
             return reply_error(query, "malformed LeaveRequest").await;
         };
+        if key_robot(query) != Some(req.robot_index) {
+            return reply_error(query, "the leave key names another robot than the request").await;
+        }
         let ok = self
             .shared
             .claims()

@@ -153,6 +153,11 @@ impl Keys {
         Ok(format!("{}/robot/{robot}/camera/{camera}", self.prefix))
     }
 
+    /// `robot/{r}/camera/*` — every camera stream of robot `r` (what its gateway may read).
+    pub fn camera_of(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/camera/*", self.prefix)
+    }
+
     /// `robot/*/camera/*`: every camera stream.
     pub fn camera_all(&self) -> String {
         format!("{}/robot/*/camera/*", self.prefix)
@@ -168,14 +173,27 @@ impl Keys {
         format!("{}/world/events", self.prefix)
     }
 
-    /// `control/claim` — queryable of the authority: `ClaimRequest` → `ClaimReply`.
+    /// `control/claim/*` — the authority's claim queryable, over every robot's claim key.
     pub fn control_claim(&self) -> String {
-        format!("{}/control/claim", self.prefix)
+        format!("{}/control/claim/*", self.prefix)
     }
 
-    /// `control/leave` — queryable of the authority: `LeaveRequest` → `LeaveReply`.
+    /// `control/claim/{r}` — queryable of the authority: `ClaimRequest` for robot `r` →
+    /// `ClaimReply`. The robot is in the key so that a router's access control can let each
+    /// gateway claim only its own robot; the authority refuses a request whose robot differs.
+    pub fn control_claim_robot(&self, robot: u32) -> String {
+        format!("{}/control/claim/{robot}", self.prefix)
+    }
+
+    /// `control/leave/*` — the authority's leave queryable, over every robot's leave key.
     pub fn control_leave(&self) -> String {
-        format!("{}/control/leave", self.prefix)
+        format!("{}/control/leave/*", self.prefix)
+    }
+
+    /// `control/leave/{r}` — queryable of the authority: `LeaveRequest` for robot `r` →
+    /// `LeaveReply` (per robot for the same reason as the claim).
+    pub fn control_leave_robot(&self, robot: u32) -> String {
+        format!("{}/control/leave/{robot}", self.prefix)
     }
 
     /// `control/episode` — queryable of the authority: `EpisodeControl` → `EpisodeControlReply`.
@@ -248,6 +266,8 @@ pub enum Key {
     WorldEvents,
     /// `control/{name}`.
     Control(String),
+    /// `control/{name}/{r}`: a per-robot control key (`claim`, `leave`).
+    ControlRobot(String, u32),
     /// `alive/{role}/{id}`.
     Alive(Role, String),
     /// `recording/{episode}/closed`.
@@ -298,6 +318,9 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
         ["world", "state"] => Key::WorldState,
         ["world", "events"] => Key::WorldEvents,
         ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
+        ["control", name, r] if valid_chunk(name) => {
+            Key::ControlRobot((*name).to_owned(), robot_index(r).ok_or_else(unknown)?)
+        }
         ["alive", role, id] if valid_chunk(id) => Key::Alive(
             Role::from_chunk(role).ok_or_else(unknown)?,
             (*id).to_owned(),
@@ -333,8 +356,14 @@ mod tests {
             ),
             (k.world_state(), Key::WorldState),
             (k.world_events(), Key::WorldEvents),
-            (k.control_claim(), Key::Control("claim".into())),
-            (k.control_leave(), Key::Control("leave".into())),
+            (
+                k.control_claim_robot(3),
+                Key::ControlRobot("claim".into(), 3),
+            ),
+            (
+                k.control_leave_robot(0),
+                Key::ControlRobot("leave".into(), 0),
+            ),
             (k.control_episode(), Key::Control("episode".into())),
             (k.control_scene(), Key::Control("scene".into())),
             (k.control_clock(), Key::Control("clock".into())),
