@@ -120,7 +120,7 @@ pub async fn claim(
     };
     let reply: v1::ClaimReply = query(
         session,
-        &keys.control_claim(),
+        &keys.control_claim_robot(config.robot),
         &request,
         Duration::from_secs(5),
     )
@@ -134,6 +134,21 @@ pub async fn claim(
             reason: reply.reason,
         })
     }
+}
+
+/// How many ticks beyond the next one a command answering `tick` aims, given the round trip to
+/// the authority. In realtime pacing a command must arrive before its tick is stepped, and one
+/// that arrives late is applied late and never releases a safe hold; across a WAN (80 ms round
+/// trip = 4 ticks) a command aimed at the next tick always arrives late. So it aims the round trip
+/// (rounded to whole ticks) further ahead: 10–30 ms of slack for jitter, and its age when applied
+/// stays near one tick plus the round trip's remainder. Lockstep and batch wait for the next
+/// tick's command: no lead there, nor on a LAN (a round trip under half a tick).
+pub fn lead_ticks(tick: &v1::Tick, round_trip_nanos: i64) -> u64 {
+    if tick.mode != v1::TickMode::Realtime as i32 || tick.period_nanos == 0 {
+        return 0;
+    }
+    let round_trip = round_trip_nanos.max(0) as u64;
+    (round_trip + tick.period_nanos / 2) / tick.period_nanos
 }
 
 /// Runs the gateway with the scripted operator of its robot's role until `shutdown`.
@@ -177,7 +192,7 @@ pub async fn run(
     };
     if let Err(err) = query::<_, v1::LeaveReply>(
         &session,
-        &keys.control_leave(),
+        &keys.control_leave_robot(config.robot),
         &leave,
         Duration::from_secs(1),
     )
@@ -245,9 +260,10 @@ pub async fn drive(
                         latest_state = Some(state);
                     }
                 }
-                let target_tick = tick.seq + 1;
+                let estimate = *clock_rx.borrow();
+                let target_tick = tick.seq + 1 + lead_ticks(&tick, estimate.map_or(0, |e| e.delay_nanos));
                 let body = source.command(target_tick, latest_state.as_ref().filter(|s| s.tick == tick.seq));
-                let offset = clock_rx.borrow().map_or(0, |e| e.offset_nanos);
+                let offset = estimate.map_or(0, |e| e.offset_nanos);
                 seq += 1;
                 let command = v1::Command {
                     robot_index: config.robot,
@@ -271,4 +287,33 @@ pub async fn drive(
         report.clock_delay_nanos = estimate.delay_nanos;
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tick(mode: v1::TickMode) -> v1::Tick {
+        v1::Tick {
+            period_nanos: 20_000_000,
+            mode: mode as i32,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn commands_lead_by_the_round_trip_only_in_realtime() {
+        let realtime = tick(v1::TickMode::Realtime);
+        assert_eq!(
+            lead_ticks(&realtime, 300_000),
+            0,
+            "LAN: aim at the next tick"
+        );
+        assert_eq!(lead_ticks(&realtime, 80_000_000), 4, "80 ms WAN round trip");
+        assert_eq!(lead_ticks(&realtime, 70_000_000), 4);
+        assert_eq!(lead_ticks(&realtime, 89_000_000), 4);
+        assert_eq!(lead_ticks(&realtime, -5), 0);
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Lockstep), 80_000_000), 0);
+        assert_eq!(lead_ticks(&tick(v1::TickMode::Batch), 80_000_000), 0);
+    }
 }
