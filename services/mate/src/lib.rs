@@ -3,9 +3,11 @@
 //! benchmarks ([`bench`]). `main.rs` only parses arguments and calls these; the end-to-end
 //! tests call them directly.
 
+pub mod acl;
 pub mod bench;
 pub mod inproc;
 pub mod inspect;
 pub mod orchestrate;
+pub mod probe;
 pub mod replay;
 pub mod verify;

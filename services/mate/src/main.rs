@@ -172,6 +172,41 @@ enum Command {
         #[command(flatten)]
         mesh: MeshArgs,
     },
+    /// Generate the routers' TLS + access-control configs (and one client config per identity)
+    /// from the operator → robot assignment.
+    Acl {
+        /// The assignment (deploy/config/assignment.toml).
+        #[arg(long)]
+        assignment: PathBuf,
+        /// Folder holding the certificates where the configs are used (e.g. /tls in containers).
+        #[arg(long, default_value = "/tls")]
+        tls_dir: String,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Try what an identity must not be able to do (claim, drive, read another robot or
+    /// session); prints a JSON report.
+    Probe {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        #[arg(long, default_value_t = 0)]
+        own_robot: u32,
+        #[arg(long, default_value_t = 1)]
+        other_robot: u32,
+        #[arg(long, default_value = "other")]
+        other_session: String,
+        #[arg(long, default_value = "probe")]
+        device: String,
+        #[arg(long, default_value_t = 4.0)]
+        secs: f64,
+        /// Only publish ticks into the other session (run with a trusted identity).
+        #[arg(long)]
+        publish_other_session: bool,
+        /// Only count what arrives (run with a trusted identity).
+        #[arg(long)]
+        listen_only: bool,
+    },
     /// Print what an episode file holds.
     Inspect {
         file: PathBuf,
@@ -431,6 +466,41 @@ async fn main() -> anyhow::Result<()> {
             tracing::info!(listen = ?mesh.listen, "router up");
             shutdown.wait().await;
             session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        Command::Acl {
+            assignment,
+            tls_dir,
+            out,
+        } => {
+            let assignment = mate::acl::Assignment::load(&assignment)?;
+            for path in mate::acl::write(&assignment, &tls_dir, &out)? {
+                println!("{}", path.display());
+            }
+        }
+        Command::Probe {
+            mesh,
+            own_robot,
+            other_robot,
+            other_session,
+            device,
+            secs,
+            publish_other_session,
+            listen_only,
+        } => {
+            init_tracing("warn");
+            let session = open(&mesh).await?;
+            let request = mate::probe::ProbeRequest {
+                session: mesh.session.clone(),
+                own_robot,
+                other_robot,
+                other_session,
+                device_id: device,
+                secs,
+                publish_other_session,
+                listen_only,
+            };
+            let report = mate::probe::run(&session, &request).await?;
+            println!("{}", serde_json::to_string(&report)?);
         }
         Command::Inspect { file, json } => {
             let inspection = mate::inspect::inspect(&file)?;
