@@ -1,0 +1,43 @@
+# The MATE service image: the `mate` binary (every service is a subcommand) on Debian bookworm.
+#
+# Built by deploy/docker/build-images.sh from a scratch context holding only the host-built
+# binary and sim-scenes/, FROM a local base (`--build-arg BASE=mate-base:bookworm`, made with debootstrap) on a
+# machine whose engine cannot pull. On a normal machine the default base works as is:
+#   mkdir ctx && cp -r $CARGO_TARGET_DIR/debug/mate sim-scenes ctx/
+#   docker build -f deploy/docker/Dockerfile --target authority ctx
+# Targets: `mate` (generic, `mate <service>`), and one per service with its entrypoint set.
+ARG BASE=debian:bookworm-slim
+FROM ${BASE} AS mate
+# iproute2 gives `tc netem` for the WAN tests (needs cap NET_ADMIN); the local base has it already,
+# a stock image installs it here.
+RUN command -v tc >/dev/null || (apt-get update \
+      && apt-get install -y --no-install-recommends iproute2 ca-certificates \
+      && rm -rf /var/lib/apt/lists/*)
+COPY mate /usr/local/bin/mate
+# Scene and robot files: the authority builds its world from them (mate_world::scene_dir).
+COPY sim-scenes /usr/share/mate/sim-scenes
+RUN mate --version
+WORKDIR /data
+ENV MATE_LOG=info
+ENTRYPOINT ["mate"]
+CMD ["--help"]
+
+FROM mate AS router
+EXPOSE 7447
+ENTRYPOINT ["mate", "router"]
+
+FROM mate AS authority
+ENTRYPOINT ["mate", "authority"]
+
+FROM mate AS gateway
+ENTRYPOINT ["mate", "gateway"]
+
+FROM mate AS recorder
+VOLUME /recordings
+ENTRYPOINT ["mate", "recorder", "--out", "/recordings"]
+
+FROM mate AS renderer
+ENTRYPOINT ["mate", "renderer"]
+
+FROM mate AS eais-worker
+ENTRYPOINT ["mate", "eais-worker"]
