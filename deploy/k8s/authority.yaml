@@ -1,0 +1,32 @@
+# The physics authority: exactly one per session (it is the clock), so one replica and
+# `Recreate` (never two side by side during a rollout). A client of the core router.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: authority
+  labels: { app.kubernetes.io/name: authority, app.kubernetes.io/part-of: mate }
+spec:
+  replicas: 1
+  strategy: { type: Recreate }
+  selector:
+    matchLabels: { app.kubernetes.io/name: authority }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: authority, app.kubernetes.io/part-of: mate }
+    spec:
+      # SIGTERM ends the running episode cleanly (the recorder finalizes its file).
+      terminationGracePeriodSeconds: 30
+      containers:
+        - name: authority
+          image: mate-authority:dev
+          args: ["--session", "compose", "--mode", "client",
+                 "--zenoh-config", "/tls/client-authority.json5"]
+          resources:
+            # The tick loop needs a whole core to hold 50 Hz with 8 robots.
+            requests: { cpu: "1", memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts:
+            - { name: tls, mountPath: /tls, readOnly: true }
+      volumes:
+        - name: tls
+          secret: { secretName: mate-tls }

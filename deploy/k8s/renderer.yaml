@@ -1,0 +1,57 @@
+# The renderer pool: stateless workers that share the camera streams by rendezvous hashing over
+# the pool's liveliness tokens, so pods come and go freely; the autoscaler sizes the pool on CPU.
+# Every pod uses the pool's one identity (`renderer`: camera keys only) and its pod name as id.
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: renderer
+  labels: { app.kubernetes.io/name: renderer, app.kubernetes.io/part-of: mate }
+spec:
+  replicas: 2
+  selector:
+    matchLabels: { app.kubernetes.io/name: renderer }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: renderer, app.kubernetes.io/part-of: mate }
+    spec:
+      containers:
+        - name: renderer
+          image: mate-renderer:dev
+          args: ["--session", "compose", "--mode", "client",
+                 "--zenoh-config", "/tls/client-renderer.json5", "--id", "$(POD_NAME)"]
+          env:
+            - name: POD_NAME
+              valueFrom:
+                fieldRef: { fieldPath: metadata.name }
+          resources:
+            requests: { cpu: 500m, memory: 256Mi }
+            limits: { memory: 1Gi }
+          volumeMounts:
+            - { name: tls, mountPath: /tls, readOnly: true }
+      volumes:
+        - name: tls
+          secret: { secretName: mate-tls }
+---
+apiVersion: autoscaling/v2
+kind: HorizontalPodAutoscaler
+metadata:
+  name: renderer
+  labels: { app.kubernetes.io/part-of: mate }
+spec:
+  scaleTargetRef:
+    apiVersion: apps/v1
+    kind: Deployment
+    name: renderer
+  minReplicas: 2
+  maxReplicas: 16
+  metrics:
+    - type: Resource
+      resource:
+        name: cpu
+        target: { type: Utilization, averageUtilization: 70 }
+  behavior:
+    # Removing a worker moves its streams to others: scale in slowly.
+    scaleDown:
+      stabilizationWindowSeconds: 120
+      policies:
+        - { type: Pods, value: 1, periodSeconds: 60 }

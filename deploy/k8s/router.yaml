@@ -1,0 +1,57 @@
+# The core Zenoh router (mutual TLS + access control), reachable in the cluster as
+# `router-core:7447` (the name its certificate carries) and from remote sites through the
+# LoadBalancer. Its config and certificates come from the `mate-tls` secret:
+#   deploy/tls/gen-certs.sh && mate acl --assignment deploy/config/assignment.toml --out deploy/tls/out
+#   kubectl create secret generic mate-tls --from-file=deploy/tls/out
+apiVersion: apps/v1
+kind: Deployment
+metadata:
+  name: router-core
+  labels: { app.kubernetes.io/name: router-core, app.kubernetes.io/part-of: mate }
+spec:
+  replicas: 1
+  selector:
+    matchLabels: { app.kubernetes.io/name: router-core }
+  template:
+    metadata:
+      labels: { app.kubernetes.io/name: router-core, app.kubernetes.io/part-of: mate }
+    spec:
+      containers:
+        - name: router
+          image: mate-router:dev
+          args: ["--zenoh-config", "/tls/router-core.json5"]
+          ports:
+            - { name: zenoh-tls, containerPort: 7447, protocol: TCP }
+          readinessProbe:
+            tcpSocket: { port: zenoh-tls }
+            periodSeconds: 5
+          resources:
+            requests: { cpu: 250m, memory: 128Mi }
+            limits: { memory: 512Mi }
+          volumeMounts:
+            - { name: tls, mountPath: /tls, readOnly: true }
+      volumes:
+        - name: tls
+          secret: { secretName: mate-tls }
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: router-core
+  labels: { app.kubernetes.io/part-of: mate }
+spec:
+  selector: { app.kubernetes.io/name: router-core }
+  ports:
+    - { name: zenoh-tls, port: 7447, targetPort: zenoh-tls, protocol: TCP }
+---
+# Remote sites' edge routers dial in here (TLS; the ACL admits only the configured names).
+apiVersion: v1
+kind: Service
+metadata:
+  name: router-core-public
+  labels: { app.kubernetes.io/part-of: mate }
+spec:
+  type: LoadBalancer
+  selector: { app.kubernetes.io/name: router-core }
+  ports:
+    - { name: zenoh-tls, port: 7447, targetPort: zenoh-tls, protocol: TCP }
