@@ -1,5 +1,6 @@
 //! Every deploy file is loaded by a test: Zenoh JSON5 configs by Zenoh itself, service configs
-//! by their typed (deny_unknown_fields) parsers.
+//! by their typed (deny_unknown_fields) parsers, the Compose file and the Kubernetes manifests
+//! as YAML checked against what they must reference.
 
 use mate_tests::repo_root;
 
@@ -34,8 +35,184 @@ fn every_service_config_parses() {
             .to_owned();
         let result = match name.as_str() {
             "authority" => toml::from_str::<mate_authority::AuthorityConfig>(&text).map(|_| ()),
+            "assignment" => toml::from_str::<mate::acl::Assignment>(&text).map(|_| ()),
             other => panic!("no parser registered for deploy/config/{other}.toml"),
         };
         result.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+}
+
+fn yaml_docs(path: &std::path::Path) -> Vec<serde_yaml::Value> {
+    use serde::Deserialize;
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_yaml::Deserializer::from_str(&text)
+        .map(|doc| {
+            serde_yaml::Value::deserialize(doc)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        })
+        .filter(|doc| !doc.is_null())
+        .collect()
+}
+
+/// Every `/tls/….json5` a deploy file names.
+fn tls_configs_named(doc: &serde_yaml::Value, found: &mut Vec<String>) {
+    match doc {
+        serde_yaml::Value::String(s) => {
+            if let Some(name) = s.strip_prefix("/tls/")
+                && name.ends_with(".json5")
+            {
+                found.push(name.to_owned());
+            }
+        }
+        serde_yaml::Value::Sequence(items) => {
+            items.iter().for_each(|i| tls_configs_named(i, found))
+        }
+        serde_yaml::Value::Mapping(map) => map.values().for_each(|v| tls_configs_named(v, found)),
+        serde_yaml::Value::Tagged(t) => tls_configs_named(&t.value, found),
+        _ => {}
+    }
+}
+
+/// The Zenoh configs `mate acl` generates from the deployment's assignment, each parsed by Zenoh.
+fn generated_zenoh_configs() -> Vec<String> {
+    let assignment =
+        mate::acl::Assignment::load(&repo_root().join("deploy/config/assignment.toml"))
+            .expect("assignment");
+    let dir = mate_tests::temp_dir("acl");
+    let names: Vec<String> = mate::acl::write(&assignment, "/tls", &dir)
+        .expect("generate")
+        .into_iter()
+        .map(|path| {
+            zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            path.file_name()
+                .and_then(|n| n.to_str())
+                .expect("name")
+                .to_owned()
+        })
+        .collect();
+    let _ = std::fs::remove_dir_all(dir);
+    names
+}
+
+#[test]
+fn the_compose_file_runs_the_whole_mesh_on_generated_configs() {
+    let docs = yaml_docs(&repo_root().join("deploy/compose.yaml"));
+    assert_eq!(docs.len(), 1);
+    let services = docs[0]["services"].as_mapping().expect("services");
+    let names: Vec<&str> = services.keys().filter_map(|k| k.as_str()).collect();
+    for needed in [
+        "router-core",
+        "router-site",
+        "authority",
+        "recorder",
+        "renderer-0",
+        "renderer-1",
+        "eais-worker",
+        "gateway-alice",
+        "gateway-bob",
+        "console",
+    ] {
+        assert!(names.contains(&needed), "compose.yaml lacks {needed}");
+    }
+    // The gateways are at the site only, behind its router; nothing else is.
+    for (name, service) in services {
+        let name = name.as_str().expect("name");
+        let networks: Vec<&str> = service["networks"]
+            .as_sequence()
+            .unwrap_or_else(|| panic!("{name} names its networks"))
+            .iter()
+            .filter_map(|n| n.as_str())
+            .collect();
+        let at_site = networks.contains(&"site");
+        let expected_at_site =
+            name.starts_with("gateway-") || name == "router-site" || name == "site-probe";
+        assert_eq!(at_site, expected_at_site, "{name} on {networks:?}");
+    }
+    assert!(
+        docs[0]["volumes"]["recordings"].is_null() || docs[0]["volumes"]["recordings"].is_mapping()
+    );
+    let mut named = Vec::new();
+    tls_configs_named(&docs[0], &mut named);
+    let generated = generated_zenoh_configs();
+    assert!(named.len() >= 9, "{named:?}");
+    for name in named {
+        assert!(
+            generated.contains(&name),
+            "compose.yaml uses /tls/{name}, which `mate acl` does not make"
+        );
+    }
+}
+
+#[test]
+fn every_kubernetes_manifest_parses_and_references_what_exists() {
+    let dir = repo_root().join("deploy/k8s");
+    let generated = generated_zenoh_configs();
+    let mut kinds = Vec::new();
+    let mut deployments = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("deploy/k8s") {
+        let path = entry.expect("entry").path();
+        if !path.extension().is_some_and(|e| e == "yaml") {
+            continue;
+        }
+        for doc in yaml_docs(&path) {
+            let kind = doc["kind"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{}: no kind", path.display()));
+            assert!(
+                doc["apiVersion"].as_str().is_some(),
+                "{}: no apiVersion",
+                path.display()
+            );
+            let name = doc["metadata"]["name"]
+                .as_str()
+                .expect("metadata.name")
+                .to_owned();
+            let mut named = Vec::new();
+            tls_configs_named(&doc, &mut named);
+            for config in named {
+                assert!(
+                    generated.contains(&config),
+                    "{}: /tls/{config} is not generated",
+                    path.display()
+                );
+            }
+            if kind == "Deployment" {
+                let selector = &doc["spec"]["selector"]["matchLabels"];
+                let labels = &doc["spec"]["template"]["metadata"]["labels"];
+                for (k, v) in selector.as_mapping().expect("selector") {
+                    assert_eq!(
+                        &labels[k], v,
+                        "{name}: the selector must match the pod labels"
+                    );
+                }
+                deployments.push(name.clone());
+            }
+            if kind == "HorizontalPodAutoscaler" {
+                let target = doc["spec"]["scaleTargetRef"]["name"]
+                    .as_str()
+                    .expect("target")
+                    .to_owned();
+                kinds.push(format!("hpa->{target}"));
+            }
+            kinds.push(format!("{kind}/{name}"));
+        }
+    }
+    for needed in [
+        "Deployment/router-core",
+        "Service/router-core",
+        "Deployment/authority",
+        "Deployment/renderer",
+        "HorizontalPodAutoscaler/renderer",
+    ] {
+        assert!(
+            kinds.iter().any(|k| k == needed),
+            "deploy/k8s lacks {needed}: {kinds:?}"
+        );
+    }
+    for k in kinds.iter().filter_map(|k| k.strip_prefix("hpa->")) {
+        assert!(
+            deployments.iter().any(|d| d == k),
+            "the autoscaler targets a missing Deployment {k}"
+        );
     }
 }
