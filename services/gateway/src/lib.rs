@@ -151,6 +151,21 @@ pub fn lead_ticks(tick: &v1::Tick, round_trip_nanos: i64) -> u64 {
     (round_trip + tick.period_nanos / 2) / tick.period_nanos
 }
 
+/// The target of the next command: `wanted`, except that within one episode targets stay
+/// contiguous. A round-trip estimate that wobbles across a rounding edge would otherwise flip the
+/// lead between two values, aiming two commands at one tick (one dropped) and none at the next
+/// (held); so the lead only grows during an episode, at most once per change of the estimate.
+fn next_target(last: &mut Option<(String, u64)>, tick: &v1::Tick, wanted: u64) -> u64 {
+    let target = match last {
+        Some((episode, previous)) if *episode == tick.episode_id && *previous < wanted + 50 => {
+            wanted.max(*previous + 1)
+        }
+        _ => wanted,
+    };
+    *last = Some((tick.episode_id.clone(), target));
+    target
+}
+
 /// Runs the gateway with the scripted operator of its robot's role until `shutdown`.
 pub async fn run(
     config: GatewayConfig,
@@ -243,6 +258,7 @@ pub async fn drive(
     let mut report = GatewayReport::default();
     let mut latest_state: Option<v1::RobotState> = None;
     let mut seq = wall_nanos();
+    let mut last_target: Option<(String, u64)> = None;
     loop {
         tokio::select! {
             _ = shutdown.wait() => break,
@@ -261,7 +277,8 @@ pub async fn drive(
                     }
                 }
                 let estimate = *clock_rx.borrow();
-                let target_tick = tick.seq + 1 + lead_ticks(&tick, estimate.map_or(0, |e| e.delay_nanos));
+                let wanted = tick.seq + 1 + lead_ticks(&tick, estimate.map_or(0, |e| e.delay_nanos));
+                let target_tick = next_target(&mut last_target, &tick, wanted);
                 let body = source.command(target_tick, latest_state.as_ref().filter(|s| s.tick == tick.seq));
                 let offset = estimate.map_or(0, |e| e.offset_nanos);
                 seq += 1;
@@ -315,5 +332,22 @@ mod tests {
         assert_eq!(lead_ticks(&realtime, -5), 0);
         assert_eq!(lead_ticks(&tick(v1::TickMode::Lockstep), 80_000_000), 0);
         assert_eq!(lead_ticks(&tick(v1::TickMode::Batch), 80_000_000), 0);
+    }
+
+    #[test]
+    fn targets_stay_contiguous_when_the_lead_wobbles() {
+        let mut last = None;
+        let mut t = tick(v1::TickMode::Realtime);
+        t.episode_id = "a".into();
+        let mut targets = Vec::new();
+        for (seq, lead) in [(0, 4), (1, 5), (2, 4), (3, 4), (4, 5), (5, 4)] {
+            t.seq = seq;
+            targets.push(next_target(&mut last, &t, seq + 1 + lead));
+        }
+        assert_eq!(targets, vec![5, 7, 8, 9, 10, 11]);
+        // A new episode starts over.
+        t.episode_id = "b".into();
+        t.seq = 0;
+        assert_eq!(next_target(&mut last, &t, 1), 1);
     }
 }
