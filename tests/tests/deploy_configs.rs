@@ -151,7 +151,7 @@ fn every_kubernetes_manifest_parses_and_references_what_exists() {
     let mut deployments = Vec::new();
     for entry in std::fs::read_dir(&dir).expect("deploy/k8s") {
         let path = entry.expect("entry").path();
-        if !path.extension().is_some_and(|e| e == "yaml") {
+        if path.extension().is_none_or(|e| e != "yaml") {
             continue;
         }
         for doc in yaml_docs(&path) {
