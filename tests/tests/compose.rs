@@ -235,13 +235,6 @@ impl Mesh {
         String::from_utf8_lossy(&out.stdout).into_owned()
     }
 
-    /// The address of `peer` as `service` reaches it.
-    fn ip_on_route(&self, service: &str, peer: &str) -> String {
-        self.exec_ok(service, &format!("getent hosts {peer} | cut -d' ' -f1"))
-            .trim()
-            .to_owned()
-    }
-
     /// Shapes the WAN link between the two routers, both ways: `tc netem` on each router's WAN
     /// interface where the kernel has it, else (kernels without sch_netem, such as this CI's)
     /// `deploy/wan/wan-emulate.py` on what each router receives from the other.
@@ -596,14 +589,7 @@ fn wan_profile_applies_commands_with_bounded_age() {
     // 40 ms ± 5 ms and 0.5 % loss each way on the WAN link: 80 ms RTT ± 10 ms, ~1 % loss.
     // 40 ms ± 5 ms and 0.5 % loss each way on the WAN link: 80 ms RTT ± 10 ms, ~1 % loss.
     let shaping = mesh.shape_wan(40.0, 5.0, 0.005);
-    let rtt = mesh.in_netns(
-        "router-site",
-        &format!(
-            "ping -n -q -c 30 -i 0.1 {} | tail -1",
-            mesh.ip_on_route("router-site", "router-core")
-        ),
-    );
-    let profile = format!("{} (ping site→core: {})", shaping.how, rtt.trim());
+    let profile = shaping.how.clone();
     let ticks = 1500;
     let output = mesh.episode(ticks, "realtime");
     println!("{output}");
