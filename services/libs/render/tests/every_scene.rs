@@ -31,11 +31,9 @@ fn every_scene_renders_from_every_robots_head_camera() {
                 }
             }
             let total = (image.width_px * image.height_px) as usize;
-            // Looking slightly down: some sky, mostly the scene below the horizon.
-            assert!(
-                sky_px > 0 && sky_px < total / 2,
-                "{task} robot {r}: {sky_px} sky pixels"
-            );
+            // Looking slightly down: mostly the scene below the horizon (a robot facing a wall,
+            // as behind the hospital bed, sees no sky at all).
+            assert!(sky_px < total / 2, "{task} robot {r}: {sky_px} sky pixels");
             assert!(other_px > total / 2, "{task} robot {r}");
         }
         // A robot index the world does not have gets no view.
