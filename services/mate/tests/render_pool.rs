@@ -138,6 +138,13 @@ fn killing_one_of_two_workers_leaves_no_stream_without_frames_for_a_second() {
                 break;
             }
         }
+        // Ticks still in flight when the episode ended: a frame can arrive before the tick it
+        // shows (the world state of a tick is published before the tick itself).
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        while let Ok(sample) = tick_sub.rx.try_recv() {
+            let tick: v1::Tick = sample.decode().expect("tick");
+            ticks.entry(tick.seq).or_insert_with(Instant::now);
+        }
         // Reaped whatever happened (already exited after a finished episode).
         let _ = episode.kill();
         let _ = episode.wait();
