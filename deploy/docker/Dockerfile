@@ -10,8 +10,13 @@ ARG BASE=debian:bookworm-slim
 FROM ${BASE} AS mate
 # iproute2 gives `tc netem` for the WAN tests (needs cap NET_ADMIN); the local base has it already,
 # a stock image installs it here.
-RUN command -v tc >/dev/null || (apt-get update \
-      && apt-get install -y --no-install-recommends iproute2 ca-certificates \
+# libturbojpeg encodes the camera frames and Mesa's lavapipe (with the Vulkan loader) is the
+# renderer's device where the host has no GPU; a GPU node adds its vendor's Vulkan driver.
+RUN (command -v tc >/dev/null && [ -e /usr/lib/x86_64-linux-gnu/libturbojpeg.so.0 ] \
+        && [ -e /usr/share/vulkan/icd.d/lvp_icd.x86_64.json ]) \
+    || (apt-get update \
+      && apt-get install -y --no-install-recommends iproute2 ca-certificates libturbojpeg0 \
+           libvulkan1 mesa-vulkan-drivers \
       && rm -rf /var/lib/apt/lists/*)
 COPY mate /usr/local/bin/mate
 # Scene and robot files: the authority builds its world from them (mate_world::scene_dir).

@@ -33,7 +33,7 @@ if [[ "$base" == "mate-base:bookworm" ]] && ! docker image inspect "$base" >/dev
     rootfs="$(mktemp -d "$cache/rootfs.XXXXXX")"
     trap 'rm -rf "$rootfs"' EXIT
     log "making a bookworm root filesystem in $rootfs (once; cached as $tarball)"
-    debootstrap --variant=minbase --include=iproute2,ca-certificates,openssl,procps \
+    debootstrap --variant=minbase --include=iproute2,ca-certificates,openssl,procps,libturbojpeg0,libvulkan1,mesa-vulkan-drivers \
       bookworm "$rootfs" "${DEBIAN_MIRROR:-http://deb.debian.org/debian}" >&2
     # Leave the package caches out of the image.
     rm -rf "$rootfs"/var/cache/apt/archives/*.deb "$rootfs"/var/lib/apt/lists/*
