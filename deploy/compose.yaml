@@ -56,14 +56,22 @@ services:
   renderer-0:
     <<: *client
     command: ["renderer", "--session", "compose", "--mode", "client",
-              "--zenoh-config", "/tls/client-renderer.json5", "--id", "renderer-0"]
+              "--zenoh-config", "/tls/client-renderer.json5", "--id", "renderer-0",
+              "--config", "/etc/mate/renderer-compose.toml"]
+    volumes:
+      - "${MATE_TLS_DIR:-./tls/out}:/tls:ro"
+      - "./config:/etc/mate:ro"
     networks: [core]
     depends_on: [router-core]
 
   renderer-1:
     <<: *client
     command: ["renderer", "--session", "compose", "--mode", "client",
-              "--zenoh-config", "/tls/client-renderer.json5", "--id", "renderer-1"]
+              "--zenoh-config", "/tls/client-renderer.json5", "--id", "renderer-1",
+              "--config", "/etc/mate/renderer-compose.toml"]
+    volumes:
+      - "${MATE_TLS_DIR:-./tls/out}:/tls:ro"
+      - "./config:/etc/mate:ro"
     networks: [core]
     depends_on: [router-core]
 

@@ -35,7 +35,9 @@ fn every_service_config_parses() {
             .to_owned();
         let result = match name.as_str() {
             "authority" => toml::from_str::<mate_authority::AuthorityConfig>(&text).map(|_| ()),
-            "renderer" => toml::from_str::<mate_renderer::RendererConfig>(&text).map(|_| ()),
+            "renderer" | "renderer-compose" => {
+                toml::from_str::<mate_renderer::RendererConfig>(&text).map(|_| ())
+            }
             "assignment" => toml::from_str::<mate::acl::Assignment>(&text).map(|_| ()),
             other => panic!("no parser registered for deploy/config/{other}.toml"),
         };
