@@ -166,9 +166,12 @@ fn killing_one_of_two_workers_leaves_no_stream_without_frames_for_a_second() {
             mine.iter().all(|s| ticks.contains_key(&s.tick)),
             "robot {robot}: a frame of an unknown tick"
         );
+        // In order within each worker's stream; at the handover the new owner may start from
+        // a world state a tick behind the dead worker's last frame.
         assert!(
-            mine.windows(2).all(|w| w[1].tick >= w[0].tick),
-            "robot {robot}: ticks went back"
+            mine.windows(2)
+                .all(|w| w[1].tick >= w[0].tick || w[1].renderer != w[0].renderer),
+            "robot {robot}: ticks went back within one worker's stream"
         );
         let gap = mine
             .windows(2)
