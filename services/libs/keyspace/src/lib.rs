@@ -3,9 +3,9 @@
 //! Services build keys with the functions of [`Keys`] and classify incoming keys with [`parse`];
 //! no key string is formatted anywhere else. Each key's doc line names its payload, its one
 //! publisher and its delivery. Planes live under separate prefixes (`clock`, `robot`, `world`,
-//! `control`, `alive`, `eais`, `recording`) so that access-control rules and subscriptions can
-//! select a plane with one expression. Data keys never contain `@` (Zenoh reserves it for
-//! its own and zenoh-ext's chunks).
+//! `control`, `alive`, `eais`, `recording`, `render`) so that access-control rules and
+//! subscriptions can select a plane with one expression. Data keys never contain `@` (Zenoh
+//! reserves it for its own and zenoh-ext's chunks).
 
 use std::fmt;
 
@@ -231,6 +231,19 @@ impl Keys {
         format!("{}/recording/status", self.prefix)
     }
 
+    /// `render/lease/{id}` — queryable of renderer worker `id`: `RenderLease` → `RenderedChunk`
+    /// (or an error reply). Only the offline re-render's coordinator (`mate render --pool`)
+    /// queries it; only worker `id` declares it and replies on it.
+    pub fn render_lease(&self, worker: &str) -> Result<String, KeyError> {
+        check_id("worker id", worker)?;
+        Ok(format!("{}/render/lease/{worker}", self.prefix))
+    }
+
+    /// `render/lease/*`: every worker's lease queryable (access control of the pool).
+    pub fn render_lease_all(&self) -> String {
+        format!("{}/render/lease/*", self.prefix)
+    }
+
     /// `alive/{role}/{id}` — liveliness token of one service instance.
     pub fn alive(&self, role: Role, id: &str) -> Result<String, KeyError> {
         check_id("service id", id)?;
@@ -288,6 +301,8 @@ pub enum Key {
     EaisManifest,
     /// `recording/status`.
     RecordingStatus,
+    /// `render/lease/{id}`.
+    RenderLease(String),
 }
 
 /// A parsed key: its session and what it is.
@@ -345,6 +360,7 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
         }
         ["eais", "manifest"] => Key::EaisManifest,
         ["recording", "status"] => Key::RecordingStatus,
+        ["render", "lease", id] if valid_chunk(id) => Key::RenderLease((*id).to_owned()),
         _ => return Err(unknown()),
     };
     Ok(ParsedKey {
@@ -397,6 +413,10 @@ mod tests {
                 Key::RecordingClosed("ep-1".into()),
             ),
             (k.eais_manifest(), Key::EaisManifest),
+            (
+                k.render_lease("r-2").unwrap(),
+                Key::RenderLease("r-2".into()),
+            ),
         ];
         for (key, expected) in cases {
             assert!(!key.contains('@'), "{key}");
