@@ -15,17 +15,39 @@
 //! thread busy is dropped and counted. Frames go out as `CameraFrame`s on
 //! `robot/{r}/camera/{camera}` (side-by-side stereo JPEG, stamped with the tick they show), and
 //! the calibration beside them on `robot/{r}/calibration/{camera}` once a second.
+//!
+//! Each worker also takes offline re-render leases ([`offline`]) on its queryable
+//! `render/lease/{id}`: `mate render --pool` sends a chunk of frames with everything needed to
+//! render them (scene name and hash, cameras, colours, the world states), the worker answers
+//! with the encoded frames. The queryable's callback only `try_send`s into a bounded queue (a
+//! full queue is answered "busy" at once); the lease is validated in the service's task (a bad
+//! one gets an error reply and is counted) and handed to the render thread through a second
+//! bounded channel. The render thread serves the live streams first: it takes a lease only when
+//! no live job waits, and looks at the live channel again every few frames of the lease.
+
+pub mod offline;
 
 use mate_keyspace::{Keys, Role};
 use mate_kinematics::RobotModel;
-use mate_mesh::{MeshConfig, MeshError, Publisher, Shutdown, alive_ids, query, subscribe_latest};
+use mate_mesh::{
+    MeshConfig, MeshError, Publisher, Shutdown, alive_ids, query, query_payload, reply,
+    reply_error, serve, subscribe_latest,
+};
 use mate_proto::v1;
 use mate_render::{JpegEncoder, StereoConfig, StereoRenderer};
 use mate_world::Scene;
+use offline::{ChunkRenderer, Lease};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError};
 use std::time::{Duration, Instant};
+
+/// Lease queries the queryable's callback may queue before it answers "busy".
+const LEASE_QUERY_QUEUE: usize = 4;
+/// Validated leases waiting for the render thread; a coordinator keeps at most two in flight
+/// per worker, so two wait while one renders.
+const LEASE_QUEUE: usize = 2;
 
 /// Renderer settings.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -142,62 +164,186 @@ pub fn calibration(config: &RendererConfig, robot: u32, frame: &str) -> v1::Came
     }
 }
 
-/// The render thread: builds a renderer per scene, renders and encodes each job's views.
-fn render_thread(
+/// What the render thread hands back.
+enum Output {
+    /// A live frame (or why the live renderer failed, which ends the worker).
+    Live(Result<Rendered, String>),
+    /// The answer to lease `seq`: its chunk, or why it could not be rendered.
+    Lease(u64, Result<v1::RenderedChunk, String>),
+}
+
+/// The render thread's inputs: live jobs (a ring of one), leases (a short FIFO), and a doorbell
+/// rung after every send so that the thread can sleep on one channel while watching two.
+struct Inbox {
+    live: Receiver<Job>,
+    leases: Receiver<(u64, Lease)>,
+    bell: Receiver<()>,
+}
+
+/// The live side of the render thread: the current scene's renderer and the encoder.
+struct LiveRenderer {
     stereo: StereoConfig,
-    quality: i32,
-    jobs: std::sync::mpsc::Receiver<Job>,
-    out: tokio::sync::mpsc::Sender<Result<Rendered, String>>,
-) {
-    let mut current: Option<(String, StereoRenderer)> = None;
-    let mut encoder = match JpegEncoder::new(quality) {
-        Ok(e) => e,
-        Err(e) => {
-            let _ = out.blocking_send(Err(mate_mesh::error_chain(&e)));
-            return;
-        }
-    };
-    while let Ok(job) = jobs.recv() {
-        if current
+    current: Option<(String, StereoRenderer)>,
+    encoder: JpegEncoder,
+}
+
+impl LiveRenderer {
+    /// Renders one live job; `Err` when the thread must end (the error went out already).
+    fn render(&mut self, job: Job, out: &tokio::sync::mpsc::Sender<Output>) -> Result<(), ()> {
+        let fail = |e: &dyn std::error::Error| {
+            let _ = out.blocking_send(Output::Live(Err(mate_mesh::error_chain(e))));
+        };
+        if self
+            .current
             .as_ref()
             .is_none_or(|(sha, _)| *sha != job.scene.sha256)
         {
             // Two slots: the second robot renders while the first is encoded.
-            match StereoRenderer::new(&job.scene.scene, &job.scene.robot, stereo, 2) {
+            match StereoRenderer::new(&job.scene.scene, &job.scene.robot, self.stereo, 2) {
                 Ok(r) => {
                     tracing::info!(adapter = r.adapter(), "renderer ready for the scene");
-                    current = Some((job.scene.sha256.clone(), r));
+                    self.current = Some((job.scene.sha256.clone(), r));
                 }
                 Err(e) => {
-                    let _ = out.blocking_send(Err(mate_mesh::error_chain(&e)));
-                    return;
+                    fail(&e);
+                    return Err(());
                 }
             }
         }
-        let Some((_, renderer)) = current.as_mut() else {
-            continue;
+        let Some((_, renderer)) = self.current.as_mut() else {
+            return Ok(());
         };
         let views: Vec<_> = job
             .robots
             .iter()
             .filter_map(|r| Some((&job.world, *r, renderer.world_from_camera(&job.world, *r)?)))
             .collect();
+        let encoder = &mut self.encoder;
         let result = renderer.render_many(views, |image| {
             let jpeg = encoder.encode(&image.rgba, image.width_px, image.height_px)?;
-            let _ = out.blocking_send(Ok(Rendered {
+            let _ = out.blocking_send(Output::Live(Ok(Rendered {
                 tick: image.tick,
                 robot: image.robot_index,
                 jpeg,
                 width_px: image.width_px,
                 height_px: image.height_px,
-            }));
+            })));
             Ok(())
         });
-        if let Err(e) = result {
-            let _ = out.blocking_send(Err(mate_mesh::error_chain(&e)));
+        result.map_err(|e| fail(&e))
+    }
+}
+
+/// Renders one lease with the cached renderers of its setup (built anew when the setup
+/// changes), serving live jobs between batches of its frames.
+fn render_lease(
+    id: &str,
+    cache: &mut Option<ChunkRenderer>,
+    lease: &Lease,
+    mut between: impl FnMut(),
+) -> Result<v1::RenderedChunk, String> {
+    let began = Instant::now();
+    if cache.as_ref().is_none_or(|c| *c.setup() != lease.setup) {
+        // Drop the old devices before making new ones.
+        *cache = None;
+        *cache = Some(ChunkRenderer::load(&lease.setup).map_err(|e| mate_mesh::error_chain(&e))?);
+    }
+    let Some(renderer) = cache.as_mut() else {
+        return Err("no renderer".into());
+    };
+    let frames = renderer
+        .render(&lease.frames, &lease.worlds, &mut between)
+        .map_err(|e| mate_mesh::error_chain(&e))?;
+    Ok(v1::RenderedChunk {
+        job_id: lease.job_id.clone(),
+        chunk: lease.chunk,
+        renderer_id: id.to_owned(),
+        frames: frames.iter().map(v1::RenderedFrame::from).collect(),
+        render_secs: began.elapsed().as_secs_f64(),
+    })
+}
+
+/// The render thread: live jobs first, then leases; a live renderer that fails ends it.
+fn render_thread(
+    id: String,
+    stereo: StereoConfig,
+    quality: i32,
+    inbox: Inbox,
+    out: tokio::sync::mpsc::Sender<Output>,
+) {
+    let mut live = match JpegEncoder::new(quality) {
+        Ok(encoder) => LiveRenderer {
+            stereo,
+            current: None,
+            encoder,
+        },
+        Err(e) => {
+            let _ = out.blocking_send(Output::Live(Err(mate_mesh::error_chain(&e))));
+            return;
+        }
+    };
+    let mut offline: Option<ChunkRenderer> = None;
+    loop {
+        match inbox.live.try_recv() {
+            Ok(job) => {
+                if live.render(job, &out).is_err() {
+                    return;
+                }
+                continue;
+            }
+            Err(TryRecvError::Disconnected) => return,
+            Err(TryRecvError::Empty) => {}
+        }
+        match inbox.leases.try_recv() {
+            Ok((seq, lease)) => {
+                let mut live_failed = false;
+                let result = render_lease(&id, &mut offline, &lease, || {
+                    // Live streams keep their rate while the lease renders.
+                    while !live_failed && let Ok(job) = inbox.live.try_recv() {
+                        live_failed = live.render(job, &out).is_err();
+                    }
+                });
+                let _ = out.blocking_send(Output::Lease(seq, result));
+                if live_failed {
+                    return;
+                }
+                continue;
+            }
+            Err(TryRecvError::Disconnected) => return,
+            Err(TryRecvError::Empty) => {}
+        }
+        if inbox.bell.recv().is_err() {
             return;
         }
     }
+}
+
+/// Sends `item` without blocking and rings the render thread's doorbell.
+fn hand_over<T>(tx: &SyncSender<T>, bell: &SyncSender<()>, item: T) -> Result<(), TrySendError<T>> {
+    tx.try_send(item)?;
+    // A full doorbell already holds a ring the thread has not seen.
+    let _ = bell.try_send(());
+    Ok(())
+}
+
+/// What became of the lease queries a worker received.
+#[derive(Debug, Default, Clone, Copy)]
+struct LeaseStats {
+    /// Rendered and answered.
+    rendered: u64,
+    /// Refused by validation (error reply).
+    invalid: u64,
+    /// Refused because the render thread's queue was full ("busy" reply).
+    busy: u64,
+    /// Valid but failed to render (error reply).
+    failed: u64,
+}
+
+/// Answers `query` with an error from a task (the reply may wait on the network).
+fn spawn_reply_error(query: zenoh::query::Query, message: String) {
+    tokio::spawn(async move {
+        let _ = reply_error(&query, &message).await;
+    });
 }
 
 /// Asks the authority for its scene.
@@ -254,14 +400,33 @@ pub async fn run(
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     mate_keyspace::check_id("camera name", &config.camera).map_err(MeshError::from)?;
     let mut latest = subscribe_latest(&session, keys.world_state()).await?;
+    // The lease queryable is declared before the liveliness token, so a coordinator that sees
+    // the token can lease at once.
+    let mut leases = serve(
+        &session,
+        keys.render_lease(&config.id).map_err(MeshError::from)?,
+        LEASE_QUERY_QUEUE,
+    )
+    .await?;
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Renderer, &config.id).await?;
     let (job_tx, job_rx) = std::sync::mpsc::sync_channel::<Job>(1);
+    let (lease_tx, lease_rx) = std::sync::mpsc::sync_channel::<(u64, Lease)>(LEASE_QUEUE);
+    let (bell_tx, bell_rx) = std::sync::mpsc::sync_channel::<()>(1);
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel(8);
-    let (stereo, quality) = (config.stereo, config.jpeg_quality);
+    let (stereo, quality, id) = (config.stereo, config.jpeg_quality, config.id.clone());
+    let inbox = Inbox {
+        live: job_rx,
+        leases: lease_rx,
+        bell: bell_rx,
+    };
     let thread = std::thread::Builder::new()
         .name(format!("render-{}", config.id))
-        .spawn(move || render_thread(stereo, quality, job_rx, out_tx))
+        .spawn(move || render_thread(id, stereo, quality, inbox, out_tx))
         .map_err(|e| RendererError::Render(e.to_string()))?;
+    // Lease queries waiting for their chunk, by sequence number.
+    let mut pending: BTreeMap<u64, zenoh::query::Query> = BTreeMap::new();
+    let mut lease_seq = 0u64;
+    let mut lease_stats = LeaseStats::default();
     let mut frames: BTreeMap<u32, Publisher<v1::CameraFrame>> = BTreeMap::new();
     let mut calibrations: BTreeMap<u32, Publisher<v1::CameraCalibration>> = BTreeMap::new();
     let mut scene: Option<Arc<SceneSpec>> = None;
@@ -315,13 +480,60 @@ pub async fn run(
                     tracing::debug!(dropped_jobs, published, "render thread fell behind");
                 }
             }
-            rendered = out_rx.recv() => {
-                let Some(rendered) = rendered else {
-                    break Err(RendererError::Render("render thread ended".into()));
+            query = leases.rx.recv() => {
+                let Some(query) = query else { break Ok(()) };
+                let lease = query_payload::<v1::RenderLease>(&query)
+                    .map_err(|e| mate_mesh::error_chain(&e))
+                    .and_then(|wire| Lease::try_from(wire).map_err(|e| mate_mesh::error_chain(&e)));
+                let lease = match lease {
+                    Ok(lease) => lease,
+                    Err(e) => {
+                        lease_stats.invalid += 1;
+                        tracing::warn!(error = %e, "refused a lease");
+                        spawn_reply_error(query, e);
+                        continue;
+                    }
                 };
+                lease_seq += 1;
+                match hand_over(&lease_tx, &bell_tx, (lease_seq, lease)) {
+                    Ok(()) => {
+                        pending.insert(lease_seq, query);
+                    }
+                    Err(TrySendError::Full(_)) => {
+                        lease_stats.busy += 1;
+                        spawn_reply_error(query, "busy: lease queue full".into());
+                    }
+                    Err(TrySendError::Disconnected(_)) => {
+                        break Err(RendererError::Render("render thread ended".into()));
+                    }
+                }
+            }
+            rendered = out_rx.recv() => {
                 let rendered = match rendered {
-                    Ok(r) => r,
-                    Err(e) => break Err(RendererError::Render(e)),
+                    None => break Err(RendererError::Render("render thread ended".into())),
+                    Some(Output::Live(Ok(r))) => r,
+                    Some(Output::Live(Err(e))) => break Err(RendererError::Render(e)),
+                    Some(Output::Lease(seq, result)) => {
+                        let Some(query) = pending.remove(&seq) else { continue };
+                        match result {
+                            Ok(chunk) => {
+                                lease_stats.rendered += 1;
+                                // Replies of a megabyte or more: sent from a task of their own so
+                                // the live streams never wait on them.
+                                tokio::spawn(async move {
+                                    if let Err(e) = reply(&query, &chunk).await {
+                                        tracing::warn!(error = %mate_mesh::error_chain(&e), "lease reply failed");
+                                    }
+                                });
+                            }
+                            Err(e) => {
+                                lease_stats.failed += 1;
+                                tracing::warn!(error = %e, "lease failed");
+                                spawn_reply_error(query, e);
+                            }
+                        }
+                        continue;
+                    }
                 };
                 let robot = rendered.robot;
                 if let std::collections::btree_map::Entry::Vacant(slot) = frames.entry(robot) {
@@ -376,7 +588,7 @@ pub async fn run(
                 if robots.is_empty() {
                     continue;
                 }
-                match job_tx.try_send(Job { scene: spec, world, robots }) {
+                match hand_over(&job_tx, &bell_tx, Job { scene: spec, world, robots }) {
                     Ok(()) => {}
                     Err(std::sync::mpsc::TrySendError::Full(_)) => dropped_jobs += 1,
                     Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
@@ -388,11 +600,25 @@ pub async fn run(
     };
     membership.abort();
     drop(job_tx);
+    drop(lease_tx);
+    drop(bell_tx);
+    // Leases still queued get no reply: dropping their queries ends them, and the coordinator
+    // re-issues them once this worker's liveliness token is gone.
+    drop(pending);
     // The thread ends once its current job is done and it sees the closed channel; drain its
     // output so a blocked send cannot keep it alive.
     out_rx.close();
     let _ = tokio::task::spawn_blocking(move || thread.join()).await;
-    tracing::info!(id = %config.id, published, dropped_jobs, "renderer stopped");
+    tracing::info!(
+        id = %config.id,
+        published,
+        dropped_jobs,
+        leases_rendered = lease_stats.rendered,
+        leases_invalid = lease_stats.invalid,
+        leases_busy = lease_stats.busy + leases.stats.dropped(),
+        leases_failed = lease_stats.failed,
+        "renderer stopped"
+    );
     result
 }
 
