@@ -242,9 +242,12 @@ fn gateway_rules(keys: &Keys, g: &GatewaySpec) -> Result<Vec<Value>, AclError> {
 }
 
 /// The renderer pool: reads its session, writes camera keys only, queries only the scene (no
-/// claim: a renderer's credentials must not take an unclaimed robot).
+/// claim: a renderer's credentials must not take an unclaimed robot), and serves offline
+/// re-render leases: it may declare a queryable and reply on `render/lease/*` only, and
+/// receives the coordinator's lease queries there. Puts stay camera keys only.
 fn renderer_rules(keys: &Keys) -> Result<Vec<Value>, AclError> {
     let session = vec![keys.everything()];
+    let leases = vec![keys.render_lease_all()];
     Ok(vec![
         rule("renderer-put", "ingress", &["put"], &[keys.camera_all()]),
         rule(
@@ -269,6 +272,13 @@ fn renderer_rules(keys: &Keys) -> Result<Vec<Value>, AclError> {
             &["liveliness_token"],
             &[keys.alive_role(Role::Renderer)],
         ),
+        rule(
+            "renderer-lease-serve",
+            "ingress",
+            &["declare_queryable", "reply"],
+            &leases,
+        ),
+        rule("renderer-lease-receive", "egress", &["query"], &leases),
         rule(
             "renderer-receive",
             "egress",
