@@ -10,5 +10,7 @@ pub mod inspect;
 pub mod orchestrate;
 pub mod probe;
 pub mod replay;
+pub mod render_bench;
 pub mod rerender;
+pub mod synthetic;
 pub mod verify;

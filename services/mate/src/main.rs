@@ -253,12 +253,30 @@ enum Command {
         /// Output file (default: `<file stem>.render.mcap` beside it).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Render workers (threads, each with its own renderer).
+        /// Render workers (threads, each with its own renderer); ignored with --pool.
         #[arg(long, default_value_t = 1)]
         workers: usize,
         /// Frames per lease handed to a worker.
         #[arg(long, default_value_t = 30)]
         chunk_frames: usize,
+        /// A lease not completed in this time is re-issued (s).
+        #[arg(long, default_value_t = 60.0)]
+        lease_secs: f64,
+        /// Lease the chunks to the renderer pool's `mate renderer` processes of --session over
+        /// Zenoh instead of to threads of this process.
+        #[arg(long)]
+        pool: bool,
+        /// With --pool: live workers to wait for before the first lease.
+        #[arg(long, default_value_t = 1)]
+        min_workers: usize,
+        /// With --pool: how long to wait for them, or for any worker when none is left (s).
+        #[arg(long, default_value_t = 10.0)]
+        wait_secs: f64,
+        /// With --pool: leases in flight per worker.
+        #[arg(long, default_value_t = 2)]
+        leases_per_worker: usize,
+        #[command(flatten)]
+        mesh: MeshArgs,
     },
     /// Re-run a recorded episode's applied commands and compare every world state byte for byte.
     Replay {
@@ -287,10 +305,18 @@ enum Command {
     },
     /// Benchmarks of the mesh against raw baselines measured in the same run.
     Bench {
-        #[arg(long, default_value_t = 500)]
-        ticks: u64,
+        /// Ticks per episode run (default 500; 150 with --render-pool).
+        #[arg(long)]
+        ticks: Option<u64>,
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Only the offline re-render through 1 and 2 renderer processes (and threads), with
+        /// episodes of --ticks ticks (150 if not given).
+        #[arg(long)]
+        render_pool: bool,
+        /// With --render-pool: each eye's image size, WxH.
+        #[arg(long, default_value = "640x480")]
+        image: String,
     },
 }
 
@@ -597,7 +623,21 @@ async fn main() -> anyhow::Result<()> {
             out,
             workers,
             chunk_frames,
+            lease_secs,
+            pool,
+            min_workers,
+            wait_secs,
+            leases_per_worker,
+            mesh,
         } => {
+            init_tracing("warn");
+            anyhow::ensure!(
+                lease_secs.is_finite()
+                    && lease_secs > 0.0
+                    && wait_secs.is_finite()
+                    && wait_secs >= 0.0,
+                "--lease-secs must be > 0 and --wait-secs >= 0"
+            );
             let read = |p: &PathBuf| {
                 std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))
             };
@@ -610,9 +650,38 @@ async fn main() -> anyhow::Result<()> {
             let options = mate::rerender::RenderOptions {
                 workers,
                 chunk_frames,
+                lease_secs,
                 ..Default::default()
             };
-            let report = mate::rerender::rerender(&file, &cameras, &appearance, &out, &options)?;
+            let report = if pool {
+                let session = open(&mesh).await?;
+                let pool = mate::rerender::PoolOptions {
+                    min_workers,
+                    wait_secs,
+                    leases_per_worker,
+                    only_workers: Vec::new(),
+                    progress: None,
+                };
+                let keys = Keys::new(&mesh.session)?;
+                let report = mate::rerender::rerender_pool(
+                    &session,
+                    &keys,
+                    &file,
+                    &cameras,
+                    &appearance,
+                    &out,
+                    &options,
+                    &pool,
+                )
+                .await;
+                let _ = session.close().await;
+                report?
+            } else {
+                // wgpu blocks: the thread mode runs off the async runtime.
+                tokio::task::block_in_place(|| {
+                    mate::rerender::rerender(&file, &cameras, &appearance, &out, &options)
+                })?
+            };
             println!("{}", out.display());
             println!("{report}");
         }
@@ -663,10 +732,31 @@ async fn main() -> anyhow::Result<()> {
                 windows
             );
         }
-        Command::Bench { ticks, repeats } => {
+        Command::Bench {
+            ticks,
+            repeats,
+            render_pool,
+            image,
+        } => {
             init_tracing("warn");
+            if render_pool {
+                let (w, h) = image
+                    .split_once('x')
+                    .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+                    .context("--image must be WxH, e.g. 640x480")?;
+                let report = mate::render_bench::run(&mate::render_bench::RenderPoolBench {
+                    ticks: ticks.unwrap_or(150),
+                    repeats,
+                    width_px: w,
+                    height_px: h,
+                    ..Default::default()
+                })
+                .await?;
+                print!("{report}");
+                return Ok(());
+            }
             let report = mate::bench::run(&mate::bench::BenchOptions {
-                ticks,
+                ticks: ticks.unwrap_or(500),
                 repeats,
                 latency_samples: 2000,
             })

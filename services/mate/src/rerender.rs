@@ -9,8 +9,13 @@
 //! renderer, and the output is assembled in (tick, camera, robot) order, so the file is the same
 //! byte for byte whatever the number of workers and however the leases fell.
 //!
-//! The workers are threads of this process, each with its own wgpu device: the lease protocol
-//! does not yet run across the Zenoh renderer pool's processes (see ARCHITECTURE.md).
+//! The workers are either threads of this process ([`rerender`], `--workers N`), each with its
+//! own wgpu device, or the renderer pool's processes over Zenoh ([`rerender_pool`], `--pool`,
+//! see [`pool`]): a lease is then a query on the worker's `render/lease/{id}` whose
+//! `RenderLease` payload carries the scene's name and hash, the cameras, the colours and the
+//! chunk's world states, answered by a `RenderedChunk` with the encoded frames. Both modes
+//! render through the same [`ChunkRenderer`] and write the same [`v1::CameraFrame`]s, so their
+//! outputs are equal byte for byte too.
 //!
 //! The cameras file:
 //! ```toml
@@ -24,10 +29,15 @@
 //! stereo = { width_px = 640, height_px = 480, horizontal_fov_rad = 1.6, baseline_m = 0.06 }
 //! ```
 
+pub mod pool;
+
+pub use mate_renderer::offline::FrameJob;
+pub use pool::{PoolOptions, rerender_pool};
+
 use anyhow::{Context, bail};
 use mate_proto::v1;
-use mate_render::{Appearance, JpegEncoder, Mount, StereoConfig, StereoRenderer};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+use mate_render::{Appearance, StereoConfig};
+use mate_renderer::offline::{ChunkRenderer, OfflineCamera, OfflineSetup, RenderedFrame};
 use serde::Deserialize;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::Path;
@@ -138,6 +148,8 @@ pub struct RenderReport {
     pub episode_id: String,
     /// Frames written.
     pub frames: u64,
+    /// Workers whose chunks were kept.
+    pub workers: u64,
     /// Chunks leased out, re-issues included.
     pub leases_issued: u64,
     /// Leases re-issued after their worker died or their time ran out.
@@ -150,11 +162,12 @@ impl std::fmt::Display for RenderReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "re-rendered {}: {} frames in {:.2} s ({:.1} frames/s), {} leases ({} re-issued)",
+            "re-rendered {}: {} frames in {:.2} s ({:.1} frames/s) by {} workers, {} leases ({} re-issued)",
             self.episode_id,
             self.frames,
             self.wall_secs,
             self.frames as f64 / self.wall_secs.max(1e-9),
+            self.workers,
             self.leases_issued,
             self.leases_reissued
         )
@@ -228,6 +241,21 @@ impl LeaseBook {
         self.done.insert(chunk)
     }
 
+    /// `worker` gave `chunk` back unfinished (an error reply, a query that timed out): it is
+    /// pending again, first in line, unless it was already re-issued or done.
+    pub fn failed(&mut self, chunk: usize, worker: usize) {
+        if self.leased.get(&chunk).is_some_and(|(w, _)| *w == worker) {
+            self.leased.remove(&chunk);
+            self.pending.push_front(chunk);
+            self.reissued += 1;
+        }
+    }
+
+    /// Chunks done.
+    pub fn done(&self) -> usize {
+        self.done.len()
+    }
+
     /// `worker` is gone: its leases go back to the pending queue, first in line.
     pub fn worker_died(&mut self, worker: usize) {
         let held: Vec<usize> = self
@@ -252,14 +280,6 @@ impl LeaseBook {
     pub fn stuck(&self) -> bool {
         self.pending.is_empty() && self.leased.is_empty() && !self.finished()
     }
-}
-
-/// One frame to render.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-struct FrameJob {
-    tick: u64,
-    camera: usize,
-    robot: u32,
 }
 
 /// A recorded episode's world states and start event.
@@ -302,21 +322,24 @@ fn read_episode(bytes: &[u8], path: &Path) -> anyhow::Result<Episode> {
     Ok(Episode { started, worlds })
 }
 
-fn rpy(r: [f64; 3]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_euler_angles(r[0], r[1], r[2])
+/// A re-render, prepared: the input, the frames cut into chunks, and what renders them.
+struct Prepared {
+    bytes: Vec<u8>,
+    episode_id: String,
+    period_nanos: u64,
+    setup: OfflineSetup,
+    scene: mate_world::Scene,
+    robot: mate_kinematics::RobotModel,
+    chunks: Vec<Vec<FrameJob>>,
+    worlds: BTreeMap<u64, v1::WorldState>,
 }
 
-/// Re-renders `input` through `cameras` (and `appearance`) into `output` (which must not
-/// exist): every message of the input except channels the new cameras replace, then the new
-/// camera frames and their calibrations.
-pub fn rerender(
+fn prepare(
     input: &Path,
     cameras: &CamerasFile,
     appearance: &Appearance,
-    output: &Path,
     options: &RenderOptions,
-) -> anyhow::Result<RenderReport> {
-    let start = Instant::now();
+) -> anyhow::Result<Prepared> {
     let bytes = std::fs::read(input).with_context(|| format!("cannot read {}", input.display()))?;
     let episode = read_episode(&bytes, input)?;
     let scene = mate_world::load_scene(&episode.started.task)
@@ -345,12 +368,68 @@ pub fn rerender(
         .chunks(chunk_frames)
         .map(<[FrameJob]>::to_vec)
         .collect();
+    let setup = OfflineSetup {
+        scene: episode.started.task.clone(),
+        scene_sha256: mate_world::scene_sha256(&scene),
+        cameras: cameras
+            .cameras
+            .iter()
+            .map(|c| OfflineCamera {
+                name: c.name.clone(),
+                mount: c.mount.clone(),
+                xyz_m: c.xyz_m,
+                rpy_rad: c.rpy_rad,
+                stereo: c.stereo,
+            })
+            .collect(),
+        appearance: appearance.clone(),
+        jpeg_quality: options.jpeg_quality,
+    };
+    Ok(Prepared {
+        bytes,
+        episode_id: episode.started.episode_id,
+        period_nanos,
+        setup,
+        scene,
+        robot,
+        chunks,
+        worlds: episode.worlds,
+    })
+}
+
+/// The `CameraFrame` of a rendered frame, encoded: the same whoever rendered it.
+fn camera_frame_bytes(frame: &RenderedFrame, cameras: &CamerasFile) -> Vec<u8> {
+    mate_codec::encode(&v1::CameraFrame {
+        tick: frame.job.tick,
+        robot_index: frame.job.robot,
+        camera: cameras.cameras[frame.job.camera].name.clone(),
+        format: "jpeg".into(),
+        width: frame.width_px,
+        height: frame.height_px,
+        data: frame.jpeg.clone(),
+        // Not the worker's id: the output must not depend on who rendered.
+        renderer_id: "mate-render".into(),
+    })
+}
+
+/// Re-renders `input` through `cameras` (and `appearance`) into `output` (which must not
+/// exist) with `options.workers` threads of this process: every message of the input except
+/// channels the new cameras replace, then the new camera frames and their calibrations.
+pub fn rerender(
+    input: &Path,
+    cameras: &CamerasFile,
+    appearance: &Appearance,
+    output: &Path,
+    options: &RenderOptions,
+) -> anyhow::Result<RenderReport> {
+    let start = Instant::now();
+    let job = prepare(input, cameras, appearance, options)?;
     let book = Arc::new(Mutex::new(LeaseBook::new(
-        chunks.len(),
+        job.chunks.len(),
         Duration::from_secs_f64(options.lease_secs),
     )));
-    let chunks = Arc::new(chunks);
-    let worlds = Arc::new(episode.worlds);
+    let chunks = Arc::new(job.chunks);
+    let worlds = Arc::new(job.worlds);
     let (tx, rx) = std::sync::mpsc::sync_channel::<WorkerMessage>(options.workers.max(1) * 2);
     let mut handles = Vec::new();
     // Workers start leasing together, once each has its devices (or has failed to get them).
@@ -361,11 +440,9 @@ pub fn rerender(
             book: book.clone(),
             chunks: chunks.clone(),
             worlds: worlds.clone(),
-            cameras: cameras.clone(),
-            appearance: appearance.clone(),
-            scene: scene.clone(),
-            robot: robot.clone(),
-            quality: options.jpeg_quality,
+            setup: job.setup.clone(),
+            scene: job.scene.clone(),
+            robot: job.robot.clone(),
             die_at_lease: options
                 .kill_worker_at_lease
                 .filter(|(k, _)| *k == w)
@@ -383,17 +460,23 @@ pub fn rerender(
     }
     drop(tx);
     let mut frames: BTreeMap<FrameJob, Vec<u8>> = BTreeMap::new();
+    let mut contributors = BTreeSet::new();
     let mut alive = options.workers.max(1);
     let mut first_error = None;
     while alive > 0 {
         let Ok(message) = rx.recv() else { break };
         match message {
-            WorkerMessage::Done(chunk, rendered) => {
+            WorkerMessage::Done(worker, chunk, rendered) => {
                 let mut book = book
                     .lock()
                     .map_err(|_| anyhow::anyhow!("lease book poisoned"))?;
                 if book.complete(chunk) {
-                    frames.extend(rendered);
+                    contributors.insert(worker);
+                    frames.extend(
+                        rendered
+                            .iter()
+                            .map(|f| (f.job, camera_frame_bytes(f, cameras))),
+                    );
                 }
             }
             WorkerMessage::Gone(worker, error) => {
@@ -423,10 +506,11 @@ pub fn rerender(
             first_error.unwrap_or_else(|| "no error reported".into())
         );
     }
-    write_output(&bytes, output, cameras, period_nanos, &frames)?;
+    write_output(&job.bytes, output, cameras, job.period_nanos, &frames)?;
     Ok(RenderReport {
-        episode_id: episode.started.episode_id,
+        episode_id: job.episode_id,
         frames: frames.len() as u64,
+        workers: contributors.len() as u64,
         leases_issued: issued,
         leases_reissued: reissued,
         wall_secs: start.elapsed().as_secs_f64(),
@@ -434,8 +518,8 @@ pub fn rerender(
 }
 
 enum WorkerMessage {
-    /// A chunk and its encoded frames.
-    Done(usize, Vec<(FrameJob, Vec<u8>)>),
+    /// A worker's chunk and its encoded frames.
+    Done(usize, usize, Vec<RenderedFrame>),
     /// The worker ended (with its error, if it failed).
     Gone(usize, Option<String>),
 }
@@ -445,11 +529,9 @@ struct WorkerContext {
     book: Arc<Mutex<LeaseBook>>,
     chunks: Arc<Vec<Vec<FrameJob>>>,
     worlds: Arc<BTreeMap<u64, v1::WorldState>>,
-    cameras: CamerasFile,
-    appearance: Appearance,
+    setup: OfflineSetup,
     scene: mate_world::Scene,
     robot: mate_kinematics::RobotModel,
-    quality: i32,
     die_at_lease: Option<usize>,
 }
 
@@ -458,52 +540,17 @@ fn worker(
     ready: &std::sync::Barrier,
     tx: &std::sync::mpsc::SyncSender<WorkerMessage>,
 ) -> Result<(), String> {
-    let set_up = set_up_worker(ctx);
+    let set_up = ChunkRenderer::new(&ctx.setup, &ctx.scene, &ctx.robot);
     ready.wait();
-    let (mut renderers, mounts, mut encoder) = set_up?;
-    worker_loop(ctx, tx, &mut renderers, &mounts, &mut encoder)
-}
-
-type WorkerSetUp = (Vec<StereoRenderer>, Vec<Mount>, JpegEncoder);
-
-fn set_up_worker(ctx: &WorkerContext) -> Result<WorkerSetUp, String> {
-    let err = |e: &dyn std::error::Error| mate_mesh::error_chain(e);
-    let mut renderers = Vec::new();
-    let mut mounts = Vec::new();
-    for spec in &ctx.cameras.cameras {
-        let r = StereoRenderer::with_appearance(
-            &ctx.scene,
-            &ctx.robot,
-            spec.stereo,
-            &ctx.appearance,
-            2,
-        )
-        .map_err(|e| err(&e))?;
-        let offset = Isometry3::from_parts(
-            Translation3::new(spec.xyz_m[0], spec.xyz_m[1], spec.xyz_m[2]),
-            rpy(spec.rpy_rad),
-        );
-        let mount = r.mount_on(&spec.mount, offset).ok_or_else(|| {
-            format!(
-                "camera `{}`: the robot has no frame or link `{}`",
-                spec.name, spec.mount
-            )
-        })?;
-        renderers.push(r);
-        mounts.push(mount);
-    }
-    let encoder = JpegEncoder::new(ctx.quality).map_err(|e| err(&e))?;
-    Ok((renderers, mounts, encoder))
+    let mut renderer = set_up.map_err(|e| mate_mesh::error_chain(&e))?;
+    worker_loop(ctx, tx, &mut renderer)
 }
 
 fn worker_loop(
     ctx: &WorkerContext,
     tx: &std::sync::mpsc::SyncSender<WorkerMessage>,
-    renderers: &mut [StereoRenderer],
-    mounts: &[Mount],
-    encoder: &mut JpegEncoder,
+    renderer: &mut ChunkRenderer,
 ) -> Result<(), String> {
-    let err = |e: &dyn std::error::Error| mate_mesh::error_chain(e);
     let mut leases = 0;
     loop {
         let chunk = {
@@ -528,42 +575,13 @@ fn worker_loop(
                 ctx.worker
             ));
         }
-        let mut out = Vec::new();
-        // Group the chunk's frames by camera (each camera has its renderer), in order.
-        for (c, renderer) in renderers.iter_mut().enumerate() {
-            let mut views = Vec::new();
-            let mut kept = Vec::new();
-            for job in ctx.chunks[chunk].iter().filter(|j| j.camera == c) {
-                let world = &ctx.worlds[&job.tick];
-                if let Some(pose) = renderer.world_from_mount(world, job.robot, &mounts[c]) {
-                    views.push((world, job.robot, pose));
-                    kept.push(*job);
-                }
-            }
-            let mut kept = kept.into_iter();
-            let name = &ctx.cameras.cameras[c].name;
-            renderer
-                .render_many(views, |image| {
-                    let jpeg = encoder.encode(&image.rgba, image.width_px, image.height_px)?;
-                    let frame = v1::CameraFrame {
-                        tick: image.tick,
-                        robot_index: image.robot_index,
-                        camera: name.clone(),
-                        format: "jpeg".into(),
-                        width: image.width_px,
-                        height: image.height_px,
-                        data: jpeg,
-                        // Not the worker's id: the output must not depend on who rendered.
-                        renderer_id: "mate-render".into(),
-                    };
-                    if let Some(job) = kept.next() {
-                        out.push((job, mate_codec::encode(&frame)));
-                    }
-                    Ok(())
-                })
-                .map_err(|e| err(&e))?;
-        }
-        if tx.send(WorkerMessage::Done(chunk, out)).is_err() {
+        let out = renderer
+            .render(&ctx.chunks[chunk], &ctx.worlds, || {})
+            .map_err(|e| mate_mesh::error_chain(&e))?;
+        if tx
+            .send(WorkerMessage::Done(ctx.worker, chunk, out))
+            .is_err()
+        {
             return Ok(());
         }
     }
