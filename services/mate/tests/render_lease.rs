@@ -231,19 +231,22 @@ fn killing_one_of_two_renderers_mid_job_reissues_its_leases() {
     let (progress_tx, progress) = std::sync::mpsc::sync_channel::<u64>(64);
     // SIGKILL the second renderer once two chunks are done: 25 are left, and each worker holds
     // two leases whenever chunks are pending.
-    let killer = std::thread::spawn(move || {
-        let mut victim = victim;
-        let mut killed_at = None;
-        while let Ok(done) = progress.recv() {
-            if killed_at.is_none() && done >= 2 {
-                victim.kill().expect("kill");
-                killed_at = Some(done);
+    let killer = std::thread::Builder::new()
+        .name("killer".into())
+        .spawn(move || {
+            let mut victim = victim;
+            let mut killed_at = None;
+            while let Ok(done) = progress.recv() {
+                if killed_at.is_none() && done >= 2 {
+                    victim.kill().expect("kill");
+                    killed_at = Some(done);
+                }
             }
-        }
-        let _ = victim.kill();
-        let _ = victim.wait();
-        killed_at
-    });
+            let _ = victim.kill();
+            let _ = victim.wait();
+            killed_at
+        })
+        .expect("killer thread");
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     let report = runtime.block_on(async {
         let zenoh = mate_mesh::MeshConfig::loopback(&[], &[&ep])
