@@ -735,4 +735,24 @@ mod tests {
         assert!(book.complete(2) && book.finished());
         assert_eq!((book.issued, book.reissued), (5, 2));
     }
+
+    #[test]
+    fn a_failed_lease_is_pending_again_unless_it_moved_on() {
+        let now = Instant::now();
+        let mut book = LeaseBook::new(2, Duration::from_secs(10));
+        assert_eq!(book.lease(0, now), Some(0));
+        assert_eq!(book.lease(1, now), Some(1));
+        // Worker 0's query failed: chunk 0 is first in line again.
+        book.failed(0, 0);
+        assert_eq!(book.reissued, 1);
+        assert_eq!(book.lease(1, now), Some(0));
+        // A late failure from the old holder changes nothing: the chunk is worker 1's now.
+        book.failed(0, 0);
+        assert_eq!(book.reissued, 1);
+        assert!(book.complete(0));
+        // Nor does a failure after completion.
+        book.failed(0, 1);
+        assert_eq!((book.reissued, book.done()), (1, 1));
+        assert!(book.complete(1) && book.finished());
+    }
 }
