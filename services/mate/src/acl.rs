@@ -9,7 +9,8 @@
 //! - a gateway may put only `robot/{r}/cmd` of its own robot, query only the clock, the scene and
 //!   its own robot's `control/claim/{r}` and `control/leave/{r}`, and read only the ticks, its own
 //!   robot's state and cameras and the authority's liveliness, all in its own session;
-//! - renderers (one pool identity) may put only camera keys and read the session;
+//! - renderers (one pool identity) may put only camera frames and calibrations and read the
+//!   session;
 //! - the mesh's own services and the other router may do anything (the edge router filters its
 //!   gateways before anything reaches the core).
 //!
@@ -32,7 +33,7 @@ pub struct Assignment {
     /// Common names of the mesh's own services (authority, recorder, EAIS worker, console):
     /// full access on the core router.
     pub services: Vec<String>,
-    /// Common name shared by the renderer pool (camera keys only).
+    /// Common name shared by the renderer pool (camera frames and calibrations only).
     pub renderer: String,
     /// The core router (beside the authority).
     pub core_router: RouterSpec,
@@ -249,7 +250,13 @@ fn renderer_rules(keys: &Keys) -> Result<Vec<Value>, AclError> {
     let session = vec![keys.everything()];
     let leases = vec![keys.render_lease_all()];
     Ok(vec![
-        rule("renderer-put", "ingress", &["put"], &[keys.camera_all()]),
+        // Frames and their calibrations: what a renderer makes, and nothing else.
+        rule(
+            "renderer-put",
+            "ingress",
+            &["put"],
+            &[keys.camera_all(), keys.calibration_all()],
+        ),
         rule(
             "renderer-read",
             "ingress",

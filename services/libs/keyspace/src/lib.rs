@@ -173,6 +173,12 @@ impl Keys {
         format!("{}/robot/*/camera/*", self.prefix)
     }
 
+    /// `robot/*/calibration/*`: every camera calibration of the session (the renderer pool's
+    /// other output, beside [`Keys::camera_all`]).
+    pub fn calibration_all(&self) -> String {
+        format!("{}/robot/*/calibration/*", self.prefix)
+    }
+
     /// `world/state` — `mate.v1.WorldState`, authority → all, reliable, one per tick.
     pub fn world_state(&self) -> String {
         format!("{}/world/state", self.prefix)
