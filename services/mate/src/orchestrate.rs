@@ -31,8 +31,11 @@ pub struct EpisodeResult {
     pub started: v1::EpisodeStarted,
     /// The end event (command statistics per robot).
     pub ended: v1::EpisodeEnded,
-    /// The recorder's closing notice.
+    /// The recorder's closing notice of the file that runs to the episode's end.
     pub closed: v1::EpisodeClosed,
+    /// Files of the episode closed before its end: a recorder that stopped mid-episode closes
+    /// what it has, and its successor resumes in `{episode}.rN.mcap`.
+    pub earlier: Vec<v1::EpisodeClosed>,
     /// Episodes in the EAIS manifest published after it, if waited for.
     pub manifest_episodes: Option<usize>,
     /// Wall time from start to closed file.
@@ -63,6 +66,16 @@ impl fmt::Display for EpisodeResult {
             )
         });
         writeln!(f, "{}", c.path)?;
+        for e in &self.earlier {
+            writeln!(
+                f,
+                "  earlier   {} ({} ticks to tick {}, complete: {})",
+                e.path,
+                e.ticks_recorded,
+                e.ticks_expected.saturating_sub(1),
+                e.complete
+            )?;
+        }
         writeln!(
             f,
             "  episode   {} (task {}, seed {}, {})",
@@ -155,8 +168,13 @@ pub async fn run_episode(
     // Lockstep and batch run at least as fast as real time here; allow a generous margin.
     let limit = Duration::from_secs_f64(30.0 + request.ticks as f64 * 0.05);
     let deadline = tokio::time::Instant::now() + limit;
-    let (mut started, mut ended, mut closed_notice) = (None, None, None);
-    while ended.is_none() || closed_notice.is_none() {
+    let (mut started, mut ended) = (None, None);
+    // Every file the recorders close for this episode; the last one runs to its end.
+    let mut notices: Vec<v1::EpisodeClosed> = Vec::new();
+    let runs_to_end = |n: &v1::EpisodeClosed, e: &Option<v1::EpisodeEnded>| {
+        e.as_ref().is_some_and(|e| n.ticks_expected > e.last_tick)
+    };
+    while !notices.iter().any(|n| runs_to_end(n, &ended)) {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => bail!("episode {id} did not finish within {limit:?}"),
             Some(sample) = events.rx.recv() => {
@@ -171,7 +189,7 @@ pub async fn run_episode(
             Some(sample) = closed.rx.recv() => {
                 if let Ok(notice) = sample.decode::<v1::EpisodeClosed>()
                     && notice.episode_id == id {
-                        closed_notice = Some(notice);
+                        notices.push(notice);
                     }
             }
         }
@@ -193,10 +211,16 @@ pub async fn run_episode(
         }
     }
     let started = started.context("the start event was not seen")?;
+    let final_at = notices
+        .iter()
+        .position(|n| runs_to_end(n, &ended))
+        .context("the recording was not closed")?;
+    let closed = notices.remove(final_at);
     Ok(EpisodeResult {
         started,
         ended: ended.context("the end event was not seen")?,
-        closed: closed_notice.context("the recording was not closed")?,
+        closed,
+        earlier: notices,
         manifest_episodes,
         wall: began.elapsed(),
     })
