@@ -27,6 +27,17 @@ pub(crate) struct Shared {
     /// Current tick and its wall time, for clock-sync replies.
     pub tick: AtomicU64,
     pub tick_wall_nanos: AtomicU64,
+    /// This authority's instance (`ClockSyncReply.authority_instance`).
+    pub instance: u64,
+}
+
+/// A value that differs between authority processes: the start time and the process id through
+/// a splitmix finalizer (never 0, which is what an old authority's replies carry).
+fn instance_id() -> u64 {
+    let mut z = wall_nanos() ^ (u64::from(std::process::id()) << 32);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)) | 1
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -46,6 +57,7 @@ impl Shared {
             )),
             tick: AtomicU64::new(0),
             tick_wall_nanos: AtomicU64::new(0),
+            instance: instance_id(),
         })
     }
 
@@ -186,6 +198,7 @@ impl Control {
             current_tick: self.shared.tick.load(Ordering::Acquire),
             current_tick_wall_nanos: self.shared.tick_wall_nanos.load(Ordering::Acquire),
             period_nanos: self.shared.period_nanos,
+            authority_instance: self.shared.instance,
             server_send_nanos: wall_nanos(),
         };
         reply(query, &answer).await

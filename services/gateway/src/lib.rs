@@ -13,6 +13,7 @@
 
 pub mod console;
 pub mod operator;
+pub mod pacer;
 pub mod replay;
 pub mod retarget;
 
@@ -114,6 +115,11 @@ pub struct GatewayReport {
     pub commands_sent: u64,
     /// Ticks received.
     pub ticks_seen: u64,
+    /// Times the gateway claimed its robot again after the authority went away.
+    pub reclaims: u64,
+    /// Realtime ticks answered on the clock because they had not arrived in time
+    /// ([`pacer::Pacer`]).
+    pub ticks_answered_unheard: u64,
     /// Last clock estimate: authority minus gateway clock (ns) and round trip (ns).
     pub clock_offset_nanos: i64,
     /// Round-trip delay of the best clock sample (ns).
@@ -124,7 +130,7 @@ pub struct GatewayReport {
 async fn clock_exchange(
     session: &mate_mesh::Session,
     keys: &Keys,
-) -> Result<ClockSample, MeshError> {
+) -> Result<(ClockSample, u64), MeshError> {
     let t0 = wall_nanos();
     let reply: v1::ClockSyncReply = query(
         session,
@@ -136,12 +142,13 @@ async fn clock_exchange(
     )
     .await?;
     let t3 = wall_nanos();
-    Ok(ClockSample {
+    let sample = ClockSample {
         t0,
         t1: reply.server_receive_nanos,
         t2: reply.server_send_nanos,
         t3,
-    })
+    };
+    Ok((sample, reply.authority_instance))
 }
 
 /// The operator source for the claimed role: the task's scripted pilot where the scene has one
@@ -238,11 +245,8 @@ pub async fn run(
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let timeout = Duration::from_secs_f64(config.connect_timeout_secs);
     mate_mesh::wait_for_alive(&session, &keys, Role::Authority, 1, timeout).await?;
-    let mut filter = ClockFilter::new(8);
-    for _ in 0..8 {
-        filter.add(clock_exchange(&session, &keys).await?);
-    }
-    let claimed = claim(&session, &keys, &config).await?;
+    let (mut filter, mut instance) = synced_clock(&session, &keys).await?;
+    let mut claimed = claim(&session, &keys, &config).await?;
     let scene: v1::SceneDescription = query(
         &session,
         &keys.control_scene(),
@@ -253,7 +257,7 @@ pub async fn run(
     let period_secs = 0.02;
     let (telemetry_tx, telemetry_rx) =
         tokio::sync::watch::channel(console::DriveTelemetry::default());
-    let source: Box<dyn OperatorSource> = match (&config.console_bind, &config.replay_file) {
+    let mut source: Box<dyn OperatorSource> = match (&config.console_bind, &config.replay_file) {
         (Some(_), Some(_)) => return Err(GatewayError::TwoSources),
         (Some(bind), None) => {
             let (input_tx, input_rx) =
@@ -286,17 +290,48 @@ pub async fn run(
         (None, None) => source_for(&scene, &claimed.role, &config)?,
     };
     tracing::info!(robot = config.robot, device = %config.device_id, role = %claimed.role, task = %scene.task, "claimed");
-    let report = drive(
-        &session,
-        &keys,
-        &config,
-        claimed.claim_token,
-        filter,
-        source,
-        Some(telemetry_tx),
-        shutdown,
-    )
-    .await;
+    let mut report = GatewayReport::default();
+    let mut failure = None;
+    loop {
+        let driven = drive(
+            &session,
+            &keys,
+            &config,
+            claimed.claim_token,
+            filter,
+            instance,
+            source.as_mut(),
+            Some(&telemetry_tx),
+            &mut report,
+            shutdown.clone(),
+        )
+        .await;
+        match driven {
+            Ok(DriveEnd::AuthorityRestarted) => {}
+            Ok(DriveEnd::Shutdown) => break,
+            Err(err) => {
+                failure = Some(err);
+                break;
+            }
+        }
+        // Another authority answers (the one we claimed from restarted): it knows no claim, so
+        // sync the clock afresh and claim again.
+        tracing::info!(robot = config.robot, "a new authority: claiming again");
+        let rejoined = tokio::select! {
+            _ = shutdown.wait() => None,
+            rejoined = rejoin(&session, &keys, &config) => Some(rejoined),
+        };
+        let Some(((new_filter, new_instance), new_claim)) = rejoined else {
+            break;
+        };
+        (filter, instance, claimed) = (new_filter, new_instance, new_claim);
+        report.reclaims += 1;
+        tracing::info!(
+            robot = config.robot,
+            reclaims = report.reclaims,
+            "claimed again"
+        );
+    }
     let leave = v1::LeaveRequest {
         robot_index: config.robot,
         device_id: config.device_id.clone(),
@@ -312,7 +347,56 @@ pub async fn run(
     {
         tracing::debug!(error = %err, "leave not acknowledged");
     }
-    report
+    failure.map_or(Ok(report), Err)
+}
+
+/// A clock filter primed with eight exchanges, and the instance of the authority that answered.
+async fn synced_clock(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+) -> Result<(ClockFilter, u64), GatewayError> {
+    let mut filter = ClockFilter::new(8);
+    let mut instance = 0;
+    for _ in 0..8 {
+        let (sample, answered_by) = clock_exchange(session, keys).await?;
+        filter.add(sample);
+        instance = answered_by;
+    }
+    Ok((filter, instance))
+}
+
+/// Waits for an authority, then syncs the clock and claims; retries every second until both
+/// succeed (a restarting authority answers its liveliness before its queryables).
+async fn rejoin(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    config: &GatewayConfig,
+) -> ((ClockFilter, u64), v1::ClaimReply) {
+    loop {
+        let attempt = async {
+            mate_mesh::wait_for_alive(session, keys, Role::Authority, 1, Duration::from_secs(1))
+                .await?;
+            let filter = synced_clock(session, keys).await?;
+            let claimed = claim(session, keys, config).await?;
+            Ok::<_, GatewayError>((filter, claimed))
+        };
+        match attempt.await {
+            Ok(joined) => return joined,
+            Err(err) => {
+                tracing::debug!(error = %mate_mesh::error_chain(&err), "rejoin failed, retrying");
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        }
+    }
+}
+
+/// Why [`drive`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DriveEnd {
+    /// The gateway was asked to stop.
+    Shutdown,
+    /// The clock exchanges are answered by another authority than the one claimed from.
+    AuthorityRestarted,
 }
 
 /// Jitter allowance of the realtime lead (ns).
@@ -332,8 +416,10 @@ pub fn lead_ticks(tick: &v1::Tick, round_trip_nanos: i64) -> u64 {
     periods.saturating_sub(1)
 }
 
-/// The command loop: one command per received tick, clock refreshed every second; what it
-/// does is reported on `telemetry` (the console's status bar) when given.
+/// The command loop: one command per tick answered ([`pacer::Pacer`]), clock refreshed every
+/// second, until `shutdown` or until another authority instance than `instance` answers the
+/// clock exchanges (the one claimed from restarted); counts go into `report`,
+/// and what it does is reported on `telemetry` (the console's status bar) when given.
 #[allow(clippy::too_many_arguments)]
 pub async fn drive(
     session: &mate_mesh::Session,
@@ -341,14 +427,20 @@ pub async fn drive(
     config: &GatewayConfig,
     token: u64,
     mut filter: ClockFilter,
-    mut source: Box<dyn OperatorSource>,
-    telemetry: Option<tokio::sync::watch::Sender<console::DriveTelemetry>>,
+    instance: u64,
+    source: &mut dyn OperatorSource,
+    telemetry: Option<&tokio::sync::watch::Sender<console::DriveTelemetry>>,
+    report: &mut GatewayReport,
     shutdown: Shutdown,
-) -> Result<GatewayReport, GatewayError> {
+) -> Result<DriveEnd, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
     let _alive = mate_mesh::declare_alive(session, keys, Role::Gateway, &alive_id).await?;
+    // Lockstep and batch episodes wait for every command: reliable. Realtime commands are
+    // worth nothing late: best effort, so none queues behind a lost one (`declare_realtime`).
     let publisher: Publisher<v1::Command> =
         Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
+    let realtime: Publisher<v1::Command> =
+        Publisher::declare_realtime(session, keys.robot_cmd(config.robot)).await?;
     let mut ticks = subscribe(session, keys.tick(), 256).await?;
     let mut states = subscribe(session, keys.robot_state(config.robot), 256).await?;
     let mut worlds = if source.wants_world() {
@@ -357,7 +449,9 @@ pub async fn drive(
         None
     };
     // Clock refresh runs beside the command loop so that a slow exchange never delays a command.
+    // It also notices a restarted authority: its replies carry another instance.
     let (clock_tx, clock_rx) = tokio::sync::watch::channel(filter.estimate());
+    let (restarted_tx, mut restarted) = tokio::sync::oneshot::channel::<u64>();
     let refresher = {
         let (session, keys, shutdown) = (session.clone(), keys.clone(), shutdown.clone());
         tokio::spawn(async move {
@@ -367,7 +461,11 @@ pub async fn drive(
                 tokio::select! {
                     _ = shutdown.wait() => break,
                     _ = refresh.tick() => match clock_exchange(&session, &keys).await {
-                        Ok(sample) => {
+                        Ok((_, answered_by)) if answered_by != instance => {
+                            let _ = restarted_tx.send(answered_by);
+                            break;
+                        }
+                        Ok((sample, _)) => {
                             filter.add(sample);
                             clock_tx.send_replace(filter.estimate());
                         }
@@ -377,67 +475,102 @@ pub async fn drive(
             }
         })
     };
-    let mut report = GatewayReport::default();
+    let mut end = DriveEnd::Shutdown;
     let mut latest_state: Option<v1::RobotState> = None;
     let mut seq = wall_nanos();
     let mut last_target: Option<(String, u64)> = None;
+    let mut pacer = pacer::Pacer::default();
+    // The newest tick heard: its episode, mode and period frame every command.
+    let mut newest: Option<v1::Tick> = None;
     loop {
-        tokio::select! {
+        let estimate = *clock_rx.borrow();
+        let overdue_in = pacer
+            .overdue_at(
+                estimate.map_or(0, |e| e.offset_nanos),
+                estimate.map_or(0, |e| e.delay_nanos),
+            )
+            .map(|at| Duration::from_nanos(at.saturating_sub(wall_nanos() as i64).max(0) as u64));
+        let answer = tokio::select! {
             _ = shutdown.wait() => break,
+            Ok(answered_by) = &mut restarted => {
+                tracing::info!(robot = config.robot, instance = answered_by, "the authority restarted");
+                end = DriveEnd::AuthorityRestarted;
+                break;
+            }
             Some(sample) = states.rx.recv() => {
                 if let Ok(state) = sample.decode::<v1::RobotState>() {
                     latest_state = Some(state);
                 }
+                None
             }
             Some(sample) = ticks.rx.recv() => {
                 let Ok(tick) = sample.decode::<v1::Tick>() else { continue };
                 report.ticks_seen += 1;
-                // States of a tick are published before the tick itself: take them first.
-                while let Ok(s) = states.rx.try_recv() {
-                    if let Ok(state) = s.decode::<v1::RobotState>() {
-                        latest_state = Some(state);
-                    }
+                let answer = pacer.heard(&tick);
+                if newest.as_ref().is_none_or(|n| n.episode_id != tick.episode_id || tick.seq > n.seq) {
+                    newest = Some(tick);
                 }
-                if let Some(worlds) = worlds.as_mut() {
-                    let mut latest = None;
-                    while let Ok(w) = worlds.rx.try_recv() {
-                        if let Ok(world) = w.decode::<v1::WorldState>() {
-                            latest = Some(world);
-                        }
-                    }
-                    if let Some(world) = latest {
-                        source.observe_world(&world);
-                    }
-                }
-                let estimate = *clock_rx.borrow();
-                let wanted = tick.seq + 1 + lead_ticks(&tick, estimate.map_or(0, |e| e.delay_nanos));
-                let target_tick = next_target(&mut last_target, &tick, wanted);
-                let lead = target_tick - tick.seq - 1;
-                let body = source.command(target_tick, latest_state.as_ref().filter(|s| s.tick == tick.seq));
-                let offset = estimate.map_or(0, |e| e.offset_nanos);
-                seq += 1;
-                let command = v1::Command {
-                    robot_index: config.robot,
-                    device_id: config.device_id.clone(),
-                    seq,
-                    target_tick,
-                    sent_wall_nanos: wall_nanos(),
-                    clock_offset_nanos: offset,
-                    enable: true,
-                    body: Some(v1::WholeBodyCommand::from(&body)),
-                    claim_token: token,
-                };
-                publisher.put(&command).await?;
-                report.commands_sent += 1;
-                if let Some(telemetry) = &telemetry {
-                    telemetry.send_replace(console::DriveTelemetry {
-                        clock_offset_nanos: offset,
-                        clock_delay_nanos: estimate.map_or(0, |e| e.delay_nanos),
-                        commands_sent: report.commands_sent,
-                        lead_ticks: lead,
-                    });
+                answer
+            }
+            _ = tokio::time::sleep(overdue_in.unwrap_or(Duration::from_secs(3600))), if overdue_in.is_some() => {
+                report.ticks_answered_unheard += 1;
+                pacer.overdue()
+            }
+        };
+        let (Some(answered), Some(tick)) = (answer, newest.as_ref()) else {
+            continue;
+        };
+        // States of a tick are published before the tick itself: take them first.
+        while let Ok(s) = states.rx.try_recv() {
+            if let Ok(state) = s.decode::<v1::RobotState>() {
+                latest_state = Some(state);
+            }
+        }
+        if let Some(worlds) = worlds.as_mut() {
+            let mut latest = None;
+            while let Ok(w) = worlds.rx.try_recv() {
+                if let Ok(world) = w.decode::<v1::WorldState>() {
+                    latest = Some(world);
                 }
             }
+            if let Some(world) = latest {
+                source.observe_world(&world);
+            }
+        }
+        let estimate = *clock_rx.borrow();
+        let wanted = answered + 1 + lead_ticks(tick, estimate.map_or(0, |e| e.delay_nanos));
+        let target_tick = next_target(&mut last_target, tick, wanted);
+        let lead = target_tick - answered - 1;
+        let body = source.command(
+            target_tick,
+            latest_state.as_ref().filter(|s| s.tick == answered),
+        );
+        let offset = estimate.map_or(0, |e| e.offset_nanos);
+        seq += 1;
+        let command = v1::Command {
+            robot_index: config.robot,
+            device_id: config.device_id.clone(),
+            seq,
+            target_tick,
+            sent_wall_nanos: wall_nanos(),
+            clock_offset_nanos: offset,
+            enable: true,
+            body: Some(v1::WholeBodyCommand::from(&body)),
+            claim_token: token,
+        };
+        if tick.mode == v1::TickMode::Realtime as i32 {
+            realtime.put(&command).await?;
+        } else {
+            publisher.put(&command).await?;
+        }
+        report.commands_sent += 1;
+        if let Some(telemetry) = &telemetry {
+            telemetry.send_replace(console::DriveTelemetry {
+                clock_offset_nanos: offset,
+                clock_delay_nanos: estimate.map_or(0, |e| e.delay_nanos),
+                commands_sent: report.commands_sent,
+                lead_ticks: lead,
+            });
         }
     }
     refresher.abort();
@@ -445,7 +578,7 @@ pub async fn drive(
         report.clock_offset_nanos = estimate.offset_nanos;
         report.clock_delay_nanos = estimate.delay_nanos;
     }
-    Ok(report)
+    Ok(end)
 }
 
 #[cfg(test)]
