@@ -1,7 +1,6 @@
 # The core Zenoh router (mutual TLS + access control), reachable in the cluster as
 # `router-core:7447` (the name its certificate carries) and from remote sites through the
-# LoadBalancer: TLS on 7447, and QUIC (UDP 7448) for the remote sites' edge routers, whose
-# best-effort realtime commands travel as QUIC datagrams (ARCHITECTURE.md). Its config and certificates come from the `mate-tls` secret:
+# LoadBalancer. Its config and certificates come from the `mate-tls` secret:
 #   deploy/tls/gen-certs.sh && mate acl --assignment deploy/config/assignment.toml --out deploy/tls/out
 #   kubectl create secret generic mate-tls --from-file=deploy/tls/out
 apiVersion: apps/v1
@@ -23,7 +22,6 @@ spec:
           args: ["--zenoh-config", "/tls/router-core.json5"]
           ports:
             - { name: zenoh-tls, containerPort: 7447, protocol: TCP }
-            - { name: zenoh-quic, containerPort: 7448, protocol: UDP }
           readinessProbe:
             tcpSocket: { port: zenoh-tls }
             periodSeconds: 5
@@ -46,7 +44,7 @@ spec:
   ports:
     - { name: zenoh-tls, port: 7447, targetPort: zenoh-tls, protocol: TCP }
 ---
-# Remote sites' edge routers dial in here (QUIC, or TLS; the ACL admits only the configured names).
+# Remote sites' edge routers dial in here (TLS; the ACL admits only the configured names).
 apiVersion: v1
 kind: Service
 metadata:
@@ -57,4 +55,3 @@ spec:
   selector: { app.kubernetes.io/name: router-core }
   ports:
     - { name: zenoh-tls, port: 7447, targetPort: zenoh-tls, protocol: TCP }
-    - { name: zenoh-quic, port: 7448, targetPort: zenoh-quic, protocol: UDP }

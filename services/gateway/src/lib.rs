@@ -435,12 +435,8 @@ pub async fn drive(
 ) -> Result<DriveEnd, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
     let _alive = mate_mesh::declare_alive(session, keys, Role::Gateway, &alive_id).await?;
-    // Lockstep and batch episodes wait for every command: reliable. Realtime commands are
-    // worth nothing late: best effort, so none queues behind a lost one (`declare_realtime`).
     let publisher: Publisher<v1::Command> =
         Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
-    let realtime: Publisher<v1::Command> =
-        Publisher::declare_realtime(session, keys.robot_cmd(config.robot)).await?;
     let mut ticks = subscribe(session, keys.tick(), 256).await?;
     let mut states = subscribe(session, keys.robot_state(config.robot), 256).await?;
     let mut worlds = if source.wants_world() {
@@ -487,7 +483,7 @@ pub async fn drive(
         let overdue_in = pacer
             .overdue_at(
                 estimate.map_or(0, |e| e.offset_nanos),
-                estimate.map_or(0, |e| e.delay_nanos),
+                estimate.map_or(0, |e| e.recent_delay_nanos),
             )
             .map(|at| Duration::from_nanos(at.saturating_sub(wall_nanos() as i64).max(0) as u64));
         let answer = tokio::select! {
@@ -538,7 +534,7 @@ pub async fn drive(
             }
         }
         let estimate = *clock_rx.borrow();
-        let wanted = answered + 1 + lead_ticks(tick, estimate.map_or(0, |e| e.delay_nanos));
+        let wanted = answered + 1 + lead_ticks(tick, estimate.map_or(0, |e| e.recent_delay_nanos));
         let target_tick = next_target(&mut last_target, tick, wanted);
         let lead = target_tick - answered - 1;
         let body = source.command(
@@ -558,11 +554,7 @@ pub async fn drive(
             body: Some(v1::WholeBodyCommand::from(&body)),
             claim_token: token,
         };
-        if tick.mode == v1::TickMode::Realtime as i32 {
-            realtime.put(&command).await?;
-        } else {
-            publisher.put(&command).await?;
-        }
+        publisher.put(&command).await?;
         report.commands_sent += 1;
         if let Some(telemetry) = &telemetry {
             telemetry.send_replace(console::DriveTelemetry {

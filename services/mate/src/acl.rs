@@ -52,28 +52,6 @@ pub struct RouterSpec {
     pub listen: String,
     /// Endpoint others use to reach it, e.g. `tls/router-core:7447`.
     pub endpoint: String,
-    /// A second listener for the other router across the wide-area link, e.g.
-    /// `quic/0.0.0.0:7448?mixed_rel=auto` (QUIC with the same certificates).
-    #[serde(default)]
-    pub wan_listen: Option<String>,
-    /// The endpoint the other router reaches it by across the wide-area link, e.g.
-    /// `quic/router-core:7448?mixed_rel=1` (default: `endpoint`). A QUIC link with mixed
-    /// reliability carries reliable messages on its streams and best-effort ones (realtime
-    /// commands) as datagrams, so a lost packet never holds back a later command.
-    #[serde(default)]
-    pub wan_endpoint: Option<String>,
-}
-
-impl RouterSpec {
-    fn listeners(&self) -> Vec<&str> {
-        std::iter::once(self.listen.as_str())
-            .chain(self.wan_listen.as_deref())
-            .collect()
-    }
-
-    fn wan(&self) -> &str {
-        self.wan_endpoint.as_deref().unwrap_or(&self.endpoint)
-    }
 }
 
 /// One operator's gateway.
@@ -343,10 +321,9 @@ fn router_config(
 ) -> Value {
     json!({
         "mode": "router",
-        "listen": { "endpoints": spec.listeners() },
+        "listen": { "endpoints": [spec.listen] },
         "connect": { "endpoints": connect },
-        // Nothing joins by discovery: every link is a configured, authenticated TLS (or QUIC,
-        // which takes the same `tls` settings) link.
+        // Nothing joins by discovery: every link is a configured, authenticated TLS link.
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": {
             // One link per peer (zenoh's default, kept explicit: a second link would be a
@@ -432,7 +409,7 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
     }
     let site = router_config(
         &a.site_router,
-        &[a.core_router.wan()],
+        &[a.core_router.endpoint.as_str()],
         tls_dir,
         site_rules,
         site_policies,
@@ -522,39 +499,6 @@ mod tests {
             std::fs::write(&path, text).unwrap();
             zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
         }
-    }
-
-    #[test]
-    fn the_site_router_reaches_the_core_over_its_wan_listener_when_it_has_one() {
-        let mut a = assignment();
-        let files = generate(&a, "/tls").unwrap();
-        let json = |i: usize, files: &[(String, String)]| -> Value {
-            serde_json::from_str(files[i].1.split_once('\n').unwrap().1).unwrap()
-        };
-        assert_eq!(
-            json(1, &files)["connect"]["endpoints"],
-            json!(["tls/router-core:7447"])
-        );
-        a.core_router.wan_listen = Some("quic/0.0.0.0:7448?mixed_rel=auto".into());
-        a.core_router.wan_endpoint = Some("quic/router-core:7448?mixed_rel=1".into());
-        let files = generate(&a, "/tls").unwrap();
-        assert_eq!(
-            json(0, &files)["listen"]["endpoints"],
-            json!(["tls/0.0.0.0:7447", "quic/0.0.0.0:7448?mixed_rel=auto"])
-        );
-        assert_eq!(
-            json(1, &files)["connect"]["endpoints"],
-            json!(["quic/router-core:7448?mixed_rel=1"])
-        );
-        // Gateways still reach their edge router over TLS.
-        let alice = files
-            .iter()
-            .position(|(n, _)| n.contains("gateway-alice"))
-            .unwrap();
-        assert_eq!(
-            json(alice, &files)["connect"]["endpoints"],
-            json!(["tls/router-site:7447"])
-        );
     }
 
     #[test]

@@ -439,6 +439,9 @@ pub(crate) struct Recorded {
     pub(crate) tick_wall_nanos: BTreeMap<u64, u64>,
     pub(crate) ended: Option<v1::EpisodeEnded>,
     pub(crate) probe_commands: u64,
+    /// Per robot: (target tick, gateway send time with its clock offset applied) of every
+    /// command the recorder heard.
+    pub(crate) commands: BTreeMap<u32, Vec<(u64, i64)>>,
 }
 
 pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded {
@@ -447,6 +450,7 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
         tick_wall_nanos: BTreeMap::new(),
         ended: None,
         probe_commands: 0,
+        commands: BTreeMap::new(),
     };
     for file in files {
         let bytes = std::fs::read(file).expect("read recording");
@@ -484,6 +488,10 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
                     if c.device_id == probe_device {
                         rec.probe_commands += 1;
                     }
+                    rec.commands.entry(c.robot_index).or_default().push((
+                        c.target_tick,
+                        c.sent_wall_nanos as i64 + c.clock_offset_nanos,
+                    ));
                 }
                 _ => {}
             }

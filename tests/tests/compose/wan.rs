@@ -1,6 +1,7 @@
 //! The WAN profile between the remote site and the core: apply rate and command age.
 
 use super::harness::*;
+use std::collections::BTreeMap;
 
 #[test]
 fn wan_profile_applies_commands_with_bounded_age() {
@@ -54,6 +55,29 @@ fn wan_profile_applies_commands_with_bounded_age() {
             stats.age_max_nanos as f64 / 1e6
         );
         ok &= rate >= 0.99 && p99 < bar_ms;
+    }
+    // How far ahead each command aimed when it was sent (target − the newest tick published by
+    // then − 1, from the authority's tick wall times), and how many of each lead came late.
+    for (robot, commands) in &rec.commands {
+        let mut leads: BTreeMap<i64, (u64, u64)> = BTreeMap::new();
+        let statuses = &rec.robots[robot];
+        for &(target, sent) in commands {
+            let published = rec
+                .tick_wall_nanos
+                .iter()
+                .rev()
+                .find(|(_, w)| (**w as i64) <= sent)
+                .map(|(t, _)| *t as i64);
+            let Some(published) = published else { continue };
+            let entry = leads.entry(target as i64 - published - 1).or_default();
+            entry.0 += 1;
+            if statuses.get(&target).is_some_and(|s| s.status != FRESH) {
+                entry.1 += 1;
+            }
+        }
+        println!(
+            "FIGURES {test}: robot {robot}: commands by lead (sent, not fresh at target): {leads:?}"
+        );
     }
     let emulated = shaping.finish();
     println!(

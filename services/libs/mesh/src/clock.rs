@@ -43,11 +43,20 @@ impl ClockSample {
 pub struct ClockEstimate {
     /// Authority clock minus gateway clock (ns).
     pub offset_nanos: i64,
-    /// Round-trip delay of the sample it comes from (ns).
+    /// Round-trip delay of the sample it comes from (ns): the least seen in the window, right
+    /// for the offset, optimistic for anything that must arrive in time.
     pub delay_nanos: i64,
+    /// The median round trip of the last [`RECENT_SAMPLES`] exchanges (ns): what a deadline
+    /// must allow for. It follows a path that got slower within two exchanges, where the
+    /// window's minimum keeps the old, fast sample until it rolls out, and it ignores one
+    /// exchange held up by a retransmission.
+    pub recent_delay_nanos: i64,
     /// Samples held.
     pub samples: usize,
 }
+
+/// Exchanges [`ClockEstimate::recent_delay_nanos`] looks back over.
+pub const RECENT_SAMPLES: usize = 3;
 
 /// Keeps the last `window` samples and estimates from the one of least delay.
 #[derive(Debug, Clone)]
@@ -80,9 +89,19 @@ impl ClockFilter {
     /// The estimate, once there is a sample.
     pub fn estimate(&self) -> Option<ClockEstimate> {
         let best = self.samples.iter().min_by_key(|s| s.delay_nanos())?;
+        let mut recent: Vec<i64> = self
+            .samples
+            .iter()
+            .rev()
+            .take(RECENT_SAMPLES)
+            .map(ClockSample::delay_nanos)
+            .collect();
+        recent.sort_unstable();
+        let recent = recent[recent.len() / 2];
         Some(ClockEstimate {
             offset_nanos: best.offset_nanos(),
             delay_nanos: best.delay_nanos(),
+            recent_delay_nanos: recent,
             samples: self.samples.len(),
         })
     }
@@ -92,6 +111,29 @@ impl ClockFilter {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_that_gets_slower_shows_in_the_recent_delay_at_once() {
+        let sample = |t0: u64, one_way: u64| ClockSample {
+            t0,
+            t1: t0 + one_way,
+            t2: t0 + one_way,
+            t3: t0 + 2 * one_way,
+        };
+        let mut f = ClockFilter::new(8);
+        for i in 0..5 {
+            f.add(sample(i * 1_000_000_000, 100_000)); // a LAN: 0.2 ms round trip
+        }
+        f.add(sample(5_000_000_000, 40_000_000)); // then 80 ms: one slow exchange is ignored
+        assert_eq!(f.estimate().unwrap().recent_delay_nanos, 200_000);
+        f.add(sample(6_000_000_000, 40_000_000)); // a second one is the path
+        let e = f.estimate().unwrap();
+        assert_eq!(
+            e.delay_nanos, 200_000,
+            "the window's best sample is still the LAN's"
+        );
+        assert_eq!(e.recent_delay_nanos, 80_000_000);
+    }
 
     #[test]
     fn symmetric_exchange_recovers_the_offset() {

@@ -3,8 +3,7 @@
 //! - [`MeshConfig`] opens a session: the embedded default (one process, no network), a peer on
 //!   loopback, or a client of routers, with `--cfg KEY:VALUE` overrides of Zenoh's JSON5 config;
 //! - [`Publisher`] puts typed messages with their encoding, reliably and blocking under congestion
-//!   (the mesh's data must not be silently dropped), except realtime commands
-//!   ([`Publisher::declare_realtime`]), which must never wait behind a retransmission;
+//!   (the mesh's data must not be silently dropped);
 //! - [`subscribe`] and [`serve`] move samples and queries out of Zenoh's callbacks into bounded
 //!   channels, counting what a full channel had to drop, so no callback ever blocks;
 //! - [`query`] asks a queryable and decodes its one reply;
@@ -27,7 +26,7 @@ use std::time::Duration;
 use tokio::sync::mpsc;
 use zenoh::Wait;
 use zenoh::bytes::Encoding;
-use zenoh::qos::{CongestionControl, Priority, Reliability};
+use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::query::Query;
 
 pub use zenoh::Session;
@@ -90,30 +89,6 @@ impl<M: Wire> Publisher<M> {
             .encoding(encoding_of::<M>())
             .reliability(Reliability::Reliable)
             .congestion_control(CongestionControl::Block)
-            .await
-            .map_err(zerr("declare publisher"))?;
-        Ok(Self {
-            inner,
-            history: None,
-            _type: std::marker::PhantomData,
-        })
-    }
-
-    /// Declares a best-effort, express, real-time-priority publisher on `key` for messages that
-    /// are worth nothing late: realtime operator commands. A late command is held, not applied,
-    /// so across a lossy wide-area link it must not queue behind the retransmission of an older
-    /// one, as it would on a reliable stream (TCP, TLS). Over a QUIC link opened with
-    /// `mixed_rel=1` Zenoh sends best-effort messages as QUIC datagrams; elsewhere (loopback,
-    /// TCP) they travel as before. Under local congestion a put is dropped rather than waited
-    /// for; commands are small and rare, and a dropped one is a held tick.
-    pub async fn declare_realtime(session: &Session, key: String) -> Result<Self, MeshError> {
-        let inner = session
-            .declare_publisher(key)
-            .encoding(encoding_of::<M>())
-            .reliability(Reliability::BestEffort)
-            .congestion_control(CongestionControl::Drop)
-            .priority(Priority::RealTime)
-            .express(true)
             .await
             .map_err(zerr("declare publisher"))?;
         Ok(Self {
