@@ -115,7 +115,7 @@ pub struct GatewayReport {
     pub commands_sent: u64,
     /// Ticks received.
     pub ticks_seen: u64,
-    /// Times the gateway claimed its robot again after the authority went away.
+    /// Times the gateway claimed its robot again from a restarted authority.
     pub reclaims: u64,
     /// Realtime ticks answered on the clock because they had not arrived in time
     /// ([`pacer::Pacer`]).
