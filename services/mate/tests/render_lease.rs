@@ -299,7 +299,7 @@ fn killing_one_of_two_renderers_mid_job_reissues_its_leases() {
 }
 
 #[test]
-fn renderers_may_serve_leases_but_put_only_camera_keys() {
+fn renderers_may_serve_leases_but_put_only_camera_frames_and_calibrations() {
     let assignment: mate::acl::Assignment = toml::from_str(
         r#"
         session = "s"
@@ -344,7 +344,7 @@ fn renderers_may_serve_leases_but_put_only_camera_keys() {
     assert!(has("ingress", "declare_queryable", leases));
     assert!(has("ingress", "reply", leases));
     assert!(has("egress", "query", leases));
-    // Every put a renderer may make is on a camera key.
+    // Every put a renderer may make is on a camera frame or calibration key.
     for r in &rules {
         let ingress = r["flows"]
             .as_array()
@@ -359,7 +359,10 @@ fn renderers_may_serve_leases_but_put_only_camera_keys() {
         if ingress && puts {
             assert_eq!(
                 r["key_exprs"],
-                serde_json::json!(["mate/v1/s/robot/*/camera/*"])
+                serde_json::json!([
+                    "mate/v1/s/robot/*/camera/*",
+                    "mate/v1/s/robot/*/calibration/*"
+                ])
             );
         }
     }
