@@ -105,26 +105,27 @@ pub(super) fn relay_partner(
         half_m,
         -0.03,
     );
-    s.push(hold_arm_in_base("carry", RIGHT, 0.06));
-    s.push(step_out("step-out", aisle));
-    s.extend(along_tables(
-        ["transport", "step-in"],
-        aisle,
-        work_x_m,
-        move |c| {
-            let here = c.view.world_from_base.translation.vector;
-            place.y - (c.view.pos("bottle").y - here.y)
-        },
-        speed_mps,
-    ));
-    s.push(stop("stop"));
-    s.extend(place_at(
-        ["over", "lower", "release", "retract", "rest"],
+    s.extend(carry_to(
+        [
+            "carry",
+            "step-out",
+            "transport",
+            "step-in",
+            "stop",
+            "over",
+            "lower",
+            "release",
+            "retract",
+            "rest",
+            "step-back",
+        ],
         RIGHT,
         "bottle",
-        move |_| place,
+        place,
+        aisle,
+        work_x_m,
+        speed_mps,
     ));
-    s.push(step_out("step-back", aisle));
     s.push(walk(
         "go-home",
         move |_, _| [home[0], home[1], 0.0],
@@ -178,26 +179,27 @@ pub(super) fn relay_focal(
         half_m,
         -0.03,
     ));
-    s.push(hold_arm_in_base("carry", RIGHT, 0.06));
-    s.push(step_out("step-back", aisle));
-    s.extend(along_tables(
-        ["transport", "step-in-target"],
-        aisle,
-        work_x_m,
-        move |c| {
-            let here = c.view.world_from_base.translation.vector;
-            place.y - (c.view.pos("bottle").y - here.y)
-        },
-        speed_mps,
-    ));
-    s.push(stop("stop-at-target"));
-    s.extend(place_at(
-        ["over", "lower", "place", "retract", "rest"],
+    s.extend(carry_to(
+        [
+            "carry",
+            "step-back",
+            "transport",
+            "step-in-target",
+            "stop-at-target",
+            "over",
+            "lower",
+            "place",
+            "retract",
+            "rest",
+            "step-away",
+        ],
         RIGHT,
         "bottle",
-        move |_| place,
+        place,
+        aisle,
+        work_x_m,
+        speed_mps,
     ));
-    s.push(step_out("step-away", aisle));
     s.push(stop("idle"));
     s
 }

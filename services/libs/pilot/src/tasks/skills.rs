@@ -182,6 +182,44 @@ pub(super) fn along_tables(
     ]
 }
 
+/// Carries the object held in hand `side` to `place` on the row of tables and sets it down: arm
+/// held still in the base, out to the aisle (`aisle_x_m`), along it until the object is level with
+/// `place`, in to `work_x_m`, stop, [`place_at`], back out to the aisle. Names: carry, step-out,
+/// transport, step-in, stop, then the five of [`place_at`], then step-back.
+pub(super) fn carry_to(
+    names: [&'static str; 11],
+    side: usize,
+    object: &'static str,
+    place: Vector3<f64>,
+    aisle_x_m: f64,
+    work_x_m: f64,
+    speed_mps: f64,
+) -> Vec<Step> {
+    let mut s = vec![
+        hold_arm_in_base(names[0], side, 0.06),
+        step_out(names[1], aisle_x_m),
+    ];
+    s.extend(along_tables(
+        [names[2], names[3]],
+        aisle_x_m,
+        work_x_m,
+        move |c| {
+            let here = c.view.world_from_base.translation.vector;
+            place.y - (c.view.pos(object).y - here.y)
+        },
+        speed_mps,
+    ));
+    s.push(stop(names[4]));
+    s.extend(place_at(
+        [names[5], names[6], names[7], names[8], names[9]],
+        side,
+        object,
+        move |_| place,
+    ));
+    s.push(step_out(names[10], aisle_x_m));
+    s
+}
+
 /// Steps back from the tables to `aisle_x_m`.
 pub(super) fn step_out(name: &'static str, aisle_x_m: f64) -> Step {
     walk(
