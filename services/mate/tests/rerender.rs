@@ -5,68 +5,15 @@
 mod common;
 
 use common::temp_dir;
+use mate::synthetic::PERIOD_NANOS;
 use mate_proto::v1;
-use mate_recorder::EpisodeFile;
 use std::path::Path;
 
-const PERIOD_NANOS: u64 = 20_000_000;
-
 /// A short episode of a task scene: its start event and `ticks` world states, as the recorder
-/// writes them.
+/// writes them (`mate::synthetic`).
 fn write_episode(path: &Path, ticks: u64) {
-    let task = "bottle-handoff";
-    let mut world = mate_world::open_world(task, 5).expect("world");
-    let mut file = EpisodeFile::create(path, 256 * 1024).expect("file");
-    let started = v1::Event {
-        tick: 0,
-        kind: Some(v1::event::Kind::EpisodeStarted(v1::EpisodeStarted {
-            episode_id: "ep-rerender".into(),
-            task: task.into(),
-            seed: 5,
-            period_nanos: PERIOD_NANOS,
-            planned_ticks: ticks,
-            ..Default::default()
-        })),
-        ..Default::default()
-    };
-    file.write(
-        "/world/events",
-        "",
-        "mate.v1.Event",
-        &mate_codec::encode(&started),
-        0,
-        0,
-    )
-    .expect("write");
-    for tick in 0..ticks {
-        if tick > 0 {
-            // Shift every body along x over the episode so the views change from frame to frame.
-            world.step(PERIOD_NANOS as f64 / 1e9);
-        }
-        let mut state = world.world_state();
-        state.tick = tick;
-        state.sim_time_nanos = tick * PERIOD_NANOS;
-        for body in &mut state.bodies {
-            if let Some(p) = body
-                .world_from_body
-                .as_mut()
-                .and_then(|p| p.position_m.as_mut())
-            {
-                p.x += 0.004 * tick as f64;
-            }
-        }
-        let t = tick * PERIOD_NANOS;
-        file.write(
-            "/world/state",
-            "",
-            "mate.v1.WorldState",
-            &mate_codec::encode(&state),
-            t,
-            t,
-        )
-        .expect("write");
-    }
-    file.finish(Vec::new(), Vec::new()).expect("finish");
+    mate::synthetic::write_episode(path, "ep-rerender", "bottle-handoff", 5, ticks)
+        .expect("episode");
 }
 
 const CAMERAS: &str = r#"
