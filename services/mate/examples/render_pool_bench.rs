@@ -23,7 +23,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-const PERIOD_NANOS: u64 = 20_000_000;
 
 fn percentile(values: &mut [f64], p: f64) -> f64 {
     values.sort_by(f64::total_cmp);
@@ -31,54 +30,7 @@ fn percentile(values: &mut [f64], p: f64) -> f64 {
 }
 
 fn write_episode(path: &Path, task: &str, ticks: u64) {
-    let mut world = mate_world::open_world(task, 1).unwrap();
-    let mut file = mate_recorder::EpisodeFile::create(path, 256 * 1024).unwrap();
-    let started = v1::Event {
-        kind: Some(v1::event::Kind::EpisodeStarted(v1::EpisodeStarted {
-            episode_id: format!("bench-{task}"),
-            task: task.into(),
-            period_nanos: PERIOD_NANOS,
-            planned_ticks: ticks,
-            ..Default::default()
-        })),
-        ..Default::default()
-    };
-    file.write(
-        "/world/events",
-        "",
-        "mate.v1.Event",
-        &mate_codec::encode(&started),
-        0,
-        0,
-    )
-    .unwrap();
-    for tick in 0..ticks {
-        if tick > 0 {
-            world.step(PERIOD_NANOS as f64 / 1e9);
-        }
-        let mut state = world.world_state();
-        state.tick = tick;
-        for body in &mut state.bodies {
-            if let Some(p) = body
-                .world_from_body
-                .as_mut()
-                .and_then(|p| p.position_m.as_mut())
-            {
-                p.x += 0.004 * tick as f64;
-            }
-        }
-        let t = tick * PERIOD_NANOS;
-        file.write(
-            "/world/state",
-            "",
-            "mate.v1.WorldState",
-            &mate_codec::encode(&state),
-            t,
-            t,
-        )
-        .unwrap();
-    }
-    file.finish(Vec::new(), Vec::new()).unwrap();
+    mate::synthetic::write_episode(path, &format!("bench-{task}"), task, 1, ticks).unwrap();
 }
 
 fn offline(ticks: u64, repeats: usize) {
