@@ -3,7 +3,7 @@
 
 use super::harness::*;
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(serde::Deserialize, Debug)]
 struct Probe {
@@ -88,22 +88,8 @@ fn access_control_keeps_each_gateway_to_its_own_robot_and_session() {
     println!("FIGURES {test}: gateway-alice credentials {intruder:?}");
     println!("FIGURES {test}: renderer credentials {renderer:?}");
     // Wait for the episode.
-    let deadline = Instant::now() + Duration::from_secs(90);
-    loop {
-        let state = run(Command::new("docker").args([
-            "inspect",
-            "-f",
-            "{{.State.Running}} {{.State.ExitCode}}",
-            &console,
-        ]));
-        let state = String::from_utf8_lossy(&state.stdout).trim().to_owned();
-        if state.starts_with("false") {
-            assert!(state.ends_with(" 0"), "episode failed: {}", mesh.logs());
-            break;
-        }
-        assert!(Instant::now() < deadline, "episode did not finish");
-        std::thread::sleep(Duration::from_secs(1));
-    }
+    let state = wait_exited(&console, Duration::from_secs(90));
+    assert!(state.ends_with(" 0"), "episode failed: {}", mesh.logs());
     let dir = mesh.recordings();
     let (files, _) = the_verified_episode(&dir);
     let rec = read_recording(&files, "probe");

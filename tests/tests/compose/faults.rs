@@ -5,7 +5,7 @@ use super::harness::*;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[test]
 fn faults_lose_no_recorded_tick() {
@@ -60,32 +60,18 @@ fn faults_lose_no_recorded_tick() {
     faults.push(("kill router-site, start it 2 s later", t, wall()));
 
     // Wait for the console's episode to finish.
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let state = run(Command::new("docker").args([
-            "inspect",
-            "-f",
-            "{{.State.Running}} {{.State.ExitCode}}",
-            &console,
-        ]));
-        let state = String::from_utf8_lossy(&state.stdout).trim().to_owned();
-        if state.starts_with("false") {
-            let logs = run(Command::new("docker").args(["logs", &console]));
-            println!("{}", text(&logs));
-            // `mate episode` reports the file that runs to the episode's end (the restarted
-            // recorder's `.r1.mcap`, which resumed from the authority's history) and lists the
-            // earlier, partial one; it exits 0 only if that file is complete.
-            println!("FIGURES faults: console `mate episode` exit: {state}");
-            assert!(
-                state.ends_with(" 0"),
-                "`mate episode` failed: {}",
-                text(&logs)
-            );
-            break;
-        }
-        assert!(Instant::now() < deadline, "episode did not finish");
-        std::thread::sleep(Duration::from_secs(1));
-    }
+    let state = wait_exited(&console, Duration::from_secs(120));
+    let logs = run(Command::new("docker").args(["logs", &console]));
+    println!("{}", text(&logs));
+    // `mate episode` reports the file that runs to the episode's end (the restarted recorder's
+    // `.r1.mcap`, which resumed from the authority's history) and lists the earlier, partial
+    // one; it exits 0 only if that file is complete.
+    println!("FIGURES faults: console `mate episode` exit: {state}");
+    assert!(
+        state.ends_with(" 0"),
+        "`mate episode` failed: {}",
+        text(&logs)
+    );
     let dir = mesh.recordings();
     let (files, verdict) = the_verified_episode(&dir);
     let rec = read_recording(&files, "none");

@@ -355,6 +355,29 @@ impl Drop for Mesh {
     }
 }
 
+/// Waits up to `limit` for container `id` to exit; returns `docker inspect`'s
+/// "{running} {exit code}", e.g. "false 0".
+pub(crate) fn wait_exited(id: &str, limit: Duration) -> String {
+    let deadline = std::time::Instant::now() + limit;
+    loop {
+        let state = run(Command::new("docker").args([
+            "inspect",
+            "-f",
+            "{{.State.Running}} {{.State.ExitCode}}",
+            id,
+        ]));
+        let state = String::from_utf8_lossy(&state.stdout).trim().to_owned();
+        if state.starts_with("false") {
+            return state;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "container {id} did not finish within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_secs(1));
+    }
+}
+
 /// The WAN emulators started by [`Mesh::shape_wan`] (none under tc netem).
 pub(crate) struct Shaping {
     pub(crate) children: Vec<std::process::Child>,
