@@ -1,7 +1,7 @@
 //! The tick loop: episodes, pacing, and publication of everything the world does.
 
 use crate::control::{ControlRequest, Shared};
-use crate::inbox::Inbox;
+use crate::inbox::{Inbox, Offered};
 use crate::{AuthorityConfig, AuthorityError, mode_of};
 use mate_keyspace::{Key, Keys};
 use mate_mesh::{Publisher, Received, Shutdown, Subscription, subscribe, wall_nanos};
@@ -19,6 +19,8 @@ struct Running {
     planned_ticks: u64,
     tick: u64,
     started: Instant,
+    /// `started` on the authority's wall clock (UNIX ns): where realtime slots are counted from.
+    started_wall_nanos: u64,
     stop: Option<(v1::EpisodeOutcome, String)>,
 }
 
@@ -108,14 +110,14 @@ impl Ticker {
         let claims = self.shared.claims();
         match self.inbox.offer(key_robot, decoded, &claims, next_tick) {
             // Accepted commands join the history so a recorder can repair them like states.
-            Ok(()) if self.episode.is_some() => {
+            Ok(Offered::Accepted) if self.episode.is_some() => {
                 let schema = "mate.v1.Command";
                 let tick = mate_codec::tick_of(schema, &sample.payload).unwrap_or(0);
                 self.shared
                     .history
                     .record(&sample.key, schema, &sample.payload, tick);
             }
-            Ok(()) => {}
+            Ok(_) => {}
             Err(why) => {
                 tracing::debug!(key = %sample.key, reason = why.label(), "command rejected")
             }
@@ -261,6 +263,7 @@ impl Ticker {
             planned_ticks,
             tick: 0,
             started: Instant::now(),
+            started_wall_nanos: wall_nanos(),
             stop: None,
         });
         tracing::info!(episode = %episode_id, ?mode, planned_ticks, "episode started");
@@ -435,10 +438,20 @@ impl Ticker {
             .put_encoded(mate_codec::encode(&world))
             .await?;
         let wall = wall_nanos();
-        let (episode_id, mode) = self
+        let (episode_id, mode, slot_wall_nanos) = self
             .episode
             .as_ref()
-            .map(|e| (e.episode_id.clone(), e.mode as i32))
+            .map(|e| {
+                // Realtime steps on a fixed grid from the episode's start; the other modes step
+                // when their commands are in, which is now.
+                let slot = match e.mode {
+                    v1::TickMode::Realtime => e
+                        .started_wall_nanos
+                        .saturating_add(tick.saturating_mul(self.shared.period_nanos)),
+                    _ => wall,
+                };
+                (e.episode_id.clone(), e.mode as i32, slot)
+            })
             .unwrap_or_default();
         self.shared.tick.store(tick, Ordering::Release);
         self.shared.tick_wall_nanos.store(wall, Ordering::Release);
@@ -449,6 +462,7 @@ impl Ticker {
             period_nanos: self.shared.period_nanos,
             episode_id,
             mode,
+            slot_wall_nanos,
         };
         Ok(self.tick_pub.put(&msg).await?)
     }

@@ -8,6 +8,12 @@
 //! (late), else the previous command is held. A robot without a fresh command for longer than the
 //! stale limit goes into safe hold; it leaves it only on an enabled command with a sequence number
 //! newer than any seen before the hold, so nothing from before a gap is ever applied.
+//!
+//! Gateways may send each command twice, on two lanes (`mate_mesh::Lane`), so commands can
+//! arrive out of order and in copies. Sequence numbers go through an anti-replay window (the one
+//! of IPsec, RFC 4303 §3.4.3): a number above the highest accepted, or within the window below it
+//! and not seen yet, is new; a number seen already is a duplicate (counted, not applied again,
+//! not a rejection); one below the window is refused as a replay.
 
 use crate::claims::Claims;
 use mate_proto::domain::{BodyCommand, RobotCommand};
@@ -57,6 +63,15 @@ impl Rejection {
     }
 }
 
+/// What [`Inbox::offer`] did with a valid command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Offered {
+    /// Buffered for its tick.
+    Accepted,
+    /// A copy of one accepted already (the second lane's): dropped, counted.
+    Duplicate,
+}
+
 /// What [`Inbox::select`] decided for one robot and one tick.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Selection {
@@ -72,10 +87,64 @@ pub struct Selection {
     pub hold_change: Option<bool>,
 }
 
+/// How far below the highest accepted sequence number a command may still arrive (commands).
+pub const SEQ_WINDOW: u64 = 64;
+
+/// The sequence numbers accepted recently: the highest, and which of the [`SEQ_WINDOW`] below it.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+struct SeqWindow {
+    /// The highest accepted (0: none yet).
+    highest: u64,
+    /// Bit `k` set: `highest - 1 - k` was accepted.
+    below: u64,
+}
+
+/// What [`SeqWindow::check`] makes of a sequence number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SeqCheck {
+    New,
+    Duplicate,
+    TooOld,
+}
+
+impl SeqWindow {
+    fn check(&self, seq: u64) -> SeqCheck {
+        if seq > self.highest {
+            return SeqCheck::New;
+        }
+        if seq == self.highest {
+            return SeqCheck::Duplicate;
+        }
+        let back = self.highest - seq;
+        if back > SEQ_WINDOW {
+            SeqCheck::TooOld
+        } else if self.below & (1 << (back - 1)) != 0 {
+            SeqCheck::Duplicate
+        } else {
+            SeqCheck::New
+        }
+    }
+
+    /// Marks `seq` accepted (after [`SeqWindow::check`] said it is new).
+    fn accept(&mut self, seq: u64) {
+        if seq > self.highest {
+            let shift = seq - self.highest;
+            let had_highest = self.highest != 0;
+            self.below = self.below.checked_shl(shift as u32).unwrap_or(0);
+            if had_highest && shift <= SEQ_WINDOW {
+                self.below |= 1 << (shift - 1);
+            }
+            self.highest = seq;
+        } else if seq < self.highest {
+            self.below |= 1 << (self.highest - seq - 1);
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 struct RobotInbox {
     pending: BTreeMap<u64, RobotCommand>,
-    last_seq: u64,
+    seqs: SeqWindow,
     applied_seq: u64,
     last_fresh_tick: u64,
     safe_hold: bool,
@@ -94,6 +163,8 @@ pub struct Counters {
     pub stale_dropped: u64,
     /// Commands rejected, attributed to this robot.
     pub rejected: u64,
+    /// Second copies of accepted commands (sent on two lanes), dropped.
+    pub duplicates: u64,
     /// Ticks in safe hold.
     pub safe_hold_ticks: u64,
     /// Ticks holding the previous command.
@@ -119,6 +190,7 @@ impl Counters {
             late: self.late,
             stale_dropped: self.stale_dropped,
             rejected: self.rejected,
+            duplicates: self.duplicates,
             safe_hold_ticks: self.safe_hold_ticks,
             held_ticks: self.held_ticks,
             age_p50_nanos: pct(0.5),
@@ -155,7 +227,7 @@ impl Inbox {
             r.pending.clear();
             r.last_fresh_tick = 0;
             r.safe_hold = false;
-            r.hold_seq = r.last_seq;
+            r.hold_seq = r.seqs.highest;
             r.applied_seq = 0;
             r.stats = Counters::default();
         }
@@ -178,7 +250,7 @@ impl Inbox {
         decoded: Option<v1::Command>,
         claims: &Claims,
         next_tick: u64,
-    ) -> Result<(), Rejection> {
+    ) -> Result<Offered, Rejection> {
         let Some(wire) = decoded else {
             return Err(self.reject(key_robot, Rejection::Malformed));
         };
@@ -200,23 +272,36 @@ impl Inbox {
         let Ok(command) = RobotCommand::try_from(&wire) else {
             return Err(self.reject(Some(robot), Rejection::Invalid));
         };
-        let slot = &self.robots[robot as usize];
-        if command.seq <= slot.last_seq {
-            return Err(self.reject(Some(robot), Rejection::Replayed));
+        match self.robots[robot as usize].seqs.check(command.seq) {
+            SeqCheck::New => {}
+            SeqCheck::Duplicate => {
+                self.robots[robot as usize].stats.duplicates += 1;
+                return Ok(Offered::Duplicate);
+            }
+            SeqCheck::TooOld => return Err(self.reject(Some(robot), Rejection::Replayed)),
         }
         if command.target_tick > next_tick + MAX_LEAD_TICKS {
             return Err(self.reject(Some(robot), Rejection::TooFarAhead));
         }
         let slot = &mut self.robots[robot as usize];
-        slot.last_seq = command.seq;
+        slot.seqs.accept(command.seq);
         if command.target_tick < next_tick {
             slot.stats.late += 1;
         }
-        // A newer command for the same tick replaces the older one, which then never applies.
-        if slot.pending.insert(command.target_tick, command).is_some() {
-            slot.stats.stale_dropped += 1;
+        // Of two commands for the same tick the newer (higher seq) applies, the other never does:
+        // with two lanes the older may be the one that arrives second.
+        match slot.pending.entry(command.target_tick) {
+            std::collections::btree_map::Entry::Vacant(v) => {
+                v.insert(command);
+            }
+            std::collections::btree_map::Entry::Occupied(mut o) => {
+                if o.get().seq < command.seq {
+                    o.insert(command);
+                }
+                slot.stats.stale_dropped += 1;
+            }
         }
-        Ok(())
+        Ok(Offered::Accepted)
     }
 
     /// Whether robot `robot` has its command for `tick` or need not be waited for (in safe hold).
@@ -300,7 +385,7 @@ impl Inbox {
                 let disabled = other.is_some();
                 if disabled || tick.saturating_sub(slot.last_fresh_tick) > stale_limit {
                     slot.safe_hold = true;
-                    slot.hold_seq = slot.last_seq;
+                    slot.hold_seq = slot.seqs.highest;
                     slot.pending.clear();
                     slot.stats.safe_hold_ticks += 1;
                     return Selection {
@@ -387,6 +472,61 @@ mod tests {
     }
 
     #[test]
+    fn the_seq_window_takes_reordered_numbers_once_and_refuses_what_fell_out() {
+        let mut w = SeqWindow::default();
+        assert_eq!(w.check(10), SeqCheck::New);
+        w.accept(10);
+        assert_eq!(w.check(10), SeqCheck::Duplicate);
+        // 12 overtakes 11 (another lane): both are new, each once.
+        assert_eq!(w.check(12), SeqCheck::New);
+        w.accept(12);
+        assert_eq!(w.check(11), SeqCheck::New);
+        w.accept(11);
+        for seq in [10, 11, 12] {
+            assert_eq!(w.check(seq), SeqCheck::Duplicate, "{seq}");
+        }
+        // The window slides: 64 below the highest is the last number that may still arrive.
+        w.accept(12 + SEQ_WINDOW);
+        assert_eq!(w.check(12), SeqCheck::Duplicate);
+        assert_eq!(w.check(11), SeqCheck::TooOld);
+        assert_eq!(w.check(13), SeqCheck::New);
+        // A jump beyond the window forgets everything below it.
+        w.accept(1_000);
+        assert_eq!(w.check(999), SeqCheck::New);
+        assert_eq!(w.check(1_000 - SEQ_WINDOW - 1), SeqCheck::TooOld);
+    }
+
+    #[test]
+    fn two_lanes_apply_each_command_once_whichever_copy_arrives_first() {
+        let (mut inbox, claims, token) = setup();
+        // Lane A delivers 1, 2, 3; lane B's copies of 1 and 2 come late, its 3 before A's.
+        for (seq, target) in [(1, 1), (1, 1), (2, 2), (3, 3), (2, 2), (3, 3)] {
+            inbox
+                .offer(Some(0), Some(cmd(seq, target, token)), &claims, 1)
+                .unwrap();
+        }
+        for tick in 1..=3 {
+            let s = inbox.select(0, tick, true);
+            assert_eq!(
+                (s.status, s.seq),
+                (v1::CommandStatus::Fresh, tick),
+                "{tick}"
+            );
+        }
+        let c = inbox.counters(0).unwrap();
+        assert_eq!((c.applied, c.duplicates, c.rejected), (3, 3, 0));
+        // An older command for a tick that a newer one holds already never replaces it.
+        inbox
+            .offer(Some(0), Some(cmd(9, 7, token)), &claims, 4)
+            .unwrap();
+        inbox
+            .offer(Some(0), Some(cmd(8, 7, token)), &claims, 4)
+            .unwrap();
+        let s = inbox.select(0, 7, true);
+        assert_eq!((s.status, s.seq), (v1::CommandStatus::Fresh, 9));
+    }
+
+    #[test]
     fn hostile_commands_are_rejected_by_reason() {
         let (mut inbox, claims, token) = setup();
         assert_eq!(
@@ -420,14 +560,24 @@ mod tests {
             Err(Rejection::Invalid)
         );
         inbox
-            .offer(Some(0), Some(cmd(5, 1, token)), &claims, 1)
+            .offer(Some(0), Some(cmd(500, 1, token)), &claims, 1)
             .unwrap();
+        // A number seen already is a copy, not applied again; one below the window is a replay.
         assert_eq!(
-            inbox.offer(Some(0), Some(cmd(5, 2, token)), &claims, 1),
+            inbox.offer(Some(0), Some(cmd(500, 2, token)), &claims, 1),
+            Ok(Offered::Duplicate)
+        );
+        assert_eq!(
+            inbox.offer(
+                Some(0),
+                Some(cmd(500 - SEQ_WINDOW - 1, 2, token)),
+                &claims,
+                1
+            ),
             Err(Rejection::Replayed)
         );
         assert_eq!(
-            inbox.offer(Some(0), Some(cmd(6, 10_000, token)), &claims, 1),
+            inbox.offer(Some(0), Some(cmd(501, 10_000, token)), &claims, 1),
             Err(Rejection::TooFarAhead)
         );
         let mut unclaimed = cmd(1, 1, token);

@@ -20,6 +20,7 @@
 //! rule, and any such declaration is refused by the default deny.
 
 use mate_keyspace::{Keys, Role};
+use mate_mesh::Lane;
 use serde::Deserialize;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -343,9 +344,11 @@ fn router_config(
         // Nothing joins by discovery: every link is a configured, authenticated TLS link.
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": {
-            // One link per peer (zenoh's default, kept explicit: a second link would be a
-            // second transport to authorize).
-            "unicast": { "max_links": 1 },
+            // The hop between the routers has one link per lane (`mate_mesh::Lane`). Extra links
+            // join the transport of the first (Zenoh's multilink handshake proves the same
+            // peer) and the access-control subjects are taken once, from that first link's
+            // certificate, so a client cannot widen its rights by opening more links.
+            "unicast": { "max_links": Lane::ALL.len() },
             "link": {
                 "tx": { "queue": { "size": { "data": 16 } } },
                 "tls": tls(tls_dir, &spec.cn, true),
@@ -424,9 +427,16 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
         site_subjects.push(subject(&sid, &g.cn));
         site_rules.extend(rules);
     }
+    // The long-haul hop: one link per lane, so commands and ticks never queue behind a lost
+    // segment of the camera streams, and a command's two copies cross on two links.
+    let uplinks: Vec<String> = Lane::ALL
+        .iter()
+        .map(|lane| lane.endpoint(&a.core_router.endpoint))
+        .collect();
+    let uplinks: Vec<&str> = uplinks.iter().map(String::as_str).collect();
     let site = router_config(
         &a.site_router,
-        &[a.core_router.endpoint.as_str()],
+        &uplinks,
         tls_dir,
         site_rules,
         site_policies,
@@ -515,6 +525,33 @@ mod tests {
             let path = dir.join(&name);
             std::fs::write(&path, text).unwrap();
             zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn the_site_router_reaches_the_core_on_one_link_per_lane() {
+        let files = generate(&assignment(), "/tls").unwrap();
+        let json = |i: usize| -> Value {
+            serde_json::from_str(files[i].1.split_once('\n').unwrap().1).unwrap()
+        };
+        let (core, site) = (json(0), json(1));
+        let uplinks: Vec<&str> = site["connect"]["endpoints"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            uplinks,
+            [
+                "tls/router-core:7447?prio=0-7",
+                "tls/router-core:7447?prio=1-1",
+                "tls/router-core:7447?prio=2-2",
+                "tls/router-core:7447?prio=3-3"
+            ]
+        );
+        for router in [core, site] {
+            assert_eq!(router["transport"]["unicast"]["max_links"], json!(4));
         }
     }
 

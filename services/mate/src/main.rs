@@ -161,6 +161,10 @@ enum Command {
         /// Replay this robot's commands from an episode file.
         #[arg(long, value_name = "MCAP")]
         replay: Option<PathBuf>,
+        /// Copies of each command: 2 sends the second on the spare lane (another link of a
+        /// multi-link router hop), 1 only on the realtime lane.
+        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
+        command_copies: u8,
     },
     /// The recorder.
     Recorder {
@@ -486,6 +490,7 @@ async fn main() -> anyhow::Result<()> {
             console_cert,
             console_key,
             replay,
+            command_copies,
         } => {
             init_tracing("info");
             let kind = match (&console, &replay) {
@@ -504,6 +509,7 @@ async fn main() -> anyhow::Result<()> {
                     .zip(console_key)
                     .map(|(cert, key)| mate_gateway::console::TlsFiles { cert, key }),
                 replay_file: replay,
+                command_copies,
                 ..Default::default()
             };
             let session = open(&mesh).await?;

@@ -7,16 +7,19 @@
 //! - [`subscribe`] and [`serve`] move samples and queries out of Zenoh's callbacks into bounded
 //!   channels, counting what a full channel had to drop, so no callback ever blocks;
 //! - [`query`] asks a queryable and decodes its one reply;
+//! - [`Lane`] says which link of a multi-link router hop a message rides (its Zenoh priority);
 //! - [`clock`] holds the NTP-style offset estimation that gateways run against the authority;
 //! - [`Shutdown`] is the drain signal every service's `run` takes.
 
 pub mod clock;
 mod config;
 mod history;
+mod lane;
 mod shutdown;
 
 pub use config::{MeshConfig, Mode};
 pub use history::{DEFAULT_HISTORY_TICKS, History};
+pub use lane::Lane;
 pub use shutdown::Shutdown;
 
 use mate_codec::{CodecError, Wire, decode, encode, encoding_of};
@@ -82,13 +85,22 @@ pub struct Publisher<M> {
 }
 
 impl<M: Wire> Publisher<M> {
-    /// Declares a reliable publisher on `key` that blocks (rather than drops) under congestion.
+    /// Declares a reliable publisher on `key` that blocks (rather than drops) under congestion,
+    /// on the bulk lane.
     pub async fn declare(session: &Session, key: String) -> Result<Self, MeshError> {
+        Self::declare_on(session, key, Lane::Bulk).await
+    }
+
+    /// [`Publisher::declare`] on `lane`. Off the bulk lane messages are also express (sent at
+    /// once, not batched with later ones).
+    pub async fn declare_on(session: &Session, key: String, lane: Lane) -> Result<Self, MeshError> {
         let inner = session
             .declare_publisher(key)
             .encoding(encoding_of::<M>())
             .reliability(Reliability::Reliable)
             .congestion_control(CongestionControl::Block)
+            .priority(lane.priority())
+            .express(lane != Lane::Bulk)
             .await
             .map_err(zerr("declare publisher"))?;
         Ok(Self {
@@ -309,11 +321,24 @@ pub async fn query<Req: Wire, Rep: Wire>(
     request: &Req,
     timeout: Duration,
 ) -> Result<Rep, MeshError> {
+    query_on(session, key, request, timeout, Lane::Bulk).await
+}
+
+/// [`query`] on `lane` (its reply rides the same lane: Zenoh replies take the query's priority).
+pub async fn query_on<Req: Wire, Rep: Wire>(
+    session: &Session,
+    key: &str,
+    request: &Req,
+    timeout: Duration,
+    lane: Lane,
+) -> Result<Rep, MeshError> {
     let replies = session
         .get(key)
         .payload(encode(request))
         .encoding(encoding_of::<Req>())
         .timeout(timeout)
+        .priority(lane.priority())
+        .express(lane != Lane::Bulk)
         .await
         .map_err(zerr("get"))?;
     let reply = replies.recv_async().await.map_err(|_| MeshError::NoReply {
