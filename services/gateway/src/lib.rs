@@ -19,7 +19,9 @@ pub mod retarget;
 
 use mate_keyspace::{Keys, Role};
 use mate_mesh::clock::{ClockFilter, ClockSample};
-use mate_mesh::{MeshConfig, MeshError, Publisher, Shutdown, query, subscribe, wall_nanos};
+use mate_mesh::{
+    Lane, MeshConfig, MeshError, Publisher, Shutdown, query, query_on, subscribe, wall_nanos,
+};
 use mate_proto::v1;
 use operator::OperatorSource;
 use serde::Deserialize;
@@ -49,6 +51,10 @@ pub struct GatewayConfig {
     pub console_tls: Option<console::TlsFiles>,
     /// Replay the commands robot `robot` received in this episode file instead.
     pub replay_file: Option<PathBuf>,
+    /// How many copies of each command to send: 1 (realtime lane) or 2 (also the spare lane, so
+    /// a command crosses a multi-link router hop on two links and is late only when both stall;
+    /// see [`mate_mesh::Lane`]). The authority keeps the first copy to arrive.
+    pub command_copies: u8,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -65,6 +71,7 @@ impl Default for GatewayConfig {
             console_bind: None,
             console_tls: None,
             replay_file: None,
+            command_copies: 3,
             mesh: MeshConfig::default(),
         }
     }
@@ -103,6 +110,9 @@ pub enum GatewayError {
     /// The retargeting IK could not be built.
     #[error("cannot build the retargeter")]
     Retarget(#[from] retarget::RetargetError),
+    /// `command_copies` is not 1 or 2.
+    #[error("command_copies must be 1, 2 or 3, not {0}")]
+    CommandCopies(u8),
     /// Both a console and a replay were asked for.
     #[error("a gateway takes its commands from one source: console or replay, not both")]
     TwoSources,
@@ -117,9 +127,10 @@ pub struct GatewayReport {
     pub ticks_seen: u64,
     /// Times the gateway claimed its robot again from a restarted authority.
     pub reclaims: u64,
-    /// Realtime ticks answered on the clock because they had not arrived in time
-    /// ([`pacer::Pacer`]).
-    pub ticks_answered_unheard: u64,
+    /// Realtime targets not commanded because their slot was nearer than the one-way delay
+    /// when their turn came (at an episode's start, or after the gateway was held up;
+    /// [`pacer::Pacer::due`]).
+    pub targets_skipped: u64,
     /// Last clock estimate: authority minus gateway clock (ns) and round trip (ns).
     pub clock_offset_nanos: i64,
     /// Round-trip delay of the best clock sample (ns).
@@ -132,13 +143,15 @@ async fn clock_exchange(
     keys: &Keys,
 ) -> Result<(ClockSample, u64), MeshError> {
     let t0 = wall_nanos();
-    let reply: v1::ClockSyncReply = query(
+    // On the realtime lane: a sample taken behind a stalled bulk link would inflate the lead.
+    let reply: v1::ClockSyncReply = query_on(
         session,
         &keys.control_clock(),
         &v1::ClockSyncRequest {
             client_send_nanos: t0,
         },
         Duration::from_secs(2),
+        Lane::Realtime,
     )
     .await?;
     let t3 = wall_nanos();
@@ -218,21 +231,6 @@ pub async fn claim(
             reason: reply.reason,
         })
     }
-}
-
-/// The target of the next command: `wanted`, except that within one episode targets stay
-/// contiguous. A round-trip estimate that wobbles across a rounding edge would otherwise flip the
-/// lead between two values, aiming two commands at one tick (one dropped) and none at the next
-/// (held); so the lead only grows during an episode, at most once per change of the estimate.
-fn next_target(last: &mut Option<(String, u64)>, tick: &v1::Tick, wanted: u64) -> u64 {
-    let target = match last {
-        Some((episode, previous)) if *episode == tick.episode_id && *previous < wanted + 50 => {
-            wanted.max(*previous + 1)
-        }
-        _ => wanted,
-    };
-    *last = Some((tick.episode_id.clone(), target));
-    target
 }
 
 /// Runs the gateway until `shutdown`, with the operator source its config names: the console,
@@ -399,25 +397,12 @@ pub enum DriveEnd {
     AuthorityRestarted,
 }
 
-/// Jitter allowance of the realtime lead (ns).
-const LEAD_MARGIN_NANOS: i64 = 10_000_000;
+/// How often the clock offset and round trip are measured again. Four times a second keeps the
+/// eight-sample window at two seconds: a path that got slower or jittery shows within a second.
+pub const CLOCK_REFRESH: Duration = Duration::from_millis(250);
 
-/// How many ticks beyond `tick + 1` a realtime command must aim so that it arrives before its
-/// tick: the command answering tick `n` reaches the authority about one round trip after tick
-/// `n` was published, and tick `n + 1 + k` is stepped `(1 + k)` periods after it. On a LAN the
-/// lead is 0; across a wide-area link (80 ms round trip at 50 Hz) it is 4. Lockstep and batch
-/// episodes wait for the command of `n + 1`, so they never lead (and stay reproducible).
-pub fn lead_ticks(tick: &v1::Tick, round_trip_nanos: i64) -> u64 {
-    if tick.mode != v1::TickMode::Realtime as i32 || tick.period_nanos == 0 {
-        return 0;
-    }
-    let needed = round_trip_nanos.max(0) + LEAD_MARGIN_NANOS;
-    let periods = (needed as u64).div_ceil(tick.period_nanos);
-    periods.saturating_sub(1)
-}
-
-/// The command loop: one command per tick answered ([`pacer::Pacer`]), clock refreshed every
-/// second, until `shutdown` or until another authority instance than `instance` answers the
+/// The command loop: one command per target ([`pacer::Pacer`]), clock refreshed every
+/// [`CLOCK_REFRESH`], until `shutdown` or until another authority instance than `instance` answers the
 /// clock exchanges (the one claimed from restarted); counts go into `report`,
 /// and what it does is reported on `telemetry` (the console's status bar) when given.
 #[allow(clippy::too_many_arguments)]
@@ -435,8 +420,15 @@ pub async fn drive(
 ) -> Result<DriveEnd, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
     let _alive = mate_mesh::declare_alive(session, keys, Role::Gateway, &alive_id).await?;
-    let publisher: Publisher<v1::Command> =
-        Publisher::declare(session, keys.robot_cmd(config.robot)).await?;
+    let copies = usize::from(config.command_copies);
+    if !(1..=Lane::COMMAND.len()).contains(&copies) {
+        return Err(GatewayError::CommandCopies(config.command_copies));
+    }
+    let lanes = &Lane::COMMAND[..copies];
+    let mut publishers: Vec<Publisher<v1::Command>> = Vec::with_capacity(lanes.len());
+    for lane in lanes {
+        publishers.push(Publisher::declare_on(session, keys.robot_cmd(config.robot), *lane).await?);
+    }
     let mut ticks = subscribe(session, keys.tick(), 256).await?;
     let mut states = subscribe(session, keys.robot_state(config.robot), 256).await?;
     let mut worlds = if source.wants_world() {
@@ -451,7 +443,7 @@ pub async fn drive(
     let refresher = {
         let (session, keys, shutdown) = (session.clone(), keys.clone(), shutdown.clone());
         tokio::spawn(async move {
-            let mut refresh = tokio::time::interval(Duration::from_secs(1));
+            let mut refresh = tokio::time::interval(CLOCK_REFRESH);
             refresh.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
             loop {
                 tokio::select! {
@@ -473,20 +465,18 @@ pub async fn drive(
     };
     let mut end = DriveEnd::Shutdown;
     let mut latest_state: Option<v1::RobotState> = None;
+    // The tick of the newest state handed to the operator source: each state is handed once.
+    let mut state_handed: Option<u64> = None;
     let mut seq = wall_nanos();
-    let mut last_target: Option<(String, u64)> = None;
     let mut pacer = pacer::Pacer::default();
-    // The newest tick heard: its episode, mode and period frame every command.
+    // The newest tick heard: its episode and mode frame every command.
     let mut newest: Option<v1::Tick> = None;
     loop {
-        let estimate = *clock_rx.borrow();
-        let overdue_in = pacer
-            .overdue_at(
-                estimate.map_or(0, |e| e.offset_nanos),
-                estimate.map_or(0, |e| e.recent_delay_nanos),
-            )
+        let schedule = pacer::Schedule::from_estimate(clock_rx.borrow().as_ref());
+        let send_in = pacer
+            .next_send_at(&schedule)
             .map(|at| Duration::from_nanos(at.saturating_sub(wall_nanos() as i64).max(0) as u64));
-        let answer = tokio::select! {
+        let target = tokio::select! {
             _ = shutdown.wait() => break,
             Ok(answered_by) = &mut restarted => {
                 tracing::info!(robot = config.robot, instance = answered_by, "the authority restarted");
@@ -502,18 +492,21 @@ pub async fn drive(
             Some(sample) = ticks.rx.recv() => {
                 let Ok(tick) = sample.decode::<v1::Tick>() else { continue };
                 report.ticks_seen += 1;
-                let answer = pacer.heard(&tick);
+                let target = pacer.heard(&tick);
                 if newest.as_ref().is_none_or(|n| n.episode_id != tick.episode_id || tick.seq > n.seq) {
                     newest = Some(tick);
                 }
-                answer
+                target
             }
-            _ = tokio::time::sleep(overdue_in.unwrap_or(Duration::from_secs(3600))), if overdue_in.is_some() => {
-                report.ticks_answered_unheard += 1;
-                pacer.overdue()
+            _ = tokio::time::sleep(send_in.unwrap_or(Duration::from_secs(3600))), if send_in.is_some() => {
+                let (target, skipped) = pacer
+                    .due(wall_nanos() as i64, &schedule)
+                    .expect("a send time implies a target");
+                report.targets_skipped += skipped;
+                Some(target)
             }
         };
-        let (Some(answered), Some(tick)) = (answer, newest.as_ref()) else {
+        let (Some(target_tick), Some(tick)) = (target, newest.as_ref()) else {
             continue;
         };
         // States of a tick are published before the tick itself: take them first.
@@ -533,14 +526,15 @@ pub async fn drive(
                 source.observe_world(&world);
             }
         }
+        // The newest state of this episode's timeline that the source has not seen yet; none
+        // when nothing newer came in (the source then coasts on what it knows).
+        let fresh = latest_state
+            .as_ref()
+            .filter(|s| s.tick < target_tick && state_handed.is_none_or(|h| s.tick > h));
+        state_handed = fresh.map(|s| s.tick).or(state_handed);
+        let body = source.command(target_tick, fresh);
+        let lead = target_tick.saturating_sub(tick.seq + 1);
         let estimate = *clock_rx.borrow();
-        let wanted = answered + 1 + lead_ticks(tick, estimate.map_or(0, |e| e.recent_delay_nanos));
-        let target_tick = next_target(&mut last_target, tick, wanted);
-        let lead = target_tick - answered - 1;
-        let body = source.command(
-            target_tick,
-            latest_state.as_ref().filter(|s| s.tick == answered),
-        );
         let offset = estimate.map_or(0, |e| e.offset_nanos);
         seq += 1;
         let command = v1::Command {
@@ -554,7 +548,10 @@ pub async fn drive(
             body: Some(v1::WholeBodyCommand::from(&body)),
             claim_token: token,
         };
-        publisher.put(&command).await?;
+        let bytes = mate_codec::encode(&command);
+        for publisher in &publishers {
+            publisher.put_encoded(bytes.clone()).await?;
+        }
         report.commands_sent += 1;
         if let Some(telemetry) = &telemetry {
             telemetry.send_replace(console::DriveTelemetry {
@@ -571,47 +568,4 @@ pub async fn drive(
         report.clock_delay_nanos = estimate.delay_nanos;
     }
     Ok(end)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn realtime_commands_lead_by_the_round_trip_and_lockstep_never_does() {
-        let tick = |mode: v1::TickMode| v1::Tick {
-            mode: mode as i32,
-            period_nanos: 20_000_000,
-            ..v1::Tick::default()
-        };
-        assert_eq!(lead_ticks(&tick(v1::TickMode::Realtime), 300_000), 0);
-        assert_eq!(lead_ticks(&tick(v1::TickMode::Realtime), 80_000_000), 4);
-        assert_eq!(lead_ticks(&tick(v1::TickMode::Lockstep), 80_000_000), 0);
-        assert_eq!(lead_ticks(&tick(v1::TickMode::Batch), 80_000_000), 0);
-    }
-
-    fn tick(mode: v1::TickMode) -> v1::Tick {
-        v1::Tick {
-            period_nanos: 20_000_000,
-            mode: mode as i32,
-            ..Default::default()
-        }
-    }
-
-    #[test]
-    fn targets_stay_contiguous_when_the_lead_wobbles() {
-        let mut last = None;
-        let mut t = tick(v1::TickMode::Realtime);
-        t.episode_id = "a".into();
-        let mut targets = Vec::new();
-        for (seq, lead) in [(0, 4), (1, 5), (2, 4), (3, 4), (4, 5), (5, 4)] {
-            t.seq = seq;
-            targets.push(next_target(&mut last, &t, seq + 1 + lead));
-        }
-        assert_eq!(targets, vec![5, 7, 8, 9, 10, 11]);
-        // A new episode starts over.
-        t.episode_id = "b".into();
-        t.seq = 0;
-        assert_eq!(next_target(&mut last, &t, 1), 1);
-    }
 }

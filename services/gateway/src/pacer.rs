@@ -1,48 +1,111 @@
-//! Which tick each command answers, and when: the gateway's side of the tick protocol.
+//! Which tick each command aims at, and when it is sent: the gateway's side of the tick protocol.
 //!
-//! A command answers a tick `n` and aims at `n + 1` (plus the realtime lead). In `lockstep` and
-//! `batch` the gateway answers every tick it hears, when it hears it: those episodes wait for
-//! the command, so arrival order is the schedule. In `realtime` the authority steps on its wall
-//! clock whether or not a tick reached the gateway in time, so the gateway also keeps the
-//! authority's clock: from the newest tick heard (its seq and its authority wall time) and the
-//! clock offset it knows when every later tick is published, and a tick that has not arrived
-//! [`OVERDUE_GRACE_NANOS`] after it was due (one-way delay included) is answered anyway, from the
-//! newest state it has. A tick held up behind a lost packet on the way down therefore no longer
-//! holds up the commands for the ticks after it. The tick, when it does arrive, is not answered
-//! again. At most [`MAX_COAST_TICKS`] ticks are answered unheard in a row: past that the
-//! authority is gone or the episode over, and the gateway waits for ticks again.
+//! In `lockstep` and `batch` the authority waits for the commands, so arrival order is the
+//! schedule: every tick `n` heard is answered at once by a command aimed at `n + 1`.
+//!
+//! In `realtime` the authority selects the commands aimed at tick `m` at a fixed instant, the
+//! tick's slot (`Tick::slot_wall_nanos`: episode start + `m` periods on its wall clock), whether
+//! or not anything arrived. So the gateway keeps that grid on its own clock (the newest tick's
+//! slot and the clock offset) and sends the command for `m` when there is just enough time left
+//! for it to arrive: [`Schedule::ahead_nanos`] before the slot, half the recent round trip plus
+//! a jitter margin. It aims at the targets one after another, from the newest state it has then;
+//! a target whose slot is nearer than the one-way delay (at the start, or after the gateway was
+//! held up) is skipped, since its command would arrive late. Two things follow:
+//!
+//! - a command's age at its tick (authority time of the slot minus the time it was sent) is
+//!   [`Schedule::ahead_nanos`], whatever the jitter on the way down: the ticks a gateway hears
+//!   only move the grid's anchor and bring newer states, they no longer clock the commands; a
+//!   tick held up behind a lost packet holds up nothing;
+//! - the lead over the newest tick heard is whatever the round trip makes it, in whole ticks or
+//!   not, with no rounding up to a period.
+//!
+//! At most [`MAX_COAST_TICKS`] targets beyond the newest tick heard are commanded: past that the
+//! authority is gone or the episode is over, and the gateway waits for ticks again.
 
+use mate_mesh::clock::ClockEstimate;
 use mate_proto::v1;
 
-/// How long after a realtime tick was due at the gateway (its authority wall time, the clock
-/// offset and half the round trip) it is answered unheard (ns). The realtime lead keeps at least
-/// 10 ms spare (`LEAD_MARGIN_NANOS`), so a command sent this late is still on time.
-pub const OVERDUE_GRACE_NANOS: i64 = 5_000_000;
-
-/// Ticks answered unheard in a row before the gateway stops coasting on its clock (0.5 s at
-/// 50 Hz, longer than a TCP retransmission timeout of a lost segment).
+/// Targets commanded beyond the newest tick heard before the gateway stops sending on its clock
+/// (0.5 s at 50 Hz, longer than a TCP retransmission timeout of a lost segment), not counting
+/// the ticks the round trip itself keeps in flight.
 pub const MAX_COAST_TICKS: u64 = 25;
 
-/// The newest tick heard: where the authority's timeline is anchored.
+/// Least jitter margin of a realtime command (ns): what the authority's own step-to-step timing
+/// wobbles by on a loaded machine.
+pub const MIN_MARGIN_NANOS: i64 = 5_000_000;
+
+/// Most jitter margin (ns): a round-trip sample held up behind a retransmission must not push
+/// every command that far ahead.
+pub const MAX_MARGIN_NANOS: i64 = 30_000_000;
+
+/// When realtime commands go out, from the gateway's clock estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Schedule {
+    /// Authority clock minus gateway clock (ns).
+    pub offset_nanos: i64,
+    /// Expected one-way delay to the authority (ns): half the recent round trip.
+    pub one_way_nanos: i64,
+    /// Spare time for jitter (ns).
+    pub margin_nanos: i64,
+}
+
+impl Schedule {
+    /// The schedule from a clock estimate: the one-way delay is half the median of the recent
+    /// round trips, the margin three standard deviations of the round trip's jitter (about four
+    /// of the one-way delay's), within [`MIN_MARGIN_NANOS`]..=[`MAX_MARGIN_NANOS`]. Measured
+    /// through the Compose WAN (40 ± 5 ms each way, a FIFO queue, so one slow packet slows every
+    /// packet behind it): half the window's spread as the margin left 3 % of the commands late;
+    /// the whole spread kept them on time but a round trip held up by a retransmission pushed it
+    /// to the maximum for the window's two seconds, and the age with it.
+    pub fn from_estimate(estimate: Option<&ClockEstimate>) -> Self {
+        let Some(e) = estimate else {
+            return Self {
+                margin_nanos: MIN_MARGIN_NANOS,
+                ..Self::default()
+            };
+        };
+        Self {
+            offset_nanos: e.offset_nanos,
+            one_way_nanos: e.recent_delay_nanos.max(0) / 2,
+            margin_nanos: (3 * e.jitter_nanos).clamp(MIN_MARGIN_NANOS, MAX_MARGIN_NANOS),
+        }
+    }
+
+    /// How long before its tick's slot a command is sent (ns): its age when it applies.
+    pub fn ahead_nanos(&self) -> i64 {
+        self.one_way_nanos + self.margin_nanos
+    }
+}
+
+/// The newest tick heard: where the authority's grid is anchored.
 #[derive(Debug, Clone, PartialEq)]
 struct Anchor {
     seq: u64,
-    wall_nanos: i64,
+    slot_wall_nanos: i64,
     period_nanos: i64,
 }
 
-/// The gateway's schedule of answers.
+impl Anchor {
+    /// The slot of tick `m` on the authority's clock.
+    fn slot(&self, m: u64) -> i64 {
+        self.slot_wall_nanos + (m as i64 - self.seq as i64) * self.period_nanos
+    }
+}
+
+/// The gateway's schedule of commands.
 #[derive(Debug, Default)]
 pub struct Pacer {
     episode: Option<String>,
     realtime: bool,
     anchor: Option<Anchor>,
-    /// The newest tick answered, heard or not.
-    answered: Option<u64>,
+    /// The newest target commanded (or skipped).
+    last_target: Option<u64>,
 }
 
 impl Pacer {
-    /// A tick was heard: the tick to answer now, if it has not been answered already.
+    /// A tick was heard. Lockstep and batch: the target to command now (`seq + 1`), unless done
+    /// already. Realtime: `None`, the clock decides ([`Pacer::next_send_at`]); the tick anchors
+    /// the grid.
     pub fn heard(&mut self, tick: &v1::Tick) -> Option<u64> {
         if self.episode.as_deref() != Some(tick.episode_id.as_str()) {
             *self = Self {
@@ -52,44 +115,63 @@ impl Pacer {
         }
         self.realtime = tick.mode == v1::TickMode::Realtime as i32 && tick.period_nanos > 0;
         if self.anchor.as_ref().is_none_or(|a| tick.seq > a.seq) {
+            // An authority from before the slot field stamps only the publish time.
+            let slot = if tick.slot_wall_nanos > 0 {
+                tick.slot_wall_nanos
+            } else {
+                tick.wall_time_nanos
+            };
             self.anchor = Some(Anchor {
                 seq: tick.seq,
-                wall_nanos: tick.wall_time_nanos as i64,
+                slot_wall_nanos: slot as i64,
                 period_nanos: tick.period_nanos as i64,
             });
         }
-        if self.answered.is_some_and(|a| a >= tick.seq) {
+        if self.realtime {
             return None;
         }
-        self.answered = Some(tick.seq);
-        Some(tick.seq)
+        let target = tick.seq + 1;
+        if self.last_target.is_some_and(|t| t >= target) {
+            return None;
+        }
+        self.last_target = Some(target);
+        Some(target)
     }
 
-    /// When (gateway wall clock, UNIX ns) the next unanswered tick is overdue, given the clock
-    /// offset (authority − gateway) and the round trip; `None` outside realtime, before any
-    /// tick, or after coasting [`MAX_COAST_TICKS`].
-    pub fn overdue_at(&self, offset_nanos: i64, round_trip_nanos: i64) -> Option<i64> {
+    /// The next target to command in realtime.
+    fn next_target(&self) -> Option<(u64, &Anchor)> {
         if !self.realtime {
             return None;
         }
         let anchor = self.anchor.as_ref()?;
-        let next = self.answered? + 1;
-        let ahead = next.checked_sub(anchor.seq)?;
-        if ahead > MAX_COAST_TICKS {
-            return None;
-        }
-        Some(
-            anchor.wall_nanos + ahead as i64 * anchor.period_nanos - offset_nanos
-                + round_trip_nanos.max(0) / 2
-                + OVERDUE_GRACE_NANOS,
-        )
+        let next = self.last_target.map_or(anchor.seq + 1, |t| t + 1);
+        Some((next, anchor))
     }
 
-    /// The next tick is overdue (its [`Pacer::overdue_at`] passed): the tick to answer unheard.
-    pub fn overdue(&mut self) -> Option<u64> {
-        let next = self.answered? + 1;
-        self.answered = Some(next);
-        Some(next)
+    /// When (gateway wall clock, UNIX ns) the next realtime command is to be sent; `None`
+    /// outside realtime, before any tick, or once [`MAX_COAST_TICKS`] targets beyond the newest
+    /// tick heard have been commanded.
+    pub fn next_send_at(&self, schedule: &Schedule) -> Option<i64> {
+        let (next, anchor) = self.next_target()?;
+        let in_flight = (schedule.ahead_nanos() / anchor.period_nanos.max(1)).max(0) as u64 + 1;
+        if next > anchor.seq + in_flight + MAX_COAST_TICKS {
+            return None;
+        }
+        Some(anchor.slot(next) - schedule.offset_nanos - schedule.ahead_nanos())
+    }
+
+    /// The send time has come (`now_nanos`, gateway clock): the target to command now, and how
+    /// many targets before it were skipped because their command could no longer arrive in
+    /// time (their slot is nearer than the one-way delay).
+    pub fn due(&mut self, now_nanos: i64, schedule: &Schedule) -> Option<(u64, u64)> {
+        let (mut target, anchor) = self.next_target()?;
+        let mut skipped = 0;
+        while anchor.slot(target) - schedule.offset_nanos - now_nanos < schedule.one_way_nanos {
+            target += 1;
+            skipped += 1;
+        }
+        self.last_target = Some(target);
+        Some((target, skipped))
     }
 }
 
@@ -98,24 +180,36 @@ mod tests {
     use super::*;
 
     const PERIOD: i64 = 20_000_000;
+    const SLOT0: i64 = 1_000_000_000_000;
 
     fn tick(seq: u64, mode: v1::TickMode) -> v1::Tick {
         v1::Tick {
             seq,
             sim_time_nanos: seq * PERIOD as u64,
-            wall_time_nanos: 1_000_000_000_000 + seq * PERIOD as u64,
+            // Published 7 ms after its slot (the step's time).
+            wall_time_nanos: (SLOT0 + seq as i64 * PERIOD + 7_000_000) as u64,
             period_nanos: PERIOD as u64,
             episode_id: "ep".into(),
             mode: mode as i32,
+            slot_wall_nanos: (SLOT0 + seq as i64 * PERIOD) as u64,
+        }
+    }
+
+    /// 80 ms round trip, authority 3 ms behind the gateway, 15 ms margin.
+    fn wan() -> Schedule {
+        Schedule {
+            offset_nanos: -3_000_000,
+            one_way_nanos: 40_000_000,
+            margin_nanos: 15_000_000,
         }
     }
 
     #[test]
     fn lockstep_answers_each_tick_heard_and_never_on_the_clock() {
         let mut p = Pacer::default();
-        assert_eq!(p.heard(&tick(0, v1::TickMode::Lockstep)), Some(0));
-        assert_eq!(p.overdue_at(0, 80_000_000), None);
-        assert_eq!(p.heard(&tick(1, v1::TickMode::Lockstep)), Some(1));
+        assert_eq!(p.heard(&tick(0, v1::TickMode::Lockstep)), Some(1));
+        assert_eq!(p.next_send_at(&wan()), None);
+        assert_eq!(p.heard(&tick(1, v1::TickMode::Lockstep)), Some(2));
         assert_eq!(
             p.heard(&tick(1, v1::TickMode::Lockstep)),
             None,
@@ -124,40 +218,70 @@ mod tests {
     }
 
     #[test]
-    fn a_realtime_tick_held_up_is_answered_on_the_clock_and_not_again_when_it_arrives() {
+    fn realtime_commands_go_out_one_way_plus_margin_before_their_slot() {
         let mut p = Pacer::default();
-        let rtt = 80_000_000;
-        let offset = -3_000_000; // the authority's clock is 3 ms behind the gateway's
-        assert_eq!(p.heard(&tick(10, v1::TickMode::Realtime)), Some(10));
-        // Tick 11 is published at anchor + 1 period on the authority's clock, reaches the
-        // gateway half a round trip later; 5 ms after that it is overdue.
-        let due = p.overdue_at(offset, rtt).unwrap();
-        assert_eq!(
-            due,
-            1_000_000_000_000 + 11 * PERIOD + 3_000_000 + 40_000_000 + OVERDUE_GRACE_NANOS
-        );
-        assert_eq!(p.overdue(), Some(11));
-        assert_eq!(p.overdue_at(offset, rtt), Some(due + PERIOD));
-        assert_eq!(p.overdue(), Some(12));
-        // The held-up ticks arrive in a burst: 11 and 12 were answered, 13 was not.
-        assert_eq!(p.heard(&tick(11, v1::TickMode::Realtime)), None);
-        assert_eq!(p.heard(&tick(12, v1::TickMode::Realtime)), None);
-        assert_eq!(p.heard(&tick(13, v1::TickMode::Realtime)), Some(13));
+        let s = wan();
+        assert_eq!(p.heard(&tick(0, v1::TickMode::Realtime)), None);
+        // Tick 0 reaches the gateway 42 ms after its slot (+ the 3 ms offset on its clock).
+        let now = SLOT0 + 3_000_000 + 42_000_000;
+        // Targets 1..=4 have slots nearer than the one-way delay: skipped. 5's slot is 100 ms
+        // after tick 0's, 58 ms from now: sent at once.
+        assert_eq!(p.due(now, &s), Some((5, 4)));
+        // 6 goes out 55 ms (one way + margin) before its slot, on the gateway's clock.
+        let at = p.next_send_at(&s).unwrap();
+        assert_eq!(at, SLOT0 + 6 * PERIOD + 3_000_000 - 55_000_000);
+        assert_eq!(p.due(at, &s), Some((6, 0)));
+        // Every later target follows one period apart, heard ticks or not.
+        let next = p.next_send_at(&s).unwrap();
+        assert_eq!(next - at, PERIOD);
+        assert_eq!(p.heard(&tick(1, v1::TickMode::Realtime)), None);
+        assert_eq!(p.next_send_at(&s), Some(next));
+        // A gateway held up for 60 ms skips the targets it can no longer make.
+        assert_eq!(p.due(next + 60_000_000, &s), Some((10, 3)));
     }
 
     #[test]
     fn coasting_stops_when_the_authority_falls_silent_and_a_new_episode_starts_afresh() {
         let mut p = Pacer::default();
+        let s = wan();
         p.heard(&tick(5, v1::TickMode::Realtime));
-        let mut coasted = 0;
-        while p.overdue_at(0, 0).is_some() {
-            p.overdue();
-            coasted += 1;
+        let mut sent = Vec::new();
+        while let Some(at) = p.next_send_at(&s) {
+            sent.push(p.due(at, &s).unwrap());
         }
-        assert_eq!(coasted, MAX_COAST_TICKS);
+        // In flight (55 ms ahead: 3 slots) plus the coasting allowance, beyond tick 5.
+        assert_eq!(sent.last().unwrap().0, 5 + 3 + MAX_COAST_TICKS);
+        assert!(sent.iter().all(|(_, skipped)| *skipped == 0));
         let mut next = tick(0, v1::TickMode::Realtime);
         next.episode_id = "ep2".into();
-        assert_eq!(p.heard(&next), Some(0));
-        assert!(p.overdue_at(0, 0).is_some());
+        p.heard(&next);
+        assert!(p.next_send_at(&s).is_some());
+    }
+
+    #[test]
+    fn the_margin_follows_the_round_trips_jitter_within_bounds() {
+        let e = |recent, jitter| ClockEstimate {
+            offset_nanos: 1,
+            delay_nanos: recent,
+            recent_delay_nanos: recent,
+            jitter_nanos: jitter,
+            samples: 8,
+        };
+        let lan = Schedule::from_estimate(Some(&e(300_000, 100_000)));
+        assert_eq!(
+            (lan.one_way_nanos, lan.margin_nanos),
+            (150_000, MIN_MARGIN_NANOS)
+        );
+        let wan = Schedule::from_estimate(Some(&e(84_000_000, 7_000_000)));
+        assert_eq!(
+            (wan.one_way_nanos, wan.margin_nanos),
+            (42_000_000, 21_000_000)
+        );
+        let stalled = Schedule::from_estimate(Some(&e(84_000_000, 100_000_000)));
+        assert_eq!(stalled.margin_nanos, MAX_MARGIN_NANOS);
+        assert_eq!(
+            Schedule::from_estimate(None).ahead_nanos(),
+            MIN_MARGIN_NANOS
+        );
     }
 }

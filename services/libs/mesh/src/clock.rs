@@ -51,6 +51,10 @@ pub struct ClockEstimate {
     /// window's minimum keeps the old, fast sample until it rolls out, and it ignores one
     /// exchange held up by a retransmission.
     pub recent_delay_nanos: i64,
+    /// How much the round trip jitters (ns): a standard deviation estimated from the window's
+    /// interquartile range (IQR / 1.35, exact for normal jitter), so that one or two samples held
+    /// up behind a retransmission do not count.
+    pub jitter_nanos: i64,
     /// Samples held.
     pub samples: usize,
 }
@@ -98,10 +102,15 @@ impl ClockFilter {
             .collect();
         recent.sort_unstable();
         let recent = recent[recent.len() / 2];
+        let mut all: Vec<i64> = self.samples.iter().map(ClockSample::delay_nanos).collect();
+        all.sort_unstable();
+        let n = all.len();
+        let iqr = all[(3 * n / 4).min(n - 1)] - all[n / 4];
         Some(ClockEstimate {
             offset_nanos: best.offset_nanos(),
             delay_nanos: best.delay_nanos(),
             recent_delay_nanos: recent,
+            jitter_nanos: iqr * 100 / 135,
             samples: self.samples.len(),
         })
     }
@@ -133,6 +142,28 @@ mod tests {
             "the window's best sample is still the LAN's"
         );
         assert_eq!(e.recent_delay_nanos, 80_000_000);
+        // A path that has just changed counts as jitter until the window holds only its samples.
+        assert!(e.jitter_nanos > 50_000_000, "{}", e.jitter_nanos);
+    }
+
+    #[test]
+    fn jitter_comes_from_the_interquartile_range_and_ignores_a_stalled_exchange() {
+        let mut f = ClockFilter::new(8);
+        // Round trips of 80, 82, ..., 92 ms and one held up by a retransmission (300 ms).
+        for (i, rtt_ms) in [80, 82, 84, 86, 88, 90, 92, 300].into_iter().enumerate() {
+            let t0 = i as u64 * 250_000_000;
+            let half = rtt_ms * 500_000;
+            f.add(ClockSample {
+                t0,
+                t1: t0 + half,
+                t2: t0 + half,
+                t3: t0 + 2 * half,
+            });
+        }
+        let e = f.estimate().unwrap();
+        // Quartiles 84 and 92 ms: IQR 8 ms, a standard deviation of about 5.9 ms.
+        assert_eq!(e.jitter_nanos, 8_000_000 * 100 / 135);
+        assert_eq!(e.delay_nanos, 80_000_000);
     }
 
     #[test]
