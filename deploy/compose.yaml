@@ -4,7 +4,9 @@
 #   wan   the long-haul link between the two routers (tc netem shapes it in the WAN test)
 #   site  the remote site: its edge router and the operators' two gateways
 # Gateways are clients of the edge router only (scouting and gossip off), so its ACL sees every
-# message they send; each may drive only its own robot (deploy/config/assignment.toml).
+# message they send; each may drive only its own robot (deploy/config/assignment.toml). The two
+# routers are joined by one link per lane, and gateways send every command once per command lane
+# (--command-copies 3; ARCHITECTURE.md, "Commands ride their own lanes").
 #
 # Before `up`: images (deploy/docker/build-images.sh), certificates and router configs:
 #   deploy/tls/gen-certs.sh && mate acl --assignment deploy/config/assignment.toml --out deploy/tls/out
@@ -90,7 +92,8 @@ services:
     <<: *client
     command: ["gateway", "--session", "compose", "--mode", "client",
               "--zenoh-config", "/tls/client-gateway-alice.json5",
-              "--robot", "0", "--device", "alice-headset", "--seed", "7"]
+              "--robot", "0", "--device", "alice-headset", "--seed", "7",
+              "--command-copies", "3"]
     cap_add: [NET_ADMIN]
     networks: [site]
     depends_on: [router-site]
@@ -99,7 +102,8 @@ services:
     <<: *client
     command: ["gateway", "--session", "compose", "--mode", "client",
               "--zenoh-config", "/tls/client-gateway-bob.json5",
-              "--robot", "1", "--device", "bob-headset", "--seed", "7"]
+              "--robot", "1", "--device", "bob-headset", "--seed", "7",
+              "--command-copies", "3"]
     cap_add: [NET_ADMIN]
     networks: [site]
     depends_on: [router-site]

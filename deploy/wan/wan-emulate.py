@@ -16,6 +16,7 @@ did as one JSON line.
 
 import argparse
 import fcntl
+import gc
 import heapq
 import json
 import os
@@ -54,6 +55,16 @@ def main():
     p.add_argument("--table", type=int, default=117)
     args = p.parse_args()
     rng = random.Random(args.seed)
+    # The emulator is the network: a machine busy with the mesh must not deschedule it, or every
+    # packet through it waits (measured without this: forwarded up to 92 ms after due on this
+    # 2-core VM). Real-time scheduling where allowed, and no garbage-collector pauses (the loop
+    # makes no reference cycles).
+    gc.disable()
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        scheduling = "SCHED_FIFO 50"
+    except (AttributeError, PermissionError, OSError) as err:
+        scheduling = f"default ({err})"
 
     fd = os.open("/dev/net/tun", os.O_RDWR)
     fcntl.ioctl(fd, TUNSETIFF, struct.pack("16sH", args.tun.encode(), IFF_TUN | IFF_NO_PI))
@@ -70,11 +81,12 @@ def main():
     for dev in ("all", "default", args.dev, args.tun):
         sysctl(f"net/ipv4/conf/{dev}/rp_filter", "0")
 
-    stats = {"dev": args.dev, "received": 0, "dropped": 0, "forwarded": 0, "delay_ms_sum": 0.0}
+    stats = {"dev": args.dev, "scheduling": scheduling, "received": 0, "dropped": 0, "forwarded": 0, "delay_ms_sum": 0.0,
+             "late_ms_max": 0.0, "late_over_5ms": 0}
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     signal.signal(signal.SIGINT, lambda *_: stopping.append(1))
-    print(json.dumps({"ready": args.dev}), flush=True)
+    print(json.dumps({"ready": args.dev, "scheduling": scheduling}), flush=True)
 
     queue = []  # (due, seq, packet)
     seq = 0
@@ -103,9 +115,15 @@ def main():
                 seq += 1
                 heapq.heappush(queue, (due, seq, packet))
         while queue and queue[0][0] <= now:
-            _, _, packet = heapq.heappop(queue)
+            due, _, packet = heapq.heappop(queue)
             os.write(fd, packet)
             stats["forwarded"] += 1
+            # How late this emulator itself was (a loaded machine descheduling it): every
+            # packet behind is held up as well, on every connection through it.
+            late_ms = (now - due) * 1000.0
+            stats["late_ms_max"] = round(max(stats["late_ms_max"], late_ms), 1)
+            if late_ms > 5.0:
+                stats["late_over_5ms"] += 1
 
     sh("ip", "rule", "add", "pref", "0", "lookup", "local", check=False)
     sh("ip", "rule", "del", "pref", "200", "lookup", "local", check=False)

@@ -51,9 +51,10 @@ pub struct GatewayConfig {
     pub console_tls: Option<console::TlsFiles>,
     /// Replay the commands robot `robot` received in this episode file instead.
     pub replay_file: Option<PathBuf>,
-    /// How many copies of each command to send: 1 (realtime lane) or 2 (also the spare lane, so
-    /// a command crosses a multi-link router hop on two links and is late only when both stall;
-    /// see [`mate_mesh::Lane`]). The authority keeps the first copy to arrive.
+    /// How many copies of each command to send, one per command lane ([`mate_mesh::Lane`]):
+    /// 1 (the default: a LAN or one process, where a copy is pure overhead) to 3. Behind a
+    /// multi-link router hop (`mate acl`'s site router) each copy crosses on its own link, and a
+    /// command is late only when all of them stall; the authority keeps the first to arrive.
     pub command_copies: u8,
     /// How to join the mesh.
     pub mesh: MeshConfig,
@@ -71,7 +72,7 @@ impl Default for GatewayConfig {
             console_bind: None,
             console_tls: None,
             replay_file: None,
-            command_copies: 3,
+            command_copies: 1,
             mesh: MeshConfig::default(),
         }
     }

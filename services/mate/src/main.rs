@@ -161,9 +161,10 @@ enum Command {
         /// Replay this robot's commands from an episode file.
         #[arg(long, value_name = "MCAP")]
         replay: Option<PathBuf>,
-        /// Copies of each command: 2 sends the second on the spare lane (another link of a
-        /// multi-link router hop), 1 only on the realtime lane.
-        #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u8).range(1..=3))]
+        /// Copies of each command, one per command lane: behind a site router made by `mate acl`
+        /// (one link per lane to the core) use 3, so that a command is late only when all three
+        /// links stall at once; 1 on a LAN.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=3))]
         command_copies: u8,
     },
     /// The recorder.

@@ -131,7 +131,11 @@ impl Mesh {
             .args(["-p", &self.project])
             .args(args)
             .env("MATE_TLS_DIR", &self.tls)
-            .env("MATE_LOG", "info"))
+            // The containers' log filter: MATE_LOG as set for the test, else `info`.
+            .env(
+                "MATE_LOG",
+                std::env::var("MATE_LOG").unwrap_or_else(|_| "info".into()),
+            ))
     }
 
     pub(crate) fn compose_ok(&self, args: &[&str]) -> String {
@@ -331,7 +335,20 @@ impl Drop for Mesh {
     fn drop(&mut self) {
         // TLS link trouble seen by any service (a one-process trial saw links reset with
         // "handshake not complete" under modest load): counted from every container's log.
-        let logs = text(&self.compose(&["logs", "--no-color"])).to_lowercase();
+        let logs = text(&self.compose(&["logs", "--no-color"]));
+        // MATE_COMPOSE_LOGS=DIR keeps every container's whole log as DIR/<project>.log.
+        if let Some(dir) = std::env::var_os("MATE_COMPOSE_LOGS") {
+            let path = PathBuf::from(dir).join(format!("{}.log", self.project));
+            match std::fs::write(&path, &logs) {
+                Ok(()) => println!("LOGS {}: {}", self.project, path.display()),
+                Err(e) => println!(
+                    "LOGS {}: cannot write {}: {e}",
+                    self.project,
+                    path.display()
+                ),
+            }
+        }
+        let logs = logs.to_lowercase();
         let count = |needle: &str| logs.lines().filter(|l| l.contains(needle)).count();
         println!(
             "FIGURES {}: log lines: {} \"handshake not complete\", {} mentioning \"handshake\", {} \"closed\", {} warnings, {} errors",
@@ -460,17 +477,24 @@ pub(crate) struct TickStatus {
 pub(crate) struct Recorded {
     pub(crate) robots: BTreeMap<u32, BTreeMap<u64, TickStatus>>,
     pub(crate) tick_wall_nanos: BTreeMap<u64, u64>,
+    /// Per tick: its published wall time minus its slot (how late the authority stepped), ns.
+    pub(crate) tick_behind_nanos: BTreeMap<u64, i64>,
+    /// Per tick: its slot (authority wall clock), ns.
+    pub(crate) tick_slot_nanos: BTreeMap<u64, i64>,
     pub(crate) ended: Option<v1::EpisodeEnded>,
     pub(crate) probe_commands: u64,
-    /// Per robot: (target tick, gateway send time with its clock offset applied) of every
-    /// command the recorder heard.
-    pub(crate) commands: BTreeMap<u32, Vec<(u64, i64)>>,
+    /// Per robot: (target tick, gateway send time with its clock offset applied, the
+    /// recorder's receive time, the gateway's clock offset estimate) of every command the
+    /// recorder heard (the first copy of each).
+    pub(crate) commands: BTreeMap<u32, Vec<(u64, i64, i64, i64)>>,
 }
 
 pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded {
     let mut rec = Recorded {
         robots: BTreeMap::new(),
         tick_wall_nanos: BTreeMap::new(),
+        tick_behind_nanos: BTreeMap::new(),
+        tick_slot_nanos: BTreeMap::new(),
         ended: None,
         probe_commands: 0,
         commands: BTreeMap::new(),
@@ -498,6 +522,9 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
                 "mate.v1.Tick" => {
                     let t: v1::Tick = mate_codec::decode_untagged(&message.data).expect("Tick");
                     rec.tick_wall_nanos.insert(t.seq, t.wall_time_nanos);
+                    rec.tick_behind_nanos
+                        .insert(t.seq, t.wall_time_nanos as i64 - t.slot_wall_nanos as i64);
+                    rec.tick_slot_nanos.insert(t.seq, t.slot_wall_nanos as i64);
                 }
                 "mate.v1.Event" => {
                     let e: v1::Event = mate_codec::decode_untagged(&message.data).expect("Event");
@@ -514,6 +541,8 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
                     rec.commands.entry(c.robot_index).or_default().push((
                         c.target_tick,
                         c.sent_wall_nanos as i64 + c.clock_offset_nanos,
+                        message.publish_time as i64,
+                        c.clock_offset_nanos,
                     ));
                 }
                 _ => {}

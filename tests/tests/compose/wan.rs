@@ -61,7 +61,7 @@ fn wan_profile_applies_commands_with_bounded_age() {
     for (robot, commands) in &rec.commands {
         let mut leads: BTreeMap<i64, (u64, u64)> = BTreeMap::new();
         let statuses = &rec.robots[robot];
-        for &(target, sent) in commands {
+        for &(target, sent, _, _) in commands {
             let published = rec
                 .tick_wall_nanos
                 .iter()
@@ -79,6 +79,71 @@ fn wan_profile_applies_commands_with_bounded_age() {
             "FIGURES {test}: robot {robot}: commands by lead (sent, not fresh at target): {leads:?}"
         );
     }
+    // Where the ticks without a fresh command fall: runs of consecutive ticks (first tick,
+    // length). Runs shared by both robots point at the path or the machine, lone ones at one
+    // robot's commands; long runs at a stall, single ticks at jitter.
+    for (robot, statuses) in &rec.robots {
+        let mut runs: Vec<(u64, u64)> = Vec::new();
+        for (&tick, _) in statuses.iter().filter(|(_, s)| s.status != FRESH) {
+            match runs.last_mut() {
+                Some((first, len)) if *first + *len == tick => *len += 1,
+                _ => runs.push((tick, 1)),
+            }
+        }
+        println!(
+            "FIGURES {test}: robot {robot}: ticks not fresh, as (first, length) runs: {runs:?}"
+        );
+        // For the longest runs: each command's send and arrival (at the recorder, beside the
+        // authority) relative to its tick's slot, ms: which leg was late.
+        let mut longest = runs.clone();
+        longest.sort_by_key(|(_, len)| std::cmp::Reverse(*len));
+        let by_target: BTreeMap<u64, (i64, i64, i64)> = rec.commands[robot]
+            .iter()
+            .map(|&(target, sent, received, offset)| (target, (sent, received, offset)))
+            .collect();
+        for &(first, len) in longest.iter().filter(|(first, _)| *first > 0).take(3) {
+            // The containers share the host's clock: the offset estimate's own error is the
+            // estimate itself.
+            let legs: Vec<(u64, f64, f64, f64)> = (first.saturating_sub(2)..first + len + 2)
+                .filter_map(|t| {
+                    let slot = rec.tick_slot_nanos.get(&t)?;
+                    let (sent, received, offset) = by_target.get(&t)?;
+                    let ms = |v: i64| (v as f64 / 1e5).round() / 10.0;
+                    Some((
+                        t,
+                        ms(sent - offset - slot),
+                        ms(received - slot),
+                        ms(*offset),
+                    ))
+                })
+                .collect();
+            println!(
+                "FIGURES {test}: robot {robot}: run at {first}: (tick, sent, arrived, clock \
+                 offset estimate) ms, from the slot on the host clock: {legs:?}"
+            );
+        }
+    }
+    // How late the authority itself published its ticks (wall time − slot): a step that
+    // overran its period makes the next commands late at no fault of the network.
+    let mut behind: Vec<i64> = rec.tick_behind_nanos.values().copied().collect();
+    behind.sort_unstable();
+    let over: Vec<(u64, f64)> = rec
+        .tick_behind_nanos
+        .iter()
+        .filter(|(_, b)| **b > 20_000_000)
+        .map(|(t, b)| (*t, (*b as f64 / 1e5).round() / 10.0))
+        .collect();
+    println!(
+        "FIGURES {test}: ticks published after their slot by p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms; \
+         over a period late (tick, ms): {over:?}",
+        percentile(&behind, 0.5),
+        percentile(&behind, 0.99),
+        behind.last().copied().unwrap_or(0) as f64 / 1e6,
+    );
+    println!(
+        "FIGURES {test}: tick 0's slot at UNIX {} ms",
+        rec.tick_slot_nanos.get(&0).copied().unwrap_or(0) / 1_000_000
+    );
     let emulated = shaping.finish();
     println!(
         "FIGURES {test}: {profile}; emulator {emulated}; ticks recorded {}/{}",
