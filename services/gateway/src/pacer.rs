@@ -56,7 +56,9 @@ impl Schedule {
     /// through the Compose WAN (40 ± 5 ms each way, a FIFO queue, so one slow packet slows every
     /// packet behind it): half the window's spread as the margin left 3 % of the commands late;
     /// the whole spread kept them on time but a round trip held up by a retransmission pushed it
-    /// to the maximum for the window's two seconds, and the age with it.
+    /// to the maximum for the window's two seconds, and the age with it. The margin is also at
+    /// least a quarter of the one-way delay: eight samples can by chance jitter little, and a
+    /// 5 ms margin on a 40 ms path let a few commands arrive just after their slot.
     pub fn from_estimate(estimate: Option<&ClockEstimate>) -> Self {
         let Some(e) = estimate else {
             return Self {
@@ -67,7 +69,9 @@ impl Schedule {
         Self {
             offset_nanos: e.offset_nanos,
             one_way_nanos: e.recent_delay_nanos.max(0) / 2,
-            margin_nanos: (3 * e.jitter_nanos).clamp(MIN_MARGIN_NANOS, MAX_MARGIN_NANOS),
+            margin_nanos: (3 * e.jitter_nanos)
+                .max(e.recent_delay_nanos.max(0) / 8)
+                .clamp(MIN_MARGIN_NANOS, MAX_MARGIN_NANOS),
         }
     }
 

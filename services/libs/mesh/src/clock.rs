@@ -59,6 +59,10 @@ pub struct ClockEstimate {
     pub samples: usize,
 }
 
+/// How much faster than the fastest recent round trip a sample may be and still count as the
+/// same path for the offset ([`ClockFilter::estimate`]).
+pub const OTHER_PATH_FRACTION: f64 = 0.25;
+
 /// Exchanges [`ClockEstimate::recent_delay_nanos`] looks back over.
 pub const RECENT_SAMPLES: usize = 3;
 
@@ -91,8 +95,16 @@ impl ClockFilter {
     }
 
     /// The estimate, once there is a sample.
+    ///
+    /// The offset comes from the sample of least delay among those of the current path: a sample
+    /// more than [`OTHER_PATH_FRACTION`] faster than the fastest of the last
+    /// [`RECENT_SAMPLES`] exchanges was taken on another path (before it got slower) or half on
+    /// each, and its offset is off by half the asymmetry. (The fastest, not the median: an
+    /// exchange held up by queueing or a retransmission must not push the good samples out.) Measured through the Compose WAN: an exchange whose request left before the
+    /// WAN was shaped and whose reply came back through it (40 ms round trip, all of it one way)
+    /// set the offset 20–26 ms wrong for the window's two seconds, and every command went out
+    /// that much late.
     pub fn estimate(&self) -> Option<ClockEstimate> {
-        let best = self.samples.iter().min_by_key(|s| s.delay_nanos())?;
         let mut recent: Vec<i64> = self
             .samples
             .iter()
@@ -101,7 +113,14 @@ impl ClockFilter {
             .map(ClockSample::delay_nanos)
             .collect();
         recent.sort_unstable();
+        let fastest_recent = *recent.first()?;
         let recent = recent[recent.len() / 2];
+        let floor = fastest_recent - (fastest_recent as f64 * OTHER_PATH_FRACTION) as i64;
+        let best = self
+            .samples
+            .iter()
+            .filter(|s| s.delay_nanos() >= floor)
+            .min_by_key(|s| s.delay_nanos())?;
         let mut all: Vec<i64> = self.samples.iter().map(ClockSample::delay_nanos).collect();
         all.sort_unstable();
         let n = all.len();
@@ -144,12 +163,40 @@ mod tests {
         assert_eq!(e.recent_delay_nanos, 80_000_000);
         // A path that has just changed counts as jitter until the window holds only its samples.
         assert!(e.jitter_nanos > 50_000_000, "{}", e.jitter_nanos);
+        // Three exchanges on the new path: the LAN's samples are another path's.
+        f.add(sample(7_000_000_000, 40_000_000));
+        assert_eq!(f.estimate().unwrap().delay_nanos, 80_000_000);
+    }
+
+    #[test]
+    fn an_exchange_half_on_the_old_path_does_not_set_the_offset() {
+        // Same clocks. The request left on a LAN (0 ms), the reply came back over the WAN
+        // (40 ms): a 40 ms round trip whose offset reads -20 ms. Then the WAN both ways.
+        let mut f = ClockFilter::new(8);
+        f.add(ClockSample {
+            t0: 0,
+            t1: 0,
+            t2: 0,
+            t3: 40_000_000,
+        });
+        for i in 1..4u64 {
+            let t0 = i * 250_000_000;
+            f.add(ClockSample {
+                t0,
+                t1: t0 + 41_000_000,
+                t2: t0 + 41_000_000,
+                t3: t0 + 82_000_000,
+            });
+        }
+        let e = f.estimate().unwrap();
+        assert_eq!((e.offset_nanos, e.delay_nanos), (0, 82_000_000));
     }
 
     #[test]
     fn jitter_comes_from_the_interquartile_range_and_ignores_a_stalled_exchange() {
         let mut f = ClockFilter::new(8);
         // Round trips of 80, 82, ..., 92 ms and one held up by a retransmission (300 ms).
+        // (The window's best, 80 ms, is within a quarter of the recent median: the same path.)
         for (i, rtt_ms) in [80, 82, 84, 86, 88, 90, 92, 300].into_iter().enumerate() {
             let t0 = i as u64 * 250_000_000;
             let half = rtt_ms * 500_000;
