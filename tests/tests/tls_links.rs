@@ -25,17 +25,8 @@ fn tls_config(
     listen: Option<&str>,
     connect: Option<&str>,
 ) -> zenoh::Config {
-    let d = dir.display();
-    let mut tls = serde_json::json!({
-        "root_ca_certificate": format!("{d}/ca.crt"),
-        "connect_private_key": format!("{d}/{cn}.key"),
-        "connect_certificate": format!("{d}/{cn}.crt"),
-        "enable_mtls": true,
-    });
-    if listen.is_some() {
-        tls["listen_private_key"] = serde_json::json!(format!("{d}/{cn}.key"));
-        tls["listen_certificate"] = serde_json::json!(format!("{d}/{cn}.crt"));
-    }
+    // The same TLS section `mate acl` writes for the deployment's identities.
+    let tls = mate::acl::tls_section(dir.to_str().expect("utf-8"), cn, listen.is_some());
     let json = serde_json::json!({
         "mode": "peer",
         "listen": { "endpoints": listen.into_iter().collect::<Vec<_>>() },

@@ -314,7 +314,9 @@ fn ids(rules: &[Value]) -> Vec<Value> {
     rules.iter().map(|r| r["id"].clone()).collect()
 }
 
-fn tls(dir: &str, cn: &str, listen: bool) -> Value {
+/// The `transport/link/tls` section for identity `cn` with the certificates of `gen-certs.sh`
+/// under `dir`; with `listen`, also the listener's key and certificate (routers).
+pub fn tls_section(dir: &str, cn: &str, listen: bool) -> Value {
     // `enable_mtls` makes a listener demand client certificates and a connector present its own.
     let mut tls = json!({
         "root_ca_certificate": format!("{dir}/ca.crt"),
@@ -331,7 +333,7 @@ fn tls(dir: &str, cn: &str, listen: bool) -> Value {
 
 fn router_config(
     spec: &RouterSpec,
-    connect: &[&str],
+    connect: &[String],
     tls_dir: &str,
     rules: Vec<Value>,
     policies: Vec<Value>,
@@ -351,7 +353,7 @@ fn router_config(
             "unicast": { "max_links": Lane::ALL.len() },
             "link": {
                 "tx": { "queue": { "size": { "data": 16 } } },
-                "tls": tls(tls_dir, &spec.cn, true),
+                "tls": tls_section(tls_dir, &spec.cn, true),
             },
         },
         "access_control": {
@@ -374,7 +376,7 @@ fn client_config(router: &RouterSpec, tls_dir: &str, cn: &str) -> Value {
             "unicast": { "max_links": 1 },
             "link": {
                 "tx": { "queue": { "size": { "data": 16 } } },
-                "tls": tls(tls_dir, cn, false),
+                "tls": tls_section(tls_dir, cn, false),
             },
         },
     })
@@ -433,7 +435,6 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
         .iter()
         .map(|lane| lane.endpoint(&a.core_router.endpoint))
         .collect();
-    let uplinks: Vec<&str> = uplinks.iter().map(String::as_str).collect();
     let site = router_config(
         &a.site_router,
         &uplinks,
@@ -525,6 +526,62 @@ mod tests {
             let path = dir.join(&name);
             std::fs::write(&path, text).unwrap();
             zenoh::Config::from_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        }
+    }
+
+    #[test]
+    fn renderers_may_serve_leases_but_put_only_camera_frames_and_calibrations() {
+        let files = generate(&assignment(), "/tls").unwrap();
+        let core: Value =
+            serde_json::from_str(files[0].1.split_once('\n').expect("header").1).expect("json");
+        let rules: Vec<&Value> = core["access_control"]["rules"]
+            .as_array()
+            .expect("rules")
+            .iter()
+            .filter(|r| {
+                r["id"]
+                    .as_str()
+                    .is_some_and(|id| id.starts_with("renderer-"))
+            })
+            .collect();
+        let has = |flow: &str, message: &str, key: &str| {
+            rules.iter().any(|r| {
+                r["flows"]
+                    .as_array()
+                    .is_some_and(|f| f.iter().any(|x| x == flow))
+                    && r["messages"]
+                        .as_array()
+                        .is_some_and(|m| m.iter().any(|x| x == message))
+                    && r["key_exprs"]
+                        .as_array()
+                        .is_some_and(|k| k.iter().any(|x| x == key))
+            })
+        };
+        let leases = "mate/v1/s/render/lease/*";
+        assert!(has("ingress", "declare_queryable", leases));
+        assert!(has("ingress", "reply", leases));
+        assert!(has("egress", "query", leases));
+        // Every put a renderer may make is on a camera frame or calibration key.
+        for r in &rules {
+            let ingress = r["flows"]
+                .as_array()
+                .expect("flows")
+                .iter()
+                .any(|x| x == "ingress");
+            let puts = r["messages"]
+                .as_array()
+                .expect("messages")
+                .iter()
+                .any(|x| x == "put");
+            if ingress && puts {
+                assert_eq!(
+                    r["key_exprs"],
+                    json!([
+                        "mate/v1/s/robot/*/camera/*",
+                        "mate/v1/s/robot/*/calibration/*"
+                    ])
+                );
+            }
         }
     }
 

@@ -477,8 +477,6 @@ pub(crate) struct TickStatus {
 pub(crate) struct Recorded {
     pub(crate) robots: BTreeMap<u32, BTreeMap<u64, TickStatus>>,
     pub(crate) tick_wall_nanos: BTreeMap<u64, u64>,
-    /// Per tick: its published wall time minus its slot (how late the authority stepped), ns.
-    pub(crate) tick_behind_nanos: BTreeMap<u64, i64>,
     /// Per tick: its slot (authority wall clock), ns.
     pub(crate) tick_slot_nanos: BTreeMap<u64, i64>,
     pub(crate) ended: Option<v1::EpisodeEnded>,
@@ -493,7 +491,6 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
     let mut rec = Recorded {
         robots: BTreeMap::new(),
         tick_wall_nanos: BTreeMap::new(),
-        tick_behind_nanos: BTreeMap::new(),
         tick_slot_nanos: BTreeMap::new(),
         ended: None,
         probe_commands: 0,
@@ -522,8 +519,6 @@ pub(crate) fn read_recording(files: &[PathBuf], probe_device: &str) -> Recorded 
                 "mate.v1.Tick" => {
                     let t: v1::Tick = mate_codec::decode_untagged(&message.data).expect("Tick");
                     rec.tick_wall_nanos.insert(t.seq, t.wall_time_nanos);
-                    rec.tick_behind_nanos
-                        .insert(t.seq, t.wall_time_nanos as i64 - t.slot_wall_nanos as i64);
                     rec.tick_slot_nanos.insert(t.seq, t.slot_wall_nanos as i64);
                 }
                 "mate.v1.Event" => {

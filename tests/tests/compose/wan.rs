@@ -125,10 +125,14 @@ fn wan_profile_applies_commands_with_bounded_age() {
     }
     // How late the authority itself published its ticks (wall time − slot): a step that
     // overran its period makes the next commands late at no fault of the network.
-    let mut behind: Vec<i64> = rec.tick_behind_nanos.values().copied().collect();
+    let behind_by_tick: BTreeMap<u64, i64> = rec
+        .tick_slot_nanos
+        .iter()
+        .filter_map(|(t, slot)| Some((*t, *rec.tick_wall_nanos.get(t)? as i64 - slot)))
+        .collect();
+    let mut behind: Vec<i64> = behind_by_tick.values().copied().collect();
     behind.sort_unstable();
-    let over: Vec<(u64, f64)> = rec
-        .tick_behind_nanos
+    let over: Vec<(u64, f64)> = behind_by_tick
         .iter()
         .filter(|(_, b)| **b > 20_000_000)
         .map(|(t, b)| (*t, (*b as f64 / 1e5).round() / 10.0))

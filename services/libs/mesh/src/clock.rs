@@ -43,8 +43,9 @@ impl ClockSample {
 pub struct ClockEstimate {
     /// Authority clock minus gateway clock (ns).
     pub offset_nanos: i64,
-    /// Round-trip delay of the sample it comes from (ns): the least seen in the window, right
-    /// for the offset, optimistic for anything that must arrive in time.
+    /// Round-trip delay of the sample it comes from (ns): the least in the window among the
+    /// current path's samples, right for the offset, optimistic for anything that must arrive
+    /// in time.
     pub delay_nanos: i64,
     /// The median round trip of the last [`RECENT_SAMPLES`] exchanges (ns): what a deadline
     /// must allow for. It follows a path that got slower within two exchanges, where the

@@ -58,6 +58,12 @@ impl Lane {
         }
     }
 
+    /// Whether messages on this lane are express (sent at once, not batched with later ones):
+    /// every lane but the bulk one.
+    pub fn express(self) -> bool {
+        self != Lane::Bulk
+    }
+
     /// The endpoint metadata that makes a link this lane (`tls/host:port?{metadata}`).
     pub fn endpoint_metadata(self) -> String {
         match self {

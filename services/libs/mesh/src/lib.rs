@@ -100,7 +100,7 @@ impl<M: Wire> Publisher<M> {
             .reliability(Reliability::Reliable)
             .congestion_control(CongestionControl::Block)
             .priority(lane.priority())
-            .express(lane != Lane::Bulk)
+            .express(lane.express())
             .await
             .map_err(zerr("declare publisher"))?;
         Ok(Self {
@@ -338,7 +338,7 @@ pub async fn query_on<Req: Wire, Rep: Wire>(
         .encoding(encoding_of::<Req>())
         .timeout(timeout)
         .priority(lane.priority())
-        .express(lane != Lane::Bulk)
+        .express(lane.express())
         .await
         .map_err(zerr("get"))?;
     let reply = replies.recv_async().await.map_err(|_| MeshError::NoReply {
