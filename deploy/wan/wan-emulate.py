@@ -4,7 +4,7 @@
 Run inside a network namespace (e.g. `nsenter --net=/proc/<pid>/ns/net`), it delays every
 packet *arriving* on one interface by a normally distributed time and drops a fraction of them,
 like `netem delay D J distribution normal loss L` on the sending side would. How: policy routing
-sends what arrives on DEV into a TUN device (the `local` rule is moved behind ours so that even
+sends the TCP packets arriving on DEV into a TUN device (the `local` rule is moved behind ours so that even
 packets for this host take that detour); this program reads each packet, holds it until it is
 due (or drops it) and writes it back into the TUN device, whence the kernel delivers it as usual.
 Unlike netem with jitter, packets keep their order (a link's queue is FIFO; netem's reordering
@@ -70,7 +70,10 @@ def main():
     fcntl.ioctl(fd, TUNSETIFF, struct.pack("16sH", args.tun.encode(), IFF_TUN | IFF_NO_PI))
     sh("ip", "link", "set", args.tun, "up")
     sh("ip", "route", "replace", "default", "dev", args.tun, "table", str(args.table))
-    sh("ip", "rule", "add", "pref", "100", "iif", args.dev, "lookup", str(args.table))
+    # TCP only: ARP's own route lookup (is the asked address ours?) would otherwise be sent to
+    # the TUN device as well, the host would stop answering ARP on DEV, and no new connection
+    # could be opened across the shaped link once the neighbour entries aged out.
+    sh("ip", "rule", "add", "pref", "100", "iif", args.dev, "ipproto", "tcp", "lookup", str(args.table))
     sh("ip", "rule", "add", "pref", "200", "lookup", "local")
     sh("ip", "rule", "del", "pref", "0", "lookup", "local")
     sysctl("net/ipv4/ip_forward", "1")

@@ -95,6 +95,41 @@ pub(crate) struct Mesh {
 impl Mesh {
     /// Certificates and router configs for this project, then every service up.
     pub(crate) fn up(tag: &str) -> Mesh {
+        let mesh = Self::configured(tag);
+        // Routers first, so that no client starts against a closed port.
+        mesh.compose_ok(&["up", "-d", "router-core", "router-site"]);
+        std::thread::sleep(Duration::from_secs(1));
+        mesh.compose_ok(&["up", "-d"]);
+        mesh
+    }
+
+    /// [`Mesh::up`] with the WAN between the routers shaped before they link, as a real WAN
+    /// is: their TCP connections learn the path's round trip from their first packet. Links
+    /// opened on the bare bridge and shaped afterwards keep a 0.01 ms minimum RTT in BBR (this
+    /// host's default congestion control) until it expires 10 s later, when every link drops
+    /// to 4 segments in flight for 200 ms at the same moment (BBR's PROBE_RTT): a stall of
+    /// every lane at once that no real deployment sees at that time (deploy/README.md).
+    pub(crate) fn up_shaped(
+        tag: &str,
+        delay_ms: f64,
+        jitter_ms: f64,
+        loss: f64,
+    ) -> (Mesh, Shaping) {
+        let mesh = Self::configured(tag);
+        // The site router starts first and cannot reach the core (refused at once, so it
+        // retries on its own schedule); the WAN is shaped; then the routers may link.
+        mesh.compose_ok(&["up", "-d", "router-site"]);
+        let refuse = "OUTPUT -p tcp --dport 7447 -j REJECT --reject-with tcp-reset";
+        mesh.in_netns("router-site", &format!("iptables -I {refuse}"));
+        mesh.compose_ok(&["up", "-d", "router-core"]);
+        let shaping = mesh.shape_wan(delay_ms, jitter_ms, loss);
+        mesh.in_netns("router-site", &format!("iptables -D {refuse}"));
+        std::thread::sleep(Duration::from_secs(1));
+        mesh.compose_ok(&["up", "-d"]);
+        (mesh, shaping)
+    }
+
+    fn configured(tag: &str) -> Mesh {
         let scratch = mate_tests::temp_dir(&format!("compose-{tag}"));
         let tls = scratch.join("tls");
         let out = run(Command::new(repo().join("deploy/tls/gen-certs.sh")).arg(&tls));
@@ -112,16 +147,11 @@ impl Mesh {
             tls.to_str().expect("utf-8"),
         ]));
         assert!(out.status.success(), "mate acl: {}", text(&out));
-        let mesh = Mesh {
+        Mesh {
             project: format!("mate{tag}{}", std::process::id()),
             tls,
             scratch,
-        };
-        // Routers first, so that no client starts against a closed port.
-        mesh.compose_ok(&["up", "-d", "router-core", "router-site"]);
-        std::thread::sleep(Duration::from_secs(1));
-        mesh.compose_ok(&["up", "-d"]);
-        mesh
+        }
     }
 
     pub(crate) fn compose(&self, args: &[&str]) -> Output {

@@ -10,10 +10,8 @@ fn wan_profile_applies_commands_with_bounded_age() {
         return;
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
-    let mesh = Mesh::up("wan");
     // 40 ms ± 5 ms and 0.5 % loss each way on the WAN link: 80 ms RTT ± 10 ms, ~1 % loss.
-    // 40 ms ± 5 ms and 0.5 % loss each way on the WAN link: 80 ms RTT ± 10 ms, ~1 % loss.
-    let shaping = mesh.shape_wan(40.0, 5.0, 0.005);
+    let (mesh, shaping) = Mesh::up_shaped("wan", 40.0, 5.0, 0.005);
     let profile = shaping.how.clone();
     let ticks = 1500;
     let output = mesh.episode(ticks, "realtime");
@@ -43,18 +41,37 @@ fn wan_profile_applies_commands_with_bounded_age() {
             .collect();
         ages.sort_unstable();
         let (p50, p99) = (percentile(&ages, 0.5), percentile(&ages, 0.99));
+        // The authority's age is its clock minus the send time put on its clock with the
+        // gateway's offset estimate, so it carries that estimate's error (NTP's, half the
+        // paths' asymmetry: a few ms here). The containers share the host's clock, so the
+        // exact age is known too: the same age plus the offset the gateway applied.
+        let offsets: BTreeMap<u64, i64> = rec.commands[&robot]
+            .iter()
+            .map(|&(target, _, _, offset)| (target, offset))
+            .collect();
+        let mut exact: Vec<i64> = statuses
+            .iter()
+            .filter(|(_, s)| s.status == FRESH || s.status == LATE)
+            .filter_map(|(tick, s)| {
+                let (_, offset) = offsets.range(..=tick).next_back()?;
+                Some(s.age_nanos + offset)
+            })
+            .collect();
+        exact.sort_unstable();
+        let (exact_p50, exact_p99) = (percentile(&exact, 0.5), percentile(&exact, 0.99));
         let held: usize = statuses.values().filter(|s| s.status == SAFE_HOLD).count();
         println!(
             "FIGURES {test}: robot {robot}: applied {} of {expected} expected ({:.2} %), late {}, \
-             stale dropped {}, safe-hold ticks {held}, command age p50 {p50:.1} ms, p99 {p99:.1} ms, \
-             max {:.1} ms (bar: p99 < {bar_ms:.0} ms)",
+             stale dropped {}, safe-hold ticks {held}, command age p50 {exact_p50:.1} ms, p99 \
+             {exact_p99:.1} ms on the host clock (bar: p99 < {bar_ms:.0} ms); as the authority \
+             estimates it p50 {p50:.1} ms, p99 {p99:.1} ms, max {:.1} ms",
             stats.applied,
             rate * 100.0,
             stats.late,
             stats.stale_dropped,
             stats.age_max_nanos as f64 / 1e6
         );
-        ok &= rate >= 0.99 && p99 < bar_ms;
+        ok &= rate >= 0.99 && exact_p99 < bar_ms;
     }
     // How far ahead each command aimed when it was sent (target − the newest tick published by
     // then − 1, from the authority's tick wall times), and how many of each lead came late.
