@@ -160,6 +160,8 @@ pub struct RobotCommand {
     pub target_tick: u64,
     /// Sent time on the authority's clock (gateway wall clock + its offset estimate), ns.
     pub sent_authority_nanos: i128,
+    /// When the authority received it (its wall clock, ns; 0 when not stamped).
+    pub arrived_authority_nanos: i64,
     /// Operator enable switch.
     pub enable: bool,
     /// The whole-body command.
@@ -182,6 +184,7 @@ impl TryFrom<&v1::Command> for RobotCommand {
             target_tick: wire.target_tick,
             sent_authority_nanos: i128::from(wire.sent_wall_nanos)
                 + i128::from(wire.clock_offset_nanos),
+            arrived_authority_nanos: 0,
             enable: wire.enable,
             body: BodyCommand::try_from(body)?,
         })

@@ -24,6 +24,14 @@ struct Running {
     stop: Option<(v1::EpisodeOutcome, String)>,
 }
 
+/// What one robot's command did at one tick, as its state reports it.
+struct Applied {
+    status: v1::CommandStatus,
+    seq: u64,
+    age_nanos: i64,
+    lead_nanos: i64,
+}
+
 pub(crate) struct Ticker {
     config: AuthorityConfig,
     world: Box<dyn World>,
@@ -108,7 +116,10 @@ impl Ticker {
         };
         let decoded = sample.decode::<v1::Command>().ok();
         let claims = self.shared.claims();
-        match self.inbox.offer(key_robot, decoded, &claims, next_tick) {
+        match self
+            .inbox
+            .offer_at(key_robot, decoded, &claims, next_tick, wall_nanos() as i64)
+        {
             // Accepted commands join the history so a recorder can repair them like states.
             Ok(Offered::Accepted) if self.episode.is_some() => {
                 let schema = "mate.v1.Command";
@@ -335,6 +346,17 @@ impl Ticker {
             let claimed = self.shared.claims().get(r).is_some();
             let selection = self.inbox.select(r, next, claimed);
             let mut age_nanos = 0;
+            // How early the applied command arrived before its target's slot: realtime slots are
+            // a fixed grid from the episode's start (the same as `Tick::slot_wall_nanos`).
+            let lead_nanos = match (mode, selection.arrival, self.episode.as_ref()) {
+                (v1::TickMode::Realtime, Some((target, arrived)), Some(ep)) if arrived > 0 => {
+                    let slot = ep
+                        .started_wall_nanos
+                        .saturating_add(target.saturating_mul(self.shared.period_nanos));
+                    slot as i64 - arrived
+                }
+                _ => 0,
+            };
             match (&selection.command, selection.status) {
                 (Some(command), _) => {
                     // Clamp counts are visible in the applied command recorded with the state.
@@ -362,7 +384,12 @@ impl Ticker {
                     reason: reason.into(),
                 }));
             }
-            statuses.push((selection.status, selection.seq, age_nanos));
+            statuses.push(Applied {
+                status: selection.status,
+                seq: selection.seq,
+                age_nanos,
+                lead_nanos,
+            });
         }
         self.world.step(self.config.period_secs);
         events.extend(self.world.take_events());
@@ -413,19 +440,16 @@ impl Ticker {
 
     /// Publishes robot states, world state, then the tick: a tick message means "everything of
     /// this tick is out".
-    async fn publish_tick(
-        &self,
-        tick: u64,
-        statuses: &[(v1::CommandStatus, u64, i64)],
-    ) -> Result<(), AuthorityError> {
+    async fn publish_tick(&self, tick: u64, statuses: &[Applied]) -> Result<(), AuthorityError> {
         let sim_time_nanos = self.sim_time_nanos(tick);
         for (r, publisher) in self.robot_pubs.iter().enumerate() {
             let mut state = self.world.robot_state(r)?;
             state.tick = tick;
-            if let Some(&(status, seq, age)) = statuses.get(r) {
-                state.command_status = status as i32;
-                state.applied_command_seq = seq;
-                state.command_age_nanos = age;
+            if let Some(applied) = statuses.get(r) {
+                state.command_status = applied.status as i32;
+                state.applied_command_seq = applied.seq;
+                state.command_age_nanos = applied.age_nanos;
+                state.command_lead_nanos = applied.lead_nanos;
             } else {
                 state.command_status = v1::CommandStatus::SafeHold as i32;
             }

@@ -83,6 +83,8 @@ pub struct Selection {
     pub seq: u64,
     /// Sent time (authority clock) of the command applied now, if any.
     pub sent_authority_nanos: Option<i128>,
+    /// Of the command applied now: its target tick and when it arrived (authority clock, ns).
+    pub arrival: Option<(u64, i64)>,
     /// `Some(true)` when the robot enters safe hold at this tick, `Some(false)` when it leaves it.
     pub hold_change: Option<bool>,
 }
@@ -251,6 +253,20 @@ impl Inbox {
         claims: &Claims,
         next_tick: u64,
     ) -> Result<Offered, Rejection> {
+        self.offer_at(key_robot, decoded, claims, next_tick, 0)
+    }
+
+    /// [`Inbox::offer`] of a command that arrived at `arrived_nanos` (authority wall clock): the
+    /// selection of it reports its arrival, from which the authority tells its gateway how early
+    /// it came.
+    pub fn offer_at(
+        &mut self,
+        key_robot: Option<u32>,
+        decoded: Option<v1::Command>,
+        claims: &Claims,
+        next_tick: u64,
+        arrived_nanos: i64,
+    ) -> Result<Offered, Rejection> {
         let Some(wire) = decoded else {
             return Err(self.reject(key_robot, Rejection::Malformed));
         };
@@ -269,9 +285,10 @@ impl Inbox {
         if claim.token != wire.claim_token {
             return Err(self.reject(Some(robot), Rejection::WrongToken));
         }
-        let Ok(command) = RobotCommand::try_from(&wire) else {
+        let Ok(mut command) = RobotCommand::try_from(&wire) else {
             return Err(self.reject(Some(robot), Rejection::Invalid));
         };
+        command.arrived_authority_nanos = arrived_nanos;
         match self.robots[robot as usize].seqs.check(command.seq) {
             SeqCheck::New => {}
             SeqCheck::Duplicate => {
@@ -320,6 +337,7 @@ impl Inbox {
                 command: None,
                 seq: 0,
                 sent_authority_nanos: None,
+                arrival: None,
                 hold_change: None,
             };
         };
@@ -350,6 +368,7 @@ impl Inbox {
                 command: None,
                 seq: slot.applied_seq,
                 sent_authority_nanos: None,
+                arrival: None,
                 hold_change,
             };
         }
@@ -375,6 +394,7 @@ impl Inbox {
                 command: None,
                 seq: slot.applied_seq,
                 sent_authority_nanos: None,
+                arrival: None,
                 hold_change,
             };
         }
@@ -393,6 +413,7 @@ impl Inbox {
                         command: None,
                         seq: slot.applied_seq,
                         sent_authority_nanos: None,
+                        arrival: None,
                         hold_change: Some(true),
                     };
                 }
@@ -402,6 +423,7 @@ impl Inbox {
                     command: None,
                     seq: slot.applied_seq,
                     sent_authority_nanos: None,
+                    arrival: None,
                     hold_change,
                 }
             }
@@ -422,6 +444,7 @@ impl Inbox {
             status,
             seq: cmd.seq,
             sent_authority_nanos: Some(cmd.sent_authority_nanos),
+            arrival: Some((cmd.target_tick, cmd.arrived_authority_nanos)),
             command: Some(cmd.body),
             hold_change,
         }
@@ -524,6 +547,20 @@ mod tests {
             .unwrap();
         let s = inbox.select(0, 7, true);
         assert_eq!((s.status, s.seq), (v1::CommandStatus::Fresh, 9));
+    }
+
+    #[test]
+    fn the_first_copys_arrival_is_reported_with_the_command_it_belongs_to() {
+        let (mut inbox, claims, token) = setup();
+        for (seq, target, at) in [(1, 1, 100), (1, 1, 150), (2, 2, 180)] {
+            inbox
+                .offer_at(Some(0), Some(cmd(seq, target, token)), &claims, 1, at)
+                .unwrap();
+        }
+        assert_eq!(inbox.select(0, 1, true).arrival, Some((1, 100)));
+        // Applied late at tick 3: still its own target and arrival.
+        assert_eq!(inbox.select(0, 3, true).arrival, Some((2, 180)));
+        assert_eq!(inbox.select(0, 4, true).arrival, None, "nothing new");
     }
 
     #[test]

@@ -470,10 +470,12 @@ pub async fn drive(
     let mut state_handed: Option<u64> = None;
     let mut seq = wall_nanos();
     let mut pacer = pacer::Pacer::default();
+    let mut arrivals = pacer::Arrivals::default();
     // The newest tick heard: its episode and mode frame every command.
     let mut newest: Option<v1::Tick> = None;
     loop {
-        let schedule = pacer::Schedule::from_estimate(clock_rx.borrow().as_ref());
+        let schedule =
+            pacer::Schedule::from_estimate(clock_rx.borrow().as_ref()).learned(&arrivals);
         let send_in = pacer
             .next_send_at(&schedule)
             .map(|at| Duration::from_nanos(at.saturating_sub(wall_nanos() as i64).max(0) as u64));
@@ -486,6 +488,7 @@ pub async fn drive(
             }
             Some(sample) = states.rx.recv() => {
                 if let Ok(state) = sample.decode::<v1::RobotState>() {
+                    arrivals.answered(&state);
                     latest_state = Some(state);
                 }
                 None
@@ -513,6 +516,7 @@ pub async fn drive(
         // States of a tick are published before the tick itself: take them first.
         while let Ok(s) = states.rx.try_recv() {
             if let Ok(state) = s.decode::<v1::RobotState>() {
+                arrivals.answered(&state);
                 latest_state = Some(state);
             }
         }
@@ -549,6 +553,9 @@ pub async fn drive(
             body: Some(v1::WholeBodyCommand::from(&body)),
             claim_token: token,
         };
+        if let Some(slot) = pacer.slot_nanos(target_tick) {
+            arrivals.sent(seq, slot - (command.sent_wall_nanos as i64 + offset));
+        }
         let bytes = mate_codec::encode(&command);
         for publisher in &publishers {
             publisher.put_encoded(bytes.clone()).await?;

@@ -21,6 +21,16 @@
 //!
 //! At most [`MAX_COAST_TICKS`] targets beyond the newest tick heard are commanded: past that the
 //! authority is gone or the episode is over, and the gateway waits for ticks again.
+//!
+//! How far ahead is then learned from the authority's answer rather than trusted to the clock
+//! estimate ([`Arrivals`]): every state says how long before its slot the applied command arrived
+//! (`RobotState::command_lead_nanos`). The send-to-arrival time this gives (the ahead it was
+//! sent with minus that lead) holds the clock offset's error as well as the path's delay: NTP's
+//! offset is wrong by half the asymmetry of the two directions, which a FIFO shared with the bulk
+//! traffic makes several ms (measured: up to 8.7 ms through the Compose WAN, enough to put a run
+//! of commands just past their slot). Once [`MIN_ARRIVALS`] are in, commands are sent the
+//! [`ARRIVAL_QUANTILE`] of the recent send-to-arrival times plus [`ARRIVAL_SPARE_NANOS`] ahead:
+//! the rate of late commands is then what the quantile says, whatever the offset's error.
 
 use mate_mesh::clock::ClockEstimate;
 use mate_proto::v1;
@@ -47,6 +57,9 @@ pub struct Schedule {
     pub one_way_nanos: i64,
     /// Spare time for jitter (ns).
     pub margin_nanos: i64,
+    /// How far ahead the authority's answers say to send ([`Arrivals::ahead_nanos`]); until
+    /// there are enough of them, one-way delay plus margin.
+    pub learned_ahead_nanos: Option<i64>,
 }
 
 impl Schedule {
@@ -72,12 +85,104 @@ impl Schedule {
             margin_nanos: (3 * e.jitter_nanos)
                 .max(e.recent_delay_nanos.max(0) / 8)
                 .clamp(MIN_MARGIN_NANOS, MAX_MARGIN_NANOS),
+            learned_ahead_nanos: None,
         }
     }
 
-    /// How long before its tick's slot a command is sent (ns): its age when it applies.
+    /// This schedule, sending as far ahead as `arrivals` say (when they say).
+    pub fn learned(self, arrivals: &Arrivals) -> Self {
+        Self {
+            learned_ahead_nanos: arrivals.ahead_nanos(),
+            ..self
+        }
+    }
+
+    /// How long before its tick's slot a command is sent (ns): its age when it applies. The
+    /// learned value is kept between the least margin and the one-way delay plus the most
+    /// margin, so that a burst of late arrivals cannot push every command far ahead.
     pub fn ahead_nanos(&self) -> i64 {
-        self.one_way_nanos + self.margin_nanos
+        match self.learned_ahead_nanos {
+            Some(ahead) => ahead.clamp(MIN_MARGIN_NANOS, self.one_way_nanos + MAX_MARGIN_NANOS),
+            None => self.one_way_nanos + self.margin_nanos,
+        }
+    }
+}
+
+impl Schedule {
+    /// A target whose slot is nearer than this (ns) when its turn comes is skipped: its command
+    /// would arrive late. The one-way delay, or less when the authority's answers send commands
+    /// less far ahead than that (the clock estimate's offset was wrong the other way); never so
+    /// near a command sent on time, a timer's lateness after its send time, that it is skipped
+    /// (that skipped every other target once).
+    pub fn skip_below_nanos(&self) -> i64 {
+        self.one_way_nanos
+            .min(self.ahead_nanos() - MIN_MARGIN_NANOS)
+            .max(0)
+    }
+}
+
+/// Send-to-arrival times the authority's answers needed before they set the schedule (2 s).
+pub const MIN_ARRIVALS: usize = 100;
+
+/// Send-to-arrival times kept (10 s at 50 Hz).
+pub const ARRIVAL_WINDOW: usize = 500;
+
+/// Which of the recent send-to-arrival times commands are sent ahead of: 1 in 500 arrives later.
+pub const ARRIVAL_QUANTILE: f64 = 0.998;
+
+/// Added to that quantile (ns): the authority's own step timing wobbles by about this much.
+pub const ARRIVAL_SPARE_NANOS: i64 = 3_000_000;
+
+/// Commands sent and not yet answered that are remembered (their seq and ahead).
+const SENT_REMEMBERED: usize = 256;
+
+/// How long commands took from their sending to the authority, from its answers: the gateway's
+/// side of `RobotState::command_lead_nanos`.
+#[derive(Debug, Default)]
+pub struct Arrivals {
+    /// Seq → how far ahead of its slot it was sent (authority clock as estimated, ns).
+    sent: std::collections::BTreeMap<u64, i64>,
+    /// The newest send-to-arrival times (ns), oldest first.
+    window: std::collections::VecDeque<i64>,
+    /// [`Arrivals::ahead_nanos`] of the current window.
+    ahead: Option<i64>,
+}
+
+impl Arrivals {
+    /// A realtime command `seq` went out `ahead_nanos` before its slot.
+    pub fn sent(&mut self, seq: u64, ahead_nanos: i64) {
+        self.sent.insert(seq, ahead_nanos);
+        while self.sent.len() > SENT_REMEMBERED {
+            self.sent.pop_first();
+        }
+    }
+
+    /// The authority's state for this gateway's robot: if it applied one of our realtime
+    /// commands and says when it arrived, that command's send-to-arrival time joins the window.
+    pub fn answered(&mut self, state: &v1::RobotState) {
+        let applied = state.command_status == v1::CommandStatus::Fresh as i32
+            || state.command_status == v1::CommandStatus::Late as i32;
+        if !applied || state.command_lead_nanos == 0 {
+            return;
+        }
+        let Some(ahead) = self.sent.remove(&state.applied_command_seq) else {
+            return;
+        };
+        self.window.push_back(ahead - state.command_lead_nanos);
+        while self.window.len() > ARRIVAL_WINDOW {
+            self.window.pop_front();
+        }
+        self.ahead = (self.window.len() >= MIN_ARRIVALS).then(|| {
+            let mut sorted: Vec<i64> = self.window.iter().copied().collect();
+            sorted.sort_unstable();
+            let rank = ((sorted.len() as f64 * ARRIVAL_QUANTILE).ceil() as usize).max(1) - 1;
+            sorted[rank.min(sorted.len() - 1)] + ARRIVAL_SPARE_NANOS
+        });
+    }
+
+    /// How far ahead of its slot to send a command (ns), once [`MIN_ARRIVALS`] are known.
+    pub fn ahead_nanos(&self) -> Option<i64> {
+        self.ahead
     }
 }
 
@@ -142,6 +247,14 @@ impl Pacer {
         Some(target)
     }
 
+    /// In realtime, the slot of tick `m` on the authority's clock (UNIX ns).
+    pub fn slot_nanos(&self, m: u64) -> Option<i64> {
+        self.anchor
+            .as_ref()
+            .filter(|_| self.realtime)
+            .map(|a| a.slot(m))
+    }
+
     /// The next target to command in realtime.
     fn next_target(&self) -> Option<(u64, &Anchor)> {
         if !self.realtime {
@@ -170,7 +283,8 @@ impl Pacer {
     pub fn due(&mut self, now_nanos: i64, schedule: &Schedule) -> Option<(u64, u64)> {
         let (mut target, anchor) = self.next_target()?;
         let mut skipped = 0;
-        while anchor.slot(target) - schedule.offset_nanos - now_nanos < schedule.one_way_nanos {
+        while anchor.slot(target) - schedule.offset_nanos - now_nanos < schedule.skip_below_nanos()
+        {
             target += 1;
             skipped += 1;
         }
@@ -205,6 +319,7 @@ mod tests {
             offset_nanos: -3_000_000,
             one_way_nanos: 40_000_000,
             margin_nanos: 15_000_000,
+            learned_ahead_nanos: None,
         }
     }
 
@@ -287,5 +402,87 @@ mod tests {
             Schedule::from_estimate(None).ahead_nanos(),
             MIN_MARGIN_NANOS
         );
+    }
+
+    fn answer(seq: u64, status: v1::CommandStatus, lead_nanos: i64) -> v1::RobotState {
+        v1::RobotState {
+            applied_command_seq: seq,
+            command_status: status as i32,
+            command_lead_nanos: lead_nanos,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn commands_go_out_as_far_ahead_as_the_authoritys_answers_say() {
+        let mut arrivals = Arrivals::default();
+        let s = wan();
+        assert_eq!(s.learned(&arrivals).ahead_nanos(), 55_000_000, "the prior");
+        // Sent 55 ms ahead; the clock offset is 9 ms wrong, so each arrives 45..=54 ms after it
+        // was sent by the estimated clock: 10..=1 ms before its slot.
+        for seq in 1..=(MIN_ARRIVALS as u64 - 1) {
+            arrivals.sent(seq, 55_000_000);
+            let took = 45_000_000 + (seq as i64 % 10) * 1_000_000;
+            arrivals.answered(&answer(seq, v1::CommandStatus::Fresh, 55_000_000 - took));
+        }
+        assert_eq!(arrivals.ahead_nanos(), None, "too few answers yet");
+        arrivals.sent(1000, 55_000_000);
+        arrivals.answered(&answer(1000, v1::CommandStatus::Fresh, 10_000_000));
+        // The 99.8 % of the send-to-arrival times (54 ms) plus the spare.
+        assert_eq!(arrivals.ahead_nanos(), Some(57_000_000));
+        assert_eq!(s.learned(&arrivals).ahead_nanos(), 57_000_000);
+    }
+
+    #[test]
+    fn one_stalled_arrival_does_not_move_the_schedule_and_non_answers_are_ignored() {
+        let mut arrivals = Arrivals::default();
+        for seq in 1..=ARRIVAL_WINDOW as u64 {
+            arrivals.sent(seq, 60_000_000);
+            // One command held up 200 ms (late, applied a tick after its slot).
+            let lead = if seq == 7 { -140_000_000 } else { 15_000_000 };
+            let status = if seq == 7 {
+                v1::CommandStatus::Late
+            } else {
+                v1::CommandStatus::Fresh
+            };
+            arrivals.answered(&answer(seq, status, lead));
+        }
+        assert_eq!(arrivals.ahead_nanos(), Some(48_000_000));
+        let before = arrivals.ahead_nanos();
+        // Not ours, not applied now, or no arrival known (lockstep): nothing learned.
+        arrivals.answered(&answer(99_999, v1::CommandStatus::Fresh, 1));
+        arrivals.sent(600, 60_000_000);
+        arrivals.answered(&answer(600, v1::CommandStatus::Held, -90_000_000));
+        arrivals.answered(&answer(600, v1::CommandStatus::Fresh, 0));
+        assert_eq!(arrivals.ahead_nanos(), before);
+        // A learned value stays within the least margin and one way plus the most margin.
+        let s = Schedule {
+            learned_ahead_nanos: Some(500_000_000),
+            ..wan()
+        };
+        assert_eq!(s.ahead_nanos(), 40_000_000 + MAX_MARGIN_NANOS);
+        let s = Schedule {
+            learned_ahead_nanos: Some(1),
+            ..wan()
+        };
+        assert_eq!(s.ahead_nanos(), MIN_MARGIN_NANOS);
+    }
+
+    #[test]
+    fn a_learned_schedule_nearer_than_the_one_way_delay_skips_no_target_sent_on_time() {
+        let mut p = Pacer::default();
+        // The answers say 42 ms ahead is enough, less than the clock's 40 ms one way + 15.
+        let s = Schedule {
+            one_way_nanos: 45_000_000,
+            learned_ahead_nanos: Some(42_000_000),
+            ..wan()
+        };
+        p.heard(&tick(0, v1::TickMode::Realtime));
+        p.due(SLOT0 + 3_000_000 + 45_000_000, &s);
+        for _ in 0..10 {
+            // Each timer fires a little late.
+            let at = p.next_send_at(&s).unwrap() + 1_000_000;
+            assert_eq!(p.due(at, &s).map(|(_, skipped)| skipped), Some(0));
+        }
     }
 }
