@@ -334,6 +334,22 @@ fn init_tracing(default: &str) {
         .try_init();
 }
 
+/// Makes any panic end the process (exit status 70, EX_SOFTWARE) after the usual report.
+///
+/// A panic inside one of Zenoh's tasks kills that task only: the router stays up with its
+/// routing tables' locks poisoned and routes nothing, so its clients never reconnect elsewhere
+/// (seen once at start-up, `hat/peer/pubsub.rs`: deploy/README.md). A router keeps no state
+/// worth saving, so it exits and its supervisor (Compose `restart: on-failure`, a Kubernetes
+/// Deployment) starts a fresh one.
+fn exit_on_panic(what: &'static str) {
+    let report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        report(info);
+        eprintln!("{what}: a task panicked; exiting so that the supervisor restarts it clean");
+        std::process::exit(70);
+    }));
+}
+
 /// First Ctrl-C or SIGTERM drains; a second Ctrl-C aborts.
 fn drain_on_signals(shutdown: Shutdown) {
     tokio::spawn(async move {
@@ -561,6 +577,7 @@ async fn main() -> anyhow::Result<()> {
         }
         Command::Router { mut mesh } => {
             init_tracing("info");
+            exit_on_panic("router");
             mesh.mode = Mode::Router;
             let session = open(&mesh).await?;
             let shutdown = Shutdown::new();
