@@ -170,10 +170,11 @@ fn wan_profile_applies_commands_with_bounded_age() {
         "FIGURES {test}: {profile}; emulator {emulated}; ticks recorded {}/{}",
         verdict.ticks_covered, verdict.ticks_expected
     );
-    // The issue's bar (≥ 99 % applied fresh, age p99 < RTT/2 + 2 ticks) is printed, not asserted:
-    // over reliable TCP a lost segment holds every later command back by a retransmission
-    // (> RTT), which this mesh does not meet yet (see deploy/README.md). What is asserted is what
-    // holds: nothing recorded is lost and the robots are driven, not parked in safe hold.
+    // The issue's bar (≥ 99 % applied, exact age p99 < RTT/2 + 2 ticks) is printed, not asserted:
+    // a 2-core VM shared with the build stalls whole for 100 ms now and then (authority and
+    // emulators late together), which alone can cost the apply rate a percent (deploy/README.md).
+    // What is asserted is what always holds: nothing recorded is lost and the robots are driven,
+    // not parked in safe hold.
     println!(
         "FIGURES {test}: issue bar (≥ 99 % applied, p99 < {bar_ms:.0} ms): {}",
         if ok { "met" } else { "NOT met" }
