@@ -146,6 +146,8 @@ pub struct Arrivals {
     window: std::collections::VecDeque<i64>,
     /// [`Arrivals::ahead_nanos`] of the current window.
     ahead: Option<i64>,
+    /// Whether the newest sample is of a command that arrived after its slot.
+    last_late: bool,
 }
 
 impl Arrivals {
@@ -168,7 +170,17 @@ impl Arrivals {
         let Some(ahead) = self.sent.remove(&state.applied_command_seq) else {
             return;
         };
-        self.window.push_back(ahead - state.command_lead_nanos);
+        let took = ahead - state.command_lead_nanos;
+        let late = state.command_lead_nanos < 0;
+        match self.window.back_mut() {
+            // Consecutive late arrivals are one stall (the machine or the path held everything
+            // up), not independent jitter: they count once, as the worst of them. Counted one
+            // by one, a 100 ms stall of 5 commands set the quantile, and with it every command's
+            // age, near the most for the window's 10 s.
+            Some(last) if late && self.last_late => *last = (*last).max(took),
+            _ => self.window.push_back(took),
+        }
+        self.last_late = late;
         while self.window.len() > ARRIVAL_WINDOW {
             self.window.pop_front();
         }
@@ -466,6 +478,35 @@ mod tests {
             ..wan()
         };
         assert_eq!(s.ahead_nanos(), MIN_MARGIN_NANOS);
+    }
+
+    #[test]
+    fn a_stall_of_consecutive_late_arrivals_counts_once() {
+        let mut arrivals = Arrivals::default();
+        let mut seq = 0;
+        let mut answer_one = |arrivals: &mut Arrivals, lead_nanos: i64| {
+            seq += 1;
+            arrivals.sent(seq, 60_000_000);
+            let status = if lead_nanos < 0 {
+                v1::CommandStatus::Late
+            } else {
+                v1::CommandStatus::Fresh
+            };
+            arrivals.answered(&answer(seq, status, lead_nanos));
+        };
+        for _ in 0..ARRIVAL_WINDOW {
+            answer_one(&mut arrivals, 15_000_000);
+        }
+        // One stall: five commands in a row 20..100 ms late.
+        for late_ms in [20, 40, 60, 80, 100] {
+            answer_one(&mut arrivals, -late_ms * 1_000_000);
+        }
+        answer_one(&mut arrivals, 15_000_000);
+        // One sample of 160 ms among 500: the 99.8 % is the next one down (45 ms).
+        assert_eq!(
+            arrivals.ahead_nanos(),
+            Some(45_000_000 + ARRIVAL_SPARE_NANOS)
+        );
     }
 
     #[test]
