@@ -187,8 +187,11 @@ impl Arrivals {
         self.ahead = (self.window.len() >= MIN_ARRIVALS).then(|| {
             let mut sorted: Vec<i64> = self.window.iter().copied().collect();
             sorted.sort_unstable();
-            let rank = ((sorted.len() as f64 * ARRIVAL_QUANTILE).ceil() as usize).max(1) - 1;
-            sorted[rank.min(sorted.len() - 1)] + ARRIVAL_SPARE_NANOS
+            // Never the largest: before the window is full that would be the quantile, and one
+            // stall in the first seconds set every command's age near the most (99.3 %, p99
+            // 81.4 ms in one run).
+            let rank = ((sorted.len() - 1) as f64 * ARRIVAL_QUANTILE).floor() as usize;
+            sorted[rank.min(sorted.len() - 2)] + ARRIVAL_SPARE_NANOS
         });
     }
 
@@ -503,6 +506,25 @@ mod tests {
         }
         answer_one(&mut arrivals, 15_000_000);
         // One sample of 160 ms among 500: the 99.8 % is the next one down (45 ms).
+        assert_eq!(
+            arrivals.ahead_nanos(),
+            Some(45_000_000 + ARRIVAL_SPARE_NANOS)
+        );
+    }
+
+    #[test]
+    fn before_the_window_is_full_one_slow_arrival_does_not_set_the_schedule() {
+        let mut arrivals = Arrivals::default();
+        for seq in 1..=MIN_ARRIVALS as u64 {
+            arrivals.sent(seq, 60_000_000);
+            let lead = if seq == 3 { -50_000_000 } else { 15_000_000 };
+            let status = if seq == 3 {
+                v1::CommandStatus::Late
+            } else {
+                v1::CommandStatus::Fresh
+            };
+            arrivals.answered(&answer(seq, status, lead));
+        }
         assert_eq!(
             arrivals.ahead_nanos(),
             Some(45_000_000 + ARRIVAL_SPARE_NANOS)
