@@ -24,6 +24,15 @@ struct Running {
     stop: Option<(v1::EpisodeOutcome, String)>,
 }
 
+impl Running {
+    /// The realtime slot of `tick` on the authority's wall clock (UNIX ns): a fixed grid from
+    /// the episode's start, `Tick::slot_wall_nanos`.
+    fn slot_wall_nanos(&self, tick: u64, period_nanos: u64) -> u64 {
+        self.started_wall_nanos
+            .saturating_add(tick.saturating_mul(period_nanos))
+    }
+}
+
 /// What one robot's command did at one tick, as its state reports it.
 struct Applied {
     status: v1::CommandStatus,
@@ -346,14 +355,10 @@ impl Ticker {
             let claimed = self.shared.claims().get(r).is_some();
             let selection = self.inbox.select(r, next, claimed);
             let mut age_nanos = 0;
-            // How early the applied command arrived before its target's slot: realtime slots are
-            // a fixed grid from the episode's start (the same as `Tick::slot_wall_nanos`).
+            // How early the applied command arrived before its target's slot.
             let lead_nanos = match (mode, selection.arrival, self.episode.as_ref()) {
                 (v1::TickMode::Realtime, Some((target, arrived)), Some(ep)) if arrived > 0 => {
-                    let slot = ep
-                        .started_wall_nanos
-                        .saturating_add(target.saturating_mul(self.shared.period_nanos));
-                    slot as i64 - arrived
+                    ep.slot_wall_nanos(target, self.shared.period_nanos) as i64 - arrived
                 }
                 _ => 0,
             };
@@ -469,9 +474,7 @@ impl Ticker {
                 // Realtime steps on a fixed grid from the episode's start; the other modes step
                 // when their commands are in, which is now.
                 let slot = match e.mode {
-                    v1::TickMode::Realtime => e
-                        .started_wall_nanos
-                        .saturating_add(tick.saturating_mul(self.shared.period_nanos)),
+                    v1::TickMode::Realtime => e.slot_wall_nanos(tick, self.shared.period_nanos),
                     _ => wall,
                 };
                 (e.episode_id.clone(), e.mode as i32, slot)

@@ -106,9 +106,7 @@ impl Schedule {
             None => self.one_way_nanos + self.margin_nanos,
         }
     }
-}
 
-impl Schedule {
     /// A target whose slot is nearer than this (ns) when its turn comes is skipped: its command
     /// would arrive late. The one-way delay, or less when the authority's answers send commands
     /// less far ahead than that (the clock estimate's offset was wrong the other way); never so
@@ -428,6 +426,17 @@ mod tests {
         }
     }
 
+    /// Command `seq`, sent 60 ms ahead, applied with `lead_nanos` (late when negative).
+    fn sent_and_answered(arrivals: &mut Arrivals, seq: u64, lead_nanos: i64) {
+        arrivals.sent(seq, 60_000_000);
+        let status = if lead_nanos < 0 {
+            v1::CommandStatus::Late
+        } else {
+            v1::CommandStatus::Fresh
+        };
+        arrivals.answered(&answer(seq, status, lead_nanos));
+    }
+
     #[test]
     fn commands_go_out_as_far_ahead_as_the_authoritys_answers_say() {
         let mut arrivals = Arrivals::default();
@@ -452,15 +461,9 @@ mod tests {
     fn one_stalled_arrival_does_not_move_the_schedule_and_non_answers_are_ignored() {
         let mut arrivals = Arrivals::default();
         for seq in 1..=ARRIVAL_WINDOW as u64 {
-            arrivals.sent(seq, 60_000_000);
             // One command held up 200 ms (late, applied a tick after its slot).
             let lead = if seq == 7 { -140_000_000 } else { 15_000_000 };
-            let status = if seq == 7 {
-                v1::CommandStatus::Late
-            } else {
-                v1::CommandStatus::Fresh
-            };
-            arrivals.answered(&answer(seq, status, lead));
+            sent_and_answered(&mut arrivals, seq, lead);
         }
         assert_eq!(arrivals.ahead_nanos(), Some(48_000_000));
         let before = arrivals.ahead_nanos();
@@ -486,25 +489,14 @@ mod tests {
     #[test]
     fn a_stall_of_consecutive_late_arrivals_counts_once() {
         let mut arrivals = Arrivals::default();
-        let mut seq = 0;
-        let mut answer_one = |arrivals: &mut Arrivals, lead_nanos: i64| {
-            seq += 1;
-            arrivals.sent(seq, 60_000_000);
-            let status = if lead_nanos < 0 {
-                v1::CommandStatus::Late
-            } else {
-                v1::CommandStatus::Fresh
-            };
-            arrivals.answered(&answer(seq, status, lead_nanos));
-        };
-        for _ in 0..ARRIVAL_WINDOW {
-            answer_one(&mut arrivals, 15_000_000);
+        // One stall (five commands in a row 20..100 ms late) between on-time ones.
+        let stall = [20, 40, 60, 80, 100].map(|late_ms: i64| -late_ms * 1_000_000);
+        let leads = std::iter::repeat_n(15_000_000, ARRIVAL_WINDOW)
+            .chain(stall)
+            .chain([15_000_000]);
+        for (seq, lead) in (1..).zip(leads) {
+            sent_and_answered(&mut arrivals, seq, lead);
         }
-        // One stall: five commands in a row 20..100 ms late.
-        for late_ms in [20, 40, 60, 80, 100] {
-            answer_one(&mut arrivals, -late_ms * 1_000_000);
-        }
-        answer_one(&mut arrivals, 15_000_000);
         // One sample of 160 ms among 500: the 99.8 % is the next one down (45 ms).
         assert_eq!(
             arrivals.ahead_nanos(),
@@ -516,14 +508,8 @@ mod tests {
     fn before_the_window_is_full_one_slow_arrival_does_not_set_the_schedule() {
         let mut arrivals = Arrivals::default();
         for seq in 1..=MIN_ARRIVALS as u64 {
-            arrivals.sent(seq, 60_000_000);
             let lead = if seq == 3 { -50_000_000 } else { 15_000_000 };
-            let status = if seq == 3 {
-                v1::CommandStatus::Late
-            } else {
-                v1::CommandStatus::Fresh
-            };
-            arrivals.answered(&answer(seq, status, lead));
+            sent_and_answered(&mut arrivals, seq, lead);
         }
         assert_eq!(
             arrivals.ahead_nanos(),
