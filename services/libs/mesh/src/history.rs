@@ -4,9 +4,14 @@
 //! Zenoh's reliability retransmits nothing end to end and puts can be dropped under congestion
 //! (shared/facts.md), so the only copy that can fill a hole is the publisher's. The history holds
 //! `capacity_ticks` ticks (30 s at 50 Hz by default): the longest gap a recording can recover.
+//!
+//! Samples are kept by tick, not in arrival order: an accepted command is filed under the tick
+//! it answers (its target − 1), which can be ahead of the tick being published, so arrivals
+//! interleave ticks. Counting arrival runs instead of ticks once let two runs per tick halve the
+//! window.
 
 use mate_proto::v1;
-use std::collections::VecDeque;
+use std::collections::BTreeMap;
 use std::sync::Mutex;
 
 /// Ticks held by default: 30 s at 50 Hz.
@@ -17,7 +22,7 @@ struct Inner {
     capacity_ticks: usize,
     started: Option<v1::EpisodeStarted>,
     ended: Option<v1::EpisodeEnded>,
-    ticks: VecDeque<(u64, Vec<v1::HistorySample>)>,
+    ticks: BTreeMap<u64, Vec<v1::HistorySample>>,
 }
 
 /// A bounded, shareable history of published samples.
@@ -65,14 +70,9 @@ impl History {
             payload: payload.to_vec(),
             tick,
         };
-        match inner.ticks.back_mut() {
-            Some((t, samples)) if *t == tick => samples.push(sample),
-            _ => {
-                inner.ticks.push_back((tick, vec![sample]));
-                while inner.ticks.len() > inner.capacity_ticks {
-                    inner.ticks.pop_front();
-                }
-            }
+        inner.ticks.entry(tick).or_default().push(sample);
+        while inner.ticks.len() > inner.capacity_ticks {
+            inner.ticks.pop_first();
         }
     }
 
@@ -89,16 +89,19 @@ impl History {
                 ..Default::default()
             };
         }
-        let samples = inner
-            .ticks
-            .iter()
-            .filter(|(t, _)| (request.from_tick..=request.to_tick).contains(t))
-            .flat_map(|(_, s)| s.iter().cloned())
-            .collect();
+        let samples = if request.from_tick <= request.to_tick {
+            inner
+                .ticks
+                .range(request.from_tick..=request.to_tick)
+                .flat_map(|(_, s)| s.iter().cloned())
+                .collect()
+        } else {
+            Vec::new()
+        };
         v1::HistoryReply {
             episode_id: started.episode_id.clone(),
-            oldest_tick: inner.ticks.front().map_or(0, |(t, _)| *t),
-            newest_tick: inner.ticks.back().map_or(0, |(t, _)| *t),
+            oldest_tick: inner.ticks.first_key_value().map_or(0, |(t, _)| *t),
+            newest_tick: inner.ticks.last_key_value().map_or(0, |(t, _)| *t),
             started: Some(started),
             samples,
             running: inner.ended.is_none(),
@@ -138,5 +141,39 @@ mod tests {
         assert!(other.samples.is_empty());
         h.end(v1::EpisodeEnded::default());
         assert!(!h.reply(&v1::HistoryRequest::default()).running);
+    }
+
+    /// Commands are filed under the tick they answer, ahead of the tick being published: the
+    /// history still holds `capacity_ticks` whole ticks, in tick order.
+    #[test]
+    fn commands_filed_ahead_do_not_shorten_the_window() {
+        let h = History::new(100);
+        h.begin(v1::EpisodeStarted {
+            episode_id: "e".into(),
+            ..Default::default()
+        });
+        for t in 0..300u64 {
+            h.record("state", "s", &[1], t);
+            h.record("cmd", "c", &[2], t + 2);
+        }
+        let r = h.reply(&v1::HistoryRequest {
+            episode_id: "e".into(),
+            from_tick: 0,
+            to_tick: 1000,
+        });
+        assert_eq!((r.oldest_tick, r.newest_tick), (202, 301));
+        // Ticks 202..=299 hold their state and their command, 300 and 301 only commands.
+        assert_eq!(r.samples.len(), 98 * 2 + 2);
+        let ticks: Vec<u64> = r.samples.iter().map(|s| s.tick).collect();
+        assert!(ticks.windows(2).all(|w| w[0] <= w[1]), "in tick order");
+        let status = h.reply(&v1::HistoryRequest {
+            episode_id: "e".into(),
+            from_tick: 1,
+            to_tick: 0,
+        });
+        assert!(
+            status.samples.is_empty(),
+            "from > to asks for the status only"
+        );
     }
 }
