@@ -13,4 +13,5 @@ pub mod render_bench;
 pub mod replay;
 pub mod rerender;
 pub mod synthetic;
-pub mod verify;
+/// `mate verify` and `mate recover` (the recorder's file checks).
+pub use mate_recorder::verify;

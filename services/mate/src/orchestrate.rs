@@ -92,6 +92,14 @@ impl fmt::Display for EpisodeResult {
             c.missing_ticks.len(),
             self.ended.last_tick
         )?;
+        if !c.earlier_paths.is_empty() {
+            writeln!(
+                f,
+                "  resumed   {} ticks in this file, the others in {}",
+                c.ticks_in_file,
+                c.earlier_paths.join(", ")
+            )?;
+        }
         let outcome =
             v1::EpisodeOutcome::try_from(self.ended.outcome).map_or("unknown", |o| o.as_str_name());
         writeln!(f, "  outcome   {outcome} ({})", self.ended.reason)?;

@@ -7,7 +7,9 @@
 //! tick, world state and every robot state are in) and repaired from the authority's history
 //! (`control/history`): periodically, and in full at close. A recorder started while an episode
 //! runs (a restart after a crash) opens `{episode}.r{n}.mcap` and backfills what the history still
-//! holds. At close the manifest (metadata `mate.episode`, `mate.scene`) and the scene file are
+//! holds; ticks the history had already dropped are looked up in the episode's earlier files
+//! ([`verify::complete_ticks`]), and the recording is complete when every tick is in one of the
+//! files. At close the manifest (metadata `mate.episode`, `mate.scene`) and the scene file are
 //! written and `EpisodeClosed` is published. Back-pressure is published every second on
 //! `recording/status`. SIGTERM (the service's shutdown) finalizes an open file as incomplete.
 
@@ -15,6 +17,7 @@ pub mod bench;
 mod file;
 mod foxglove_view;
 mod manifest;
+pub mod verify;
 mod writer;
 
 pub use file::{CHUNK_SIZE_BYTES, EpisodeFile, FileError};

@@ -29,9 +29,9 @@ pub struct EpisodeFacts<'a> {
     pub started: &'a v1::EpisodeStarted,
     /// The end event, if seen.
     pub ended: Option<&'a v1::EpisodeEnded>,
-    /// Ticks complete in this file.
+    /// Ticks complete in this file or in one of the earlier files of the episode.
     pub recorded: u64,
-    /// Ticks of the episode absent from this file.
+    /// Ticks of the episode complete in none of its files.
     pub missing: &'a [u64],
     /// Stage timeline: (tick, stage index, name).
     pub stages: &'a [(u64, u32, String)],
@@ -43,6 +43,12 @@ pub struct EpisodeFacts<'a> {
     pub injected_losses: u64,
     /// First tick of the episode this file holds (0 unless resumed after a restart).
     pub resumed_from: Option<u64>,
+    /// Files of the episode closed before this one, which together with it are the recording.
+    pub earlier: &'a [std::path::PathBuf],
+    /// Ticks complete in this file alone.
+    pub ticks_in_file: u64,
+    /// Ticks this file lacks that the earlier files hold.
+    pub from_earlier: u64,
     /// Robot states and commands written.
     pub robot_states: u64,
     /// Commands written.
@@ -52,7 +58,7 @@ pub struct EpisodeFacts<'a> {
 }
 
 impl EpisodeFacts<'_> {
-    /// Whether the file holds the whole episode.
+    /// Whether the file, with the earlier files of the episode, holds the whole episode.
     pub fn complete(&self) -> bool {
         self.problems.is_empty() && self.missing.is_empty() && self.ended.is_some()
     }
@@ -135,6 +141,24 @@ impl EpisodeFacts<'_> {
             ("recorder_dropped_samples".into(), self.dropped.to_string()),
             ("repaired_samples".into(), self.repaired.to_string()),
             ("injected_losses".into(), self.injected_losses.to_string()),
+            (
+                "earlier_files".into(),
+                serde_json::Value::from(
+                    self.earlier
+                        .iter()
+                        .map(|p| {
+                            p.file_name()
+                                .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+                        })
+                        .collect::<Vec<_>>(),
+                )
+                .to_string(),
+            ),
+            ("ticks_in_this_file".into(), self.ticks_in_file.to_string()),
+            (
+                "ticks_from_earlier_files".into(),
+                self.from_earlier.to_string(),
+            ),
             (
                 "resumed_from_tick".into(),
                 self.resumed_from.map(|t| t.to_string()).unwrap_or_default(),

@@ -10,8 +10,9 @@ use mate_proto::v1;
 use mcap::Attachment;
 use mcap::records::Metadata;
 use std::borrow::Cow;
-use std::collections::HashSet;
+use std::collections::{BTreeSet, HashSet};
 use std::hash::{Hash, Hasher};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc::Receiver;
@@ -32,6 +33,12 @@ struct OpenEpisode {
     commands: u64,
     repaired: u64,
     resumed_from: Option<u64>,
+    /// Files of this episode already in the folder when this one opened (a restart), oldest
+    /// first, and the ticks complete in them: they hold what the authority's history had
+    /// dropped before this file opened. The recording is this file and those.
+    earlier: Vec<PathBuf>,
+    earlier_ticks: BTreeSet<u64>,
+    earlier_problems: Vec<String>,
     ticks_since_repair: u64,
     last_sample: Instant,
     write_error: Option<String>,
@@ -50,8 +57,17 @@ impl OpenEpisode {
             .is_some_and(|&(t, w, r)| t && w && r >= robots)
     }
 
+    /// Ticks up to `last` complete neither in this file nor in an earlier file of the episode:
+    /// the recording's gaps.
     fn incomplete_up_to(&self, last: u64) -> Vec<u64> {
-        (0..=last).filter(|t| !self.complete(*t)).collect()
+        (0..=last)
+            .filter(|t| !self.complete(*t) && !self.earlier_ticks.contains(t))
+            .collect()
+    }
+
+    /// Ticks up to `last` complete in this file alone.
+    fn in_file_up_to(&self, last: u64) -> u64 {
+        (0..=last).filter(|t| self.complete(*t)).count() as u64
     }
 }
 
@@ -451,12 +467,18 @@ impl Writer {
             .out_dir
             .join(format!("{}.mcap", started.episode_id));
         let mut n = 1;
+        let mut earlier = Vec::new();
         while path.exists() {
+            earlier.push(path);
             path = self
                 .config
                 .out_dir
                 .join(format!("{}.r{n}.mcap", started.episode_id));
             n += 1;
+        }
+        let (earlier_ticks, earlier_problems) = earlier_coverage(&earlier);
+        if !earlier.is_empty() {
+            tracing::info!(earlier = ?earlier, ticks = earlier_ticks.len(), "resuming: ticks held by the episode's earlier files");
         }
         match EpisodeFile::create(&path, self.config.chunk_size_bytes) {
             Ok(file) => {
@@ -474,6 +496,9 @@ impl Writer {
                     commands: 0,
                     repaired: 0,
                     resumed_from,
+                    earlier,
+                    earlier_ticks,
+                    earlier_problems,
                     ticks_since_repair: 0,
                     last_sample: Instant::now(),
                     write_error: None,
@@ -495,7 +520,7 @@ impl Writer {
             Some(o) => {
                 let upto = o.newest_tick.saturating_sub(3);
                 let missing = o.incomplete_up_to(upto).len() as u64;
-                let recorded = (0..=o.newest_tick).filter(|t| o.complete(*t)).count() as u64;
+                let recorded = o.newest_tick + 1 - o.incomplete_up_to(o.newest_tick).len() as u64;
                 (
                     o.started.episode_id.clone(),
                     o.file.messages,
@@ -537,7 +562,9 @@ impl Writer {
         let first = open.resumed_from.unwrap_or(0);
         let missing: Vec<u64> = open.incomplete_up_to(last_tick);
         let recorded = last_tick + 1 - missing.len() as u64;
-        let mut problems = Vec::new();
+        let ticks_in_file = open.in_file_up_to(last_tick);
+        let from_earlier = recorded - ticks_in_file;
+        let mut problems = open.earlier_problems.clone();
         if !why_incomplete.is_empty() {
             problems.push(why_incomplete.to_owned());
         }
@@ -546,7 +573,8 @@ impl Writer {
         }
         if first > 0 && !missing.is_empty() {
             problems.push(format!(
-                "recorder restarted; ticks before {first} were no longer in the authority's history"
+                "recorder restarted; {} ticks were neither in the authority's history (it held ticks {first} on) nor in the earlier files",
+                missing.len()
             ));
         }
         let facts = EpisodeFacts {
@@ -559,6 +587,9 @@ impl Writer {
             repaired: open.repaired,
             injected_losses: self.injected_losses,
             resumed_from: open.resumed_from,
+            earlier: &open.earlier,
+            ticks_in_file,
+            from_earlier,
             robot_states: open.robot_states,
             commands: open.commands,
             problems: &problems,
@@ -602,7 +633,7 @@ impl Writer {
             tracing::error!(episode = %episode_id, error = %error_chain(&err), "episode file not finalized");
             complete = false;
         }
-        tracing::info!(episode = %episode_id, recorded, missing = missing.len(), repaired = open.repaired, complete, "episode closed");
+        tracing::info!(episode = %episode_id, recorded, ticks_in_file, from_earlier, missing = missing.len(), repaired = open.repaired, complete, "episode closed");
         let outcome = ended
             .as_ref()
             .map_or(v1::EpisodeOutcome::Unspecified as i32, |e| e.outcome);
@@ -615,6 +646,12 @@ impl Writer {
             missing_ticks: missing,
             outcome,
             complete,
+            earlier_paths: open
+                .earlier
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+            ticks_in_file,
         };
         let result = self.handle.block_on(async {
             let key = self.keys.recording_closed(&episode_id)?;
@@ -626,4 +663,18 @@ impl Writer {
             tracing::warn!(error = %error_chain(&err), "cannot publish the episode-closed notice");
         }
     }
+}
+
+/// The ticks complete in the earlier files of an episode, and a problem for each file that could
+/// not be read (it supplies nothing).
+fn earlier_coverage(earlier: &[PathBuf]) -> (BTreeSet<u64>, Vec<String>) {
+    let mut held = BTreeSet::new();
+    let mut problems = Vec::new();
+    for path in earlier {
+        match crate::verify::complete_ticks(path) {
+            Ok((_, ticks)) => held.extend(ticks),
+            Err(err) => problems.push(format!("earlier file unreadable: {}", error_chain(&err))),
+        }
+    }
+    (held, problems)
 }

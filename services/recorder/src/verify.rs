@@ -1,10 +1,51 @@
-//! `mate verify` and `mate recover`: integrity and coverage of episode files, and the rewrite
-//! of a file cut short by a crash into a complete one.
+//! Integrity and coverage of episode files (`mate verify`), and the rewrite of a file cut short
+//! by a crash into a complete one (`mate recover`). The recorder reads the same coverage when a
+//! restarted recorder closes the file it resumed: the ticks the authority's history no longer
+//! held are looked up in the episode's earlier files.
 
-use anyhow::Context;
 use mate_proto::v1;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+
+/// Why an episode file could not be read or rewritten.
+#[derive(Debug, thiserror::Error)]
+pub enum VerifyError {
+    /// The file cannot be read, or the output cannot be created.
+    #[error("cannot {what} {path}")]
+    Io {
+        /// "read" or "create".
+        what: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file does not start like an MCAP file, or the rewrite failed.
+    #[error("{path}: MCAP error")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The MCAP error.
+        #[source]
+        source: mcap::McapError,
+    },
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, VerifyError> {
+    std::fs::read(path).map_err(|source| VerifyError::Io {
+        what: "read",
+        path: path.to_owned(),
+        source,
+    })
+}
+
+fn mcap_err(path: &Path) -> impl FnOnce(mcap::McapError) -> VerifyError + '_ {
+    move |source| VerifyError::Mcap {
+        path: path.to_owned(),
+        source,
+    }
+}
 
 /// What one file holds.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -70,18 +111,23 @@ fn decodes(schema: &str, data: &[u8]) -> bool {
     }
 }
 
+/// What one file holds: its check and the ticks complete in it.
+pub fn complete_ticks(path: &Path) -> Result<(FileCheck, BTreeSet<u64>), VerifyError> {
+    let (mut expected, mut episode) = (0, String::new());
+    check_file(path, &mut expected, &mut episode)
+}
+
 fn check_file(
     path: &Path,
-    union: &mut BTreeMap<u64, bool>,
     expected: &mut u64,
     episode: &mut String,
-) -> anyhow::Result<FileCheck> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+) -> Result<(FileCheck, BTreeSet<u64>), VerifyError> {
+    let bytes = read(path)?;
     let stream = mcap::MessageStream::new_with_options(
         &bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
     )
-    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    .map_err(mcap_err(path))?;
     let mut check = FileCheck {
         path: path.display().to_string(),
         finalized: false,
@@ -162,28 +208,23 @@ fn check_file(
             }
         }
     }
-    for t in cov.complete() {
-        check.complete_ticks += 1;
-        union.insert(t, true);
-    }
-    Ok(check)
+    let complete: BTreeSet<u64> = cov.complete().collect();
+    check.complete_ticks = complete.len() as u64;
+    Ok((check, complete))
 }
 
 /// Verifies the files of one episode (an original and any `.rN` resumed after a restart).
-pub fn verify(paths: &[PathBuf]) -> anyhow::Result<Verification> {
-    let mut union = BTreeMap::new();
+pub fn verify(paths: &[PathBuf]) -> Result<Verification, VerifyError> {
+    let mut union = BTreeSet::new();
     let mut expected = 0;
     let mut episode_id = String::new();
     let mut files = Vec::new();
     for path in paths {
-        files.push(check_file(
-            path,
-            &mut union,
-            &mut expected,
-            &mut episode_id,
-        )?);
+        let (check, complete) = check_file(path, &mut expected, &mut episode_id)?;
+        files.push(check);
+        union.extend(complete);
     }
-    let missing_ticks: Vec<u64> = (0..expected).filter(|t| !union.contains_key(t)).collect();
+    let missing_ticks: Vec<u64> = (0..expected).filter(|t| !union.contains(t)).collect();
     let ticks_covered = expected - missing_ticks.len() as u64;
     let ok = expected > 0
         && missing_ticks.is_empty()
@@ -232,22 +273,28 @@ impl std::fmt::Display for Verification {
 
 /// Rewrites a file cut short by a crash into a complete file at `out`: every message of its
 /// finished chunks, then a `mate.episode` manifest marked `recovered`.
-pub fn recover(path: &Path, out: &Path) -> anyhow::Result<Verification> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+pub fn recover(path: &Path, out: &Path) -> Result<Verification, VerifyError> {
+    let bytes = read(path)?;
     let file = std::fs::File::options()
         .write(true)
         .create_new(true)
         .open(out)
-        .with_context(|| format!("cannot create {}", out.display()))?;
+        .map_err(|source| VerifyError::Io {
+            what: "create",
+            path: out.to_owned(),
+            source,
+        })?;
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
         .profile("mate")
-        .create(std::io::BufWriter::new(file))?;
+        .create(std::io::BufWriter::new(file))
+        .map_err(mcap_err(out))?;
     let stream = mcap::MessageStream::new_with_options(
         &bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
-    )?;
+    )
+    .map_err(mcap_err(path))?;
     let mut kept = 0u64;
     let mut stopped = String::new();
     let mut started: Option<v1::EpisodeStarted> = None;
@@ -272,7 +319,7 @@ pub fn recover(path: &Path, out: &Path) -> anyhow::Result<Verification> {
         {
             started = Some(s);
         }
-        writer.write(&message)?;
+        writer.write(&message).map_err(mcap_err(out))?;
         kept += 1;
     }
     let mut manifest = BTreeMap::from([
@@ -289,11 +336,13 @@ pub fn recover(path: &Path, out: &Path) -> anyhow::Result<Verification> {
         let robots: Vec<serde_json::Value> = s.robots.iter().map(|r| serde_json::json!({"robot": r.robot_index, "device_id": r.device_id, "role": r.role})).collect();
         manifest.insert("robots".into(), serde_json::Value::from(robots).to_string());
     }
-    writer.write_metadata(&mcap::records::Metadata {
-        name: "mate.episode".into(),
-        metadata: manifest,
-    })?;
-    writer.finish()?;
+    writer
+        .write_metadata(&mcap::records::Metadata {
+            name: "mate.episode".into(),
+            metadata: manifest,
+        })
+        .map_err(mcap_err(out))?;
+    writer.finish().map_err(mcap_err(out))?;
     drop(writer);
     verify(&[out.to_owned()])
 }
