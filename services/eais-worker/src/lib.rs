@@ -1,7 +1,8 @@
 //! The EAIS worker: sampling manifests from recorded episodes.
 //!
 //! [`run`] listens for `EpisodeClosed` notices, reads each closed episode file
-//! ([`signals::read_episode`]), recomputes the dataset's manifest over every episode closed so far
+//! ([`signals::read_episodes`]: the files of one episode, an original and those a restarted
+//! recorder resumed, are one episode), recomputes the dataset's manifest over every episode closed so far
 //! with [`mate_eais::compute_manifest`] (the dataset-level scales of spec §2 change with every
 //! episode, so the whole plan is recomputed), writes `manifest.json` and the uniform ablation
 //! `manifest-uniform.json` next to the episodes, and publishes the manifest on `eais/manifest`.
@@ -99,7 +100,8 @@ pub fn episode_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, EaisWorkerError
     Ok(files)
 }
 
-/// The EAIS and uniform manifests of the episodes in `files`.
+/// The EAIS and uniform manifests of the episodes in `files` (files of one episode id are merged
+/// into one episode).
 pub fn manifest_for_files(
     files: &[PathBuf],
     params: &Params,
@@ -113,11 +115,10 @@ pub fn manifest_for_files_with_progress(
     params: &Params,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<(Manifest, Manifest), EaisWorkerError> {
-    let mut episodes: Vec<EpisodeSignals> = Vec::with_capacity(files.len());
-    for (i, f) in files.iter().enumerate() {
-        episodes.push(signals::read_episode(f)?.signals);
-        progress(i + 1, files.len());
-    }
+    let episodes: Vec<EpisodeSignals> = signals::read_episodes(files, &mut progress)?
+        .into_iter()
+        .map(|e| e.signals)
+        .collect();
     Ok((
         mate_eais::compute_manifest(&episodes, params)?,
         mate_eais::uniform_manifest(&episodes, params)?,

@@ -5,12 +5,14 @@
 //! hand, palm, finger or wrist link of the robot touching a free object or an articulated part.
 //! Scene: every free object's x, y, z, then every articulation's position, in the world state's
 //! order (the scene file's declaration order). A tick missing from the recording repeats the
-//! previous frame; the number of such ticks is reported.
+//! previous frame; the number of such ticks is reported. An episode recorded in several files (a
+//! recorder restarted mid-episode writes `{episode}.rN.mcap`) is one episode: [`read_episodes`]
+//! merges the files of one episode id tick by tick.
 
 use mate_eais::{EpisodeSignals, RobotSignals};
 use mate_proto::v1;
 use std::collections::{BTreeMap, BTreeSet};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Why an episode file cannot become signals.
 #[derive(Debug, thiserror::Error)]
@@ -62,9 +64,70 @@ fn is_hand_link(link: &str) -> bool {
     .any(|p| link.contains(p))
 }
 
+/// What one or more files hold of an episode, per tick.
+struct Raw {
+    name: String,
+    episode_id: String,
+    robots: BTreeMap<u32, BTreeMap<u64, v1::RobotState>>,
+    worlds: BTreeMap<u64, v1::WorldState>,
+}
+
+impl Raw {
+    /// Adds what `other` holds of the same episode (a tick both hold is the same sample).
+    fn merge(&mut self, other: Raw) {
+        for (robot, states) in other.robots {
+            let mine = self.robots.entry(robot).or_default();
+            for (tick, state) in states {
+                mine.entry(tick).or_insert(state);
+            }
+        }
+        for (tick, world) in other.worlds {
+            self.worlds.entry(tick).or_insert(world);
+        }
+        self.name = format!("{} + {}", self.name, other.name);
+    }
+}
+
 /// Reads one recorded episode. Reading stops at the first damaged record, so a file cut short
 /// by a crash gives the signals of its complete chunks.
 pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
+    signals_of(read_raw(path)?)
+}
+
+/// Reads recorded episodes, one per episode id in the order first seen: the files of one
+/// episode (`{episode}.mcap` and the `{episode}.rN.mcap` of a restarted recorder) merge into one.
+/// `progress(files read, files)` is called after each file.
+pub fn read_episodes(
+    paths: &[PathBuf],
+    mut progress: impl FnMut(usize, usize),
+) -> Result<Vec<Extracted>, SignalsError> {
+    let mut raws: Vec<Raw> = Vec::new();
+    for (i, path) in paths.iter().enumerate() {
+        let raw = read_raw(path)?;
+        match raws.iter_mut().find(|r| r.episode_id == raw.episode_id) {
+            Some(same) => same.merge(raw),
+            None => raws.push(raw),
+        }
+        progress(i + 1, paths.len());
+    }
+    raws.into_iter().map(signals_of).collect()
+}
+
+/// `{episode}` of `{episode}.mcap` or `{episode}.rN.mcap` (the recorder's names).
+fn episode_of_file_name(path: &Path) -> String {
+    let stem = path
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("episode");
+    match stem.rsplit_once(".r") {
+        Some((episode, n)) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => {
+            episode.to_owned()
+        }
+        _ => stem.to_owned(),
+    }
+}
+
+fn read_raw(path: &Path) -> Result<Raw, SignalsError> {
     let name = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| SignalsError::Read {
         path: name.clone(),
@@ -78,11 +141,8 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
         path: name.clone(),
         source,
     })?;
-    let mut episode_id = path
-        .file_stem()
-        .and_then(|s| s.to_str())
-        .unwrap_or("episode")
-        .to_owned();
+    // A resumed file may no longer hold the start event: its name says the episode.
+    let mut episode_id = episode_of_file_name(path);
     let mut robots: BTreeMap<u32, BTreeMap<u64, v1::RobotState>> = BTreeMap::new();
     let mut worlds: BTreeMap<u64, v1::WorldState> = BTreeMap::new();
     for message in stream {
@@ -116,11 +176,26 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
             _ => {}
         }
     }
+    Ok(Raw {
+        name,
+        episode_id,
+        robots,
+        worlds,
+    })
+}
+
+fn signals_of(raw: Raw) -> Result<Extracted, SignalsError> {
+    let Raw {
+        name,
+        episode_id,
+        robots,
+        worlds,
+    } = raw;
     let last = robots
         .values()
         .filter_map(|m| m.keys().next_back().copied())
         .max()
-        .ok_or(SignalsError::Empty { path: name.clone() })?;
+        .ok_or(SignalsError::Empty { path: name })?;
     let frames = last as usize + 1;
     let mut filled = BTreeSet::new();
     let mut out_robots = Vec::new();
@@ -219,4 +294,104 @@ pub fn read_episode(path: &Path) -> Result<Extracted, SignalsError> {
         },
         filled_ticks: filled.len(),
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use std::borrow::Cow;
+    use std::collections::BTreeMap as Map;
+    use std::sync::Arc;
+
+    /// An episode file with the robot and world states of `ticks` (the start event only if
+    /// `with_start`), as the recorder writes them.
+    fn write_file(path: &Path, ticks: std::ops::Range<u64>, with_start: bool) {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
+        .unwrap();
+        let channel = |id: u16, name: &str, topic: &str| {
+            Arc::new(mcap::Channel {
+                id,
+                topic: topic.into(),
+                schema: Some(Arc::new(mcap::Schema {
+                    id,
+                    name: name.into(),
+                    encoding: "protobuf".into(),
+                    data: Cow::Borrowed(&[]),
+                })),
+                message_encoding: "protobuf".into(),
+                metadata: Map::new(),
+            })
+        };
+        let (robot, world, events) = (
+            channel(1, "mate.v1.RobotState", "robot/0/state"),
+            channel(2, "mate.v1.WorldState", "world/state"),
+            channel(3, "mate.v1.Event", "world/events"),
+        );
+        let mut put = |channel: &Arc<mcap::Channel>, tick: u64, data: Vec<u8>| {
+            w.write(&mcap::Message {
+                channel: channel.clone(),
+                sequence: 0,
+                log_time: tick,
+                publish_time: tick,
+                data: Cow::Owned(data),
+            })
+            .unwrap();
+        };
+        if with_start {
+            let start = v1::Event {
+                kind: Some(v1::event::Kind::EpisodeStarted(v1::EpisodeStarted {
+                    episode_id: "ep-7".into(),
+                    ..Default::default()
+                })),
+                ..Default::default()
+            };
+            put(&events, 0, mate_codec::encode(&start));
+        }
+        for t in ticks {
+            let state = v1::RobotState {
+                tick: t,
+                robot_index: 0,
+                body_joint_position_rad: vec![t as f64; 29],
+                ..Default::default()
+            };
+            put(&robot, t, mate_codec::encode(&state));
+            let world_state = v1::WorldState {
+                tick: t,
+                ..Default::default()
+            };
+            put(&world, t, mate_codec::encode(&world_state));
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn the_files_of_a_resumed_episode_are_one_episode() {
+        let dir = std::env::temp_dir().join(format!("mate-signals-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (first, resumed) = (dir.join("ep-7.mcap"), dir.join("ep-7.r1.mcap"));
+        // The first file ends at tick 59; the resumed one starts at 40 (no start event left in
+        // the history) and runs to the end.
+        write_file(&first, 0..60, true);
+        write_file(&resumed, 40..100, false);
+        let episodes = read_episodes(&[first.clone(), resumed.clone()], |_, _| {}).unwrap();
+        assert_eq!(episodes.len(), 1);
+        let e = &episodes[0];
+        assert_eq!(e.signals.episode_id, "ep-7");
+        assert_eq!(
+            e.filled_ticks, 0,
+            "no tick is missing from the two files together"
+        );
+        let body = &e.signals.robots[0].body;
+        assert_eq!(body.len(), 100);
+        assert!(body.iter().enumerate().all(|(t, b)| b[0] == t as f64));
+        // Alone, the resumed file is an episode whose first 40 ticks are filled in.
+        let alone = read_episode(&resumed).unwrap();
+        assert_eq!(alone.signals.episode_id, "ep-7");
+        assert_eq!(alone.filled_ticks, 40);
+        assert_eq!(episode_of_file_name(Path::new("a.rx.mcap")), "a.rx");
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
