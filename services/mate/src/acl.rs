@@ -42,6 +42,36 @@ pub struct Assignment {
     pub site_router: RouterSpec,
     /// One entry per operator: the common name of its gateway's certificate and its robot.
     pub gateway: Vec<GatewaySpec>,
+    /// How fast a dead router or client is noticed and a link replaced (defaults when absent).
+    #[serde(default)]
+    pub links: LinkTimings,
+}
+
+/// Failure detection and reconnection of every generated config (`[links]`).
+///
+/// Zenoh's defaults (10 s lease, reconnect attempts backing off to 4 s) leave a gateway whose
+/// router died waiting on TCP's retransmission backoff: in the Compose fault test the gateways
+/// were driven again 0.1–3.9 s after the site router was back, depending on where the backoff
+/// stood. Each party expires a silent link after the lease *the other side announces*, so every
+/// config announces the same lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkTimings {
+    /// Lease every party announces (ms): its links are dropped after this long without a
+    /// message from it (keep-alives go out four times per lease when there is no data).
+    pub lease_ms: u64,
+    /// Longest wait between two attempts to reconnect (ms); the first attempt is immediate,
+    /// the next after 100 ms (or this, if smaller), doubling up to this.
+    pub reconnect_max_ms: u64,
+}
+
+impl Default for LinkTimings {
+    fn default() -> Self {
+        Self {
+            lease_ms: 2_000,
+            reconnect_max_ms: 500,
+        }
+    }
 }
 
 /// One router of the deployment.
@@ -150,6 +180,15 @@ impl Assignment {
             return Err(AclError::Invalid(format!(
                 "robot {} is assigned to two gateways",
                 w[0]
+            )));
+        }
+        let LinkTimings {
+            lease_ms,
+            reconnect_max_ms,
+        } = self.links;
+        if !(500..=600_000).contains(&lease_ms) || !(10..=600_000).contains(&reconnect_max_ms) {
+            return Err(AclError::Invalid(format!(
+                "links: lease_ms must be in [500, 600000] and reconnect_max_ms in [10, 600000] (got {lease_ms}, {reconnect_max_ms})"
             )));
         }
         Ok(())
@@ -331,9 +370,34 @@ pub fn tls_section(dir: &str, cn: &str, listen: bool) -> Value {
     tls
 }
 
+/// The `connect` section: `endpoints`, retried per `links`.
+fn connect_section(endpoints: &[String], links: &LinkTimings) -> Value {
+    json!({
+        "endpoints": endpoints,
+        "retry": {
+            "period_init_ms": links.reconnect_max_ms.min(100),
+            "period_max_ms": links.reconnect_max_ms,
+            "period_increase_factor": 2,
+        },
+    })
+}
+
+/// The `transport/link` section: TLS for `cn`, the lease of `links`, deep data queues.
+fn link_section(tls_dir: &str, cn: &str, listen: bool, links: &LinkTimings) -> Value {
+    json!({
+        "tx": {
+            "queue": { "size": { "data": 16 } },
+            "lease": links.lease_ms,
+            "keep_alive": 4,
+        },
+        "tls": tls_section(tls_dir, cn, listen),
+    })
+}
+
 fn router_config(
     spec: &RouterSpec,
     connect: &[String],
+    links: &LinkTimings,
     tls_dir: &str,
     rules: Vec<Value>,
     policies: Vec<Value>,
@@ -342,7 +406,7 @@ fn router_config(
     json!({
         "mode": "router",
         "listen": { "endpoints": [spec.listen] },
-        "connect": { "endpoints": connect },
+        "connect": connect_section(connect, links),
         // Nothing joins by discovery: every link is a configured, authenticated TLS link.
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": {
@@ -351,10 +415,7 @@ fn router_config(
             // peer) and the access-control subjects are taken once, from that first link's
             // certificate, so a client cannot widen its rights by opening more links.
             "unicast": { "max_links": Lane::ALL.len() },
-            "link": {
-                "tx": { "queue": { "size": { "data": 16 } } },
-                "tls": tls_section(tls_dir, &spec.cn, true),
-            },
+            "link": link_section(tls_dir, &spec.cn, true, links),
         },
         "access_control": {
             "enabled": true,
@@ -367,17 +428,14 @@ fn router_config(
 }
 
 /// A client of `router` with the certificate of `cn`.
-fn client_config(router: &RouterSpec, tls_dir: &str, cn: &str) -> Value {
+fn client_config(router: &RouterSpec, links: &LinkTimings, tls_dir: &str, cn: &str) -> Value {
     json!({
         "mode": "client",
-        "connect": { "endpoints": [router.endpoint] },
+        "connect": connect_section(std::slice::from_ref(&router.endpoint), links),
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": {
             "unicast": { "max_links": 1 },
-            "link": {
-                "tx": { "queue": { "size": { "data": 16 } } },
-                "tls": tls_section(tls_dir, cn, false),
-            },
+            "link": link_section(tls_dir, cn, false, links),
         },
     })
 }
@@ -407,6 +465,7 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
     let core = router_config(
         &a.core_router,
         &[],
+        &a.links,
         tls_dir,
         core_rules,
         core_policies,
@@ -438,6 +497,7 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
     let site = router_config(
         &a.site_router,
         &uplinks,
+        &a.links,
         tls_dir,
         site_rules,
         site_policies,
@@ -451,13 +511,13 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
     for cn in a.services.iter().chain([&a.renderer]) {
         files.push((
             format!("client-{cn}.json5"),
-            client_config(&a.core_router, tls_dir, cn),
+            client_config(&a.core_router, &a.links, tls_dir, cn),
         ));
     }
     for g in &a.gateway {
         files.push((
             format!("client-{}.json5", g.cn),
-            client_config(&a.site_router, tls_dir, &g.cn),
+            client_config(&a.site_router, &a.links, tls_dir, &g.cn),
         ));
     }
     let header = "// Generated by `mate acl` from the operator → robot assignment; do not edit.\n";
@@ -610,6 +670,27 @@ mod tests {
         for router in [core, site] {
             assert_eq!(router["transport"]["unicast"]["max_links"], json!(4));
         }
+    }
+
+    #[test]
+    fn every_party_announces_one_lease_and_reconnects_quickly() {
+        let mut a = assignment();
+        a.links = LinkTimings {
+            lease_ms: 3_000,
+            reconnect_max_ms: 250,
+        };
+        for (name, text) in generate(&a, "/tls").unwrap() {
+            let config: Value = serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
+            let tx = &config["transport"]["link"]["tx"];
+            assert_eq!(tx["lease"], json!(3_000), "{name}");
+            assert_eq!(tx["keep_alive"], json!(4), "{name}");
+            let retry = &config["connect"]["retry"];
+            assert_eq!(retry["period_init_ms"], json!(100), "{name}");
+            assert_eq!(retry["period_max_ms"], json!(250), "{name}");
+        }
+        assert_eq!(assignment().links, LinkTimings::default());
+        a.links.lease_ms = 100;
+        assert!(a.check().unwrap_err().to_string().contains("lease_ms"));
     }
 
     #[test]
