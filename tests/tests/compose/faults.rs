@@ -87,8 +87,8 @@ fn faults_lose_no_recorded_tick() {
             panic!("fault {what} after the episode");
         };
         let to = to.unwrap_or(from);
-        // Per robot: ticks not driven by a fresh or late command from the fault on, and the
-        // last such tick (the recovery), up to the next fault or the episode's end.
+        // Per robot: ticks not driven by a fresh or late command from the fault on, up to the
+        // next fault or the episode's end, and when driving became steady again.
         let until = faults
             .get(i + 1)
             .and_then(|(_, next, _)| tick_at(*next))
@@ -96,24 +96,30 @@ fn faults_lose_no_recorded_tick() {
         let window = from..until;
         let mut effects = Vec::new();
         for (robot, statuses) in &rec.robots {
-            let undriven: Vec<u64> = statuses
-                .range(window.clone())
-                .filter(|(_, s)| s.status != FRESH && s.status != LATE)
-                .map(|(t, _)| *t)
-                .collect();
+            let driven = |t: u64| {
+                statuses
+                    .get(&t)
+                    .is_some_and(|s| s.status == FRESH || s.status == LATE)
+            };
+            let undriven: Vec<u64> = window.clone().filter(|t| !driven(*t)).collect();
             let hold = statuses
                 .range(window.clone())
                 .filter(|(_, s)| s.status == SAFE_HOLD)
                 .count();
-            let recovered = undriven
-                .last()
-                .map(|last| (last + 1).saturating_sub(to) as f64 * 0.02);
+            // Recovery: from the fault's end to the first of 25 driven ticks in a row (0.5 s);
+            // undriven ticks after that are counted apart (a stray late command, not the fault).
+            let steady = (to..until).find(|t| (*t..*t + 25).all(driven));
+            let stray = steady.map_or(0, |at| undriven.iter().filter(|t| **t >= at).count());
             effects.push(format!(
                 "robot {robot}: {} undriven ticks ({hold} safe hold), {}",
                 undriven.len(),
-                match recovered {
-                    Some(s) => format!("driven again {s:.2} s after the fault ended"),
-                    None => "never undriven".into(),
+                match steady {
+                    _ if undriven.is_empty() => "never undriven".into(),
+                    Some(at) => format!(
+                        "driven again {:.2} s after the fault ended ({stray} stray undriven ticks later)",
+                        at.saturating_sub(to) as f64 * 0.02
+                    ),
+                    None => "not driven steadily again before the next fault".into(),
                 }
             ));
         }
