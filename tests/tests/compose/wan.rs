@@ -11,7 +11,13 @@ fn wan_profile_applies_commands_with_bounded_age() {
     }
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     // 40 ms ± 5 ms and 0.5 % loss each way on the WAN link: 80 ms RTT ± 10 ms, ~1 % loss.
-    let (mesh, shaping) = Mesh::up_shaped("wan", 40.0, 5.0, 0.005);
+    // `MATE_WAN_LOSS=0.01` runs the harsher reading of the profile, 1 % each way.
+    let loss = std::env::var("MATE_WAN_LOSS")
+        .ok()
+        .map(|v| v.parse::<f64>().expect("MATE_WAN_LOSS: a fraction, e.g. 0.01"))
+        .unwrap_or(0.005);
+    assert!((0.0..0.5).contains(&loss), "MATE_WAN_LOSS out of range");
+    let (mesh, shaping) = Mesh::up_shaped("wan", 40.0, 5.0, loss);
     let profile = shaping.how.clone();
     let ticks = 1500;
     let output = mesh.episode(ticks, "realtime");
