@@ -14,7 +14,10 @@ fn wan_profile_applies_commands_with_bounded_age() {
     // `MATE_WAN_LOSS=0.01` runs the harsher reading of the profile, 1 % each way.
     let loss = std::env::var("MATE_WAN_LOSS")
         .ok()
-        .map(|v| v.parse::<f64>().expect("MATE_WAN_LOSS: a fraction, e.g. 0.01"))
+        .map(|v| {
+            v.parse::<f64>()
+                .expect("MATE_WAN_LOSS: a fraction, e.g. 0.01")
+        })
         .unwrap_or(0.005);
     assert!((0.0..0.5).contains(&loss), "MATE_WAN_LOSS out of range");
     let (mesh, shaping) = Mesh::up_shaped("wan", 40.0, 5.0, loss);
