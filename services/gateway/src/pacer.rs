@@ -159,6 +159,12 @@ impl Arrivals {
 
     /// The authority's state for this gateway's robot: if it applied one of our realtime
     /// commands and says when it arrived, that command's send-to-arrival time joins the window.
+    ///
+    /// The commands sent before it and never answered were not applied: they arrived after their
+    /// slot behind a newer one (dropped as stale) or not at all. Left out, the slowest arrivals
+    /// would never be learned from (one run: 1.6 % of one robot's commands missed their slot
+    /// while the learned 99.8 % said 0.2 %). Each joins the window as a late arrival at the
+    /// least it took, the ahead it went with.
     pub fn answered(&mut self, state: &v1::RobotState) {
         let applied = state.command_status == v1::CommandStatus::Fresh as i32
             || state.command_status == v1::CommandStatus::Late as i32;
@@ -168,8 +174,28 @@ impl Arrivals {
         let Some(ahead) = self.sent.remove(&state.applied_command_seq) else {
             return;
         };
-        let took = ahead - state.command_lead_nanos;
-        let late = state.command_lead_nanos < 0;
+        let mut rest = self.sent.split_off(&state.applied_command_seq);
+        std::mem::swap(&mut self.sent, &mut rest);
+        for missed_ahead in rest.into_values() {
+            self.push(missed_ahead, true);
+        }
+        self.push(
+            ahead - state.command_lead_nanos,
+            state.command_lead_nanos < 0,
+        );
+        self.ahead = (self.window.len() >= MIN_ARRIVALS).then(|| {
+            let mut sorted: Vec<i64> = self.window.iter().copied().collect();
+            sorted.sort_unstable();
+            // Never the largest: before the window is full that would be the quantile, and one
+            // stall in the first seconds set every command's age near the most (99.3 %, p99
+            // 81.4 ms in one run).
+            let rank = ((sorted.len() - 1) as f64 * ARRIVAL_QUANTILE).floor() as usize;
+            sorted[rank.min(sorted.len() - 2)] + ARRIVAL_SPARE_NANOS
+        });
+    }
+
+    /// One send-to-arrival time (ns); `late`: the command arrived after its slot.
+    fn push(&mut self, took: i64, late: bool) {
         match self.window.back_mut() {
             // Consecutive late arrivals are one stall (the machine or the path held everything
             // up), not independent jitter: they count once, as the worst of them. Counted one
@@ -182,15 +208,6 @@ impl Arrivals {
         while self.window.len() > ARRIVAL_WINDOW {
             self.window.pop_front();
         }
-        self.ahead = (self.window.len() >= MIN_ARRIVALS).then(|| {
-            let mut sorted: Vec<i64> = self.window.iter().copied().collect();
-            sorted.sort_unstable();
-            // Never the largest: before the window is full that would be the quantile, and one
-            // stall in the first seconds set every command's age near the most (99.3 %, p99
-            // 81.4 ms in one run).
-            let rank = ((sorted.len() - 1) as f64 * ARRIVAL_QUANTILE).floor() as usize;
-            sorted[rank.min(sorted.len() - 2)] + ARRIVAL_SPARE_NANOS
-        });
     }
 
     /// How far ahead of its slot to send a command (ns), once [`MIN_ARRIVALS`] are known.
@@ -501,6 +518,31 @@ mod tests {
         assert_eq!(
             arrivals.ahead_nanos(),
             Some(45_000_000 + ARRIVAL_SPARE_NANOS)
+        );
+    }
+
+    #[test]
+    fn commands_never_applied_count_as_late_arrivals() {
+        let mut arrivals = Arrivals::default();
+        // Every 50th command is never answered (dropped as stale behind the next one): 2 %
+        // of the arrivals are slower than the 60 ms they went with, while the answered ones
+        // all took 45 ms.
+        for seq in 1..=ARRIVAL_WINDOW as u64 {
+            if seq % 50 == 25 {
+                arrivals.sent(seq, 60_000_000);
+            } else {
+                sent_and_answered(&mut arrivals, seq, 15_000_000);
+            }
+        }
+        // Without them the 99.8 % would be 45 ms; with them it is at least the 60 ms they
+        // took at the least.
+        assert_eq!(
+            arrivals.ahead_nanos(),
+            Some(60_000_000 + ARRIVAL_SPARE_NANOS)
+        );
+        assert!(
+            arrivals.sent.is_empty(),
+            "missed commands are forgotten once counted"
         );
     }
 
