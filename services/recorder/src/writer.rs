@@ -564,7 +564,12 @@ impl Writer {
         let recorded = last_tick + 1 - missing.len() as u64;
         let ticks_in_file = open.in_file_up_to(last_tick);
         let from_earlier = recorded - ticks_in_file;
-        let mut problems = open.earlier_problems.clone();
+        // An earlier file that could not be read matters only if its ticks are needed.
+        let mut problems = if missing.is_empty() {
+            Vec::new()
+        } else {
+            open.earlier_problems.clone()
+        };
         if !why_incomplete.is_empty() {
             problems.push(why_incomplete.to_owned());
         }
