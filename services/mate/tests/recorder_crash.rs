@@ -31,7 +31,13 @@ fn mesh_with(endpoint: &str, out: &str, authority_args: &[&str]) -> Procs {
             robot,
         ]));
     }
-    procs.0.push(spawn(&[
+    procs.0.push(spawn_recorder(endpoint, out));
+    procs
+}
+
+/// A recorder of the session writing into `out`.
+fn spawn_recorder(endpoint: &str, out: &str) -> std::process::Child {
+    spawn(&[
         "recorder",
         "--session",
         "crash",
@@ -39,8 +45,15 @@ fn mesh_with(endpoint: &str, out: &str, authority_args: &[&str]) -> Procs {
         endpoint,
         "--out",
         out,
-    ]));
-    procs
+    ])
+}
+
+/// The output of `mate episode`, which must have succeeded.
+fn succeeded(run: std::process::Child) -> String {
+    let output = run.wait_with_output().expect("episode");
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert!(output.status.success(), "episode: {stdout}");
+    stdout
 }
 
 fn episode(endpoint: &str) -> std::process::Child {
@@ -71,18 +84,8 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
     recorder.kill().expect("kill -9");
     recorder.wait().expect("reap");
     std::thread::sleep(Duration::from_millis(800));
-    procs.0.push(spawn(&[
-        "recorder",
-        "--session",
-        "crash",
-        "--connect",
-        &ep,
-        "--out",
-        out_arg,
-    ]));
-    let output = run.wait_with_output().expect("episode");
-    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert!(output.status.success(), "episode: {stdout}");
+    procs.0.push(spawn_recorder(&ep, out_arg));
+    let stdout = succeeded(run);
     assert!(
         stdout.contains("301/301 recorded, 0 missing"),
         "the restarted recorder must backfill: {stdout}"
@@ -160,18 +163,8 @@ fn a_restart_after_the_history_moved_on_is_completed_by_the_earlier_file() {
     terminate(&recorder);
     let mut recorder = recorder;
     assert!(recorder.wait().expect("recorder exit").success());
-    procs.0.push(spawn(&[
-        "recorder",
-        "--session",
-        "crash",
-        "--connect",
-        &ep,
-        "--out",
-        out_arg,
-    ]));
-    let output = run.wait_with_output().expect("episode");
-    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert!(output.status.success(), "episode: {stdout}");
+    procs.0.push(spawn_recorder(&ep, out_arg));
+    let stdout = succeeded(run);
     assert!(stdout.contains("301/301 recorded, 0 missing"), "{stdout}");
     drop(procs);
 
