@@ -20,6 +20,21 @@ pub mod v1 {
 pub const FILE_DESCRIPTOR_SET: &[u8] =
     include_bytes!(concat!(env!("OUT_DIR"), "/mate_v1_descriptor.bin"));
 
+/// The default control period (ns): 50 Hz. The one literal of the tick period in the workspace:
+/// at run time the period is the authority's (`Tick.period_nanos`, `EpisodeStarted.period_nanos`);
+/// this is only the default an authority starts with and what offline tools assume when a
+/// recording does not say.
+pub const DEFAULT_PERIOD_NANOS: u64 = 20_000_000;
+/// [`DEFAULT_PERIOD_NANOS`] in seconds.
+pub const DEFAULT_PERIOD_SECS: f64 = DEFAULT_PERIOD_NANOS as f64 * 1e-9;
+/// Ticks per second at [`DEFAULT_PERIOD_NANOS`].
+pub const DEFAULT_TICK_HZ: f64 = 1e9 / DEFAULT_PERIOD_NANOS as f64;
+
+/// Ticks in `secs` seconds at `period_secs` per tick, rounded to the nearest tick.
+pub fn ticks_in(secs: f64, period_secs: f64) -> u64 {
+    (secs / period_secs).round().max(0.0) as u64
+}
+
 /// Number of body joints of a G1-class humanoid (Unitree SDK order).
 pub const BODY_JOINTS: usize = 29;
 /// Number of hand joints (two 7-joint Dex3-style hands, left then right).
