@@ -1,12 +1,12 @@
 # The whole MATE mesh as separate hosts (containers), joined through Zenoh routers over mutual
 # TLS with access control. Three networks:
 #   core  the cloud side: core router, physics authority, recorder, renderer pool, EAIS worker
-#   wan   the long-haul link between the two routers (tc netem shapes it in the WAN test)
+#   wan   the long-haul link between the two routers (deploy/wan/wan-emulate.py shapes it in the WAN test)
 #   site  the remote site: its edge router and the operators' two gateways
 # Gateways are clients of the edge router only (scouting and gossip off), so its ACL sees every
 # message they send; each may drive only its own robot (deploy/config/assignment.toml). The two
 # routers are joined by one link per lane, and gateways send every command once per command lane
-# (--command-copies 3; ARCHITECTURE.md, "Commands ride their own lanes").
+# (--command-copies 3; docs/decisions/0016-commands-ride-their-own-lanes-in-copies.md).
 #
 # Before `up`: images (deploy/docker/build-images.sh), certificates and router configs:
 #   deploy/tls/gen-certs.sh && mate acl --assignment deploy/config/assignment.toml --out deploy/tls/out
