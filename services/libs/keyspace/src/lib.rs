@@ -341,38 +341,77 @@ pub fn parse(key: &str) -> Result<ParsedKey, KeyError> {
     if !valid_chunk(session) {
         return Err(unknown());
     }
-    let parsed = match tail {
+    let parsed = parse_tail(tail).ok_or_else(unknown)?;
+    Ok(ParsedKey {
+        session: (*session).to_owned(),
+        key: parsed,
+    })
+}
+
+/// Classifies a recording's channel topic: a key without its `mate/v1/{session}` prefix
+/// (`/robot/0/cmd`). Derived topics (`/foxglove/...`) and anything else are `None`.
+pub fn parse_topic(topic: &str) -> Option<Key> {
+    let tail: Vec<&str> = topic.strip_prefix('/')?.split('/').collect();
+    parse_tail(&tail)
+}
+
+fn parse_tail(tail: &[&str]) -> Option<Key> {
+    Some(match tail {
         ["clock", "tick"] => Key::Tick,
-        ["robot", r, "cmd"] => Key::RobotCmd(robot_index(r).ok_or_else(unknown)?),
-        ["robot", r, "state"] => Key::RobotState(robot_index(r).ok_or_else(unknown)?),
+        ["robot", r, "cmd"] => Key::RobotCmd(robot_index(r)?),
+        ["robot", r, "state"] => Key::RobotState(robot_index(r)?),
         ["robot", r, "camera", name] if valid_chunk(name) => {
-            Key::Camera(robot_index(r).ok_or_else(unknown)?, (*name).to_owned())
+            Key::Camera(robot_index(r)?, (*name).to_owned())
         }
         ["robot", r, "calibration", name] if valid_chunk(name) => {
-            Key::CameraCalibration(robot_index(r).ok_or_else(unknown)?, (*name).to_owned())
+            Key::CameraCalibration(robot_index(r)?, (*name).to_owned())
         }
         ["world", "state"] => Key::WorldState,
         ["world", "events"] => Key::WorldEvents,
         ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
         ["control", name, r] if valid_chunk(name) => {
-            Key::ControlRobot((*name).to_owned(), robot_index(r).ok_or_else(unknown)?)
+            Key::ControlRobot((*name).to_owned(), robot_index(r)?)
         }
-        ["alive", role, id] if valid_chunk(id) => Key::Alive(
-            Role::from_chunk(role).ok_or_else(unknown)?,
-            (*id).to_owned(),
-        ),
+        ["alive", role, id] if valid_chunk(id) => {
+            Key::Alive(Role::from_chunk(role)?, (*id).to_owned())
+        }
         ["recording", episode, "closed"] if valid_chunk(episode) => {
             Key::RecordingClosed((*episode).to_owned())
         }
         ["eais", "manifest"] => Key::EaisManifest,
         ["recording", "status"] => Key::RecordingStatus,
         ["render", "lease", id] if valid_chunk(id) => Key::RenderLease((*id).to_owned()),
-        _ => return Err(unknown()),
-    };
-    Ok(ParsedKey {
-        session: (*session).to_owned(),
-        key: parsed,
+        _ => return None,
     })
+}
+
+impl Key {
+    /// The one schema (fully qualified `mate.v1` message name) of every sample put on this key;
+    /// `None` for keys that carry no put (queryables, liveliness tokens). The schema belongs to
+    /// the key, not to the sample: a reader decodes by it and refuses a sample tagged with
+    /// another, so a publisher allowed on one key cannot pass off another key's message there.
+    pub fn schema(&self) -> Option<&'static str> {
+        Some(match self {
+            Key::Tick => "mate.v1.Tick",
+            Key::RobotCmd(_) => "mate.v1.Command",
+            Key::RobotState(_) => "mate.v1.RobotState",
+            Key::Camera(..) => "mate.v1.CameraFrame",
+            Key::CameraCalibration(..) => "mate.v1.CameraCalibration",
+            Key::WorldState => "mate.v1.WorldState",
+            Key::WorldEvents => "mate.v1.Event",
+            Key::RecordingClosed(_) => "mate.v1.EpisodeClosed",
+            Key::RecordingStatus => "mate.v1.RecorderStatus",
+            Key::EaisManifest => "mate.v1.SamplingManifest",
+            Key::Control(_) | Key::ControlRobot(..) | Key::Alive(..) | Key::RenderLease(_) => {
+                return None;
+            }
+        })
+    }
+}
+
+/// The one schema of what is put on `key` ([`Key::schema`]).
+pub fn schema_of(key: &ParsedKey) -> Option<&'static str> {
+    key.key.schema()
 }
 
 #[cfg(test)]
@@ -430,6 +469,41 @@ mod tests {
             assert_eq!(parsed.session, "s1");
             assert_eq!(parsed.key, expected, "{key}");
         }
+    }
+
+    #[test]
+    fn every_data_key_has_one_fixed_schema() {
+        let k = Keys::new("s1").unwrap();
+        let cases = [
+            (k.tick(), Some("mate.v1.Tick")),
+            (k.robot_cmd(0), Some("mate.v1.Command")),
+            (k.robot_state(2), Some("mate.v1.RobotState")),
+            (k.camera(1, "head").unwrap(), Some("mate.v1.CameraFrame")),
+            (
+                k.camera_calibration(1, "head").unwrap(),
+                Some("mate.v1.CameraCalibration"),
+            ),
+            (k.world_state(), Some("mate.v1.WorldState")),
+            (k.world_events(), Some("mate.v1.Event")),
+            (
+                k.recording_closed("ep").unwrap(),
+                Some("mate.v1.EpisodeClosed"),
+            ),
+            (k.recording_status(), Some("mate.v1.RecorderStatus")),
+            (k.eais_manifest(), Some("mate.v1.SamplingManifest")),
+            (k.control_episode(), None),
+            (k.control_claim_robot(0), None),
+            (k.alive(Role::Gateway, "g").unwrap(), None),
+            (k.render_lease("r").unwrap(), None),
+        ];
+        for (key, schema) in cases {
+            let parsed = parse(&key).unwrap();
+            assert_eq!(schema_of(&parsed), schema, "{key}");
+            let topic = key.strip_prefix("mate/v1/s1").unwrap();
+            assert_eq!(parse_topic(topic), Some(parsed.key), "{topic}");
+        }
+        assert_eq!(parse_topic("/foxglove/tf"), None);
+        assert_eq!(parse_topic("robot/0/cmd"), None);
     }
 
     #[test]
