@@ -1,8 +1,50 @@
-//! How a service joins the mesh.
+//! How a service joins the mesh, and how a service's TOML config file is read.
 
 use crate::{MeshError, zerr};
 use serde::Deserialize;
-use std::path::PathBuf;
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+
+/// Why a service's config file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("cannot read config {path}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not TOML of the service's config type (an unknown key, a wrong type, a bad
+    /// value); the source names the key and its line.
+    #[error("invalid config {path}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What serde refused, and where.
+        #[source]
+        source: toml::de::Error,
+    },
+}
+
+/// Reads the TOML file at `path` into a service's config type.
+///
+/// Every service config (`AuthorityConfig`, `GatewayConfig`, `RecorderConfig`,
+/// `RendererConfig`, `EaisWorkerConfig`) is `#[serde(deny_unknown_fields, default)]`: a key the
+/// service would not read is an error here, a key left out keeps its default. Values are not
+/// range-checked here; each service's `run` does that.
+pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    toml::from_str(&text).map_err(|source| ConfigError::Parse {
+        path: path.to_owned(),
+        source,
+    })
+}
 
 /// Zenoh role of the session.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -122,12 +164,55 @@ impl MeshConfig {
         Ok(config)
     }
 
+    /// These settings with command-line `flags` laid over them: each flag given replaces the
+    /// file's value (endpoint lists as a whole, so `--connect` never adds to the file's peers),
+    /// and `--cfg` entries come after the file's, so they win key by key.
+    pub fn overridden(mut self, flags: MeshOverrides) -> Self {
+        let MeshOverrides {
+            mode,
+            connect,
+            listen,
+            zenoh_config,
+            cfg,
+        } = flags;
+        if let Some(mode) = mode {
+            self.mode = mode;
+        }
+        if !connect.is_empty() {
+            self.connect = connect;
+        }
+        if !listen.is_empty() {
+            self.listen = listen;
+        }
+        if zenoh_config.is_some() {
+            self.zenoh_config = zenoh_config;
+        }
+        self.cfg.extend(cfg);
+        self
+    }
+
     /// Opens a Zenoh session with these settings.
     pub async fn open(&self) -> Result<zenoh::Session, MeshError> {
         zenoh::open(self.zenoh_config()?)
             .await
             .map_err(zerr("open session"))
     }
+}
+
+/// The mesh flags a command line was given, to lay over a config file's `[mesh]`
+/// ([`MeshConfig::overridden`]); `None` and empty lists mean "not given".
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MeshOverrides {
+    /// `--mode`.
+    pub mode: Option<Mode>,
+    /// `--connect` (repeatable).
+    pub connect: Vec<String>,
+    /// `--listen` (repeatable).
+    pub listen: Vec<String>,
+    /// `--zenoh-config`.
+    pub zenoh_config: Option<PathBuf>,
+    /// `--cfg KEY:VALUE` (repeatable).
+    pub cfg: Vec<String>,
 }
 
 fn json_list(items: &[String]) -> String {
@@ -154,5 +239,43 @@ mod tests {
         );
         assert_eq!("client".parse::<Mode>().unwrap(), Mode::Client);
         assert!("boss".parse::<Mode>().is_err());
+    }
+
+    #[test]
+    fn given_flags_replace_the_files_mesh_and_cfg_entries_come_last() {
+        let file: MeshConfig = toml::from_str(
+            "mode = \"client\"\nconnect = [\"tcp/a:7447\", \"tcp/b:7447\"]\ncfg = [\"k:1\"]",
+        )
+        .unwrap();
+        assert_eq!(file.clone().overridden(MeshOverrides::default()), file);
+        let merged = file.overridden(MeshOverrides {
+            connect: vec!["tcp/c:7447".into()],
+            cfg: vec!["k:2".into()],
+            ..MeshOverrides::default()
+        });
+        assert_eq!(merged.mode, Mode::Client);
+        assert_eq!(merged.connect, ["tcp/c:7447"]);
+        assert_eq!(merged.cfg, ["k:1", "k:2"]);
+    }
+
+    #[test]
+    fn an_unknown_key_in_a_config_file_is_refused_with_the_file_and_the_key() {
+        let dir = std::env::temp_dir().join(format!("mate-mesh-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("mesh.toml");
+        std::fs::write(
+            &path,
+            "mode = \"peer\"\nlisten_on = [\"tcp/127.0.0.1:0\"]\n",
+        )
+        .unwrap();
+        let err = load_toml::<MeshConfig>(&path).unwrap_err();
+        assert!(err.to_string().contains("mesh.toml"), "{err}");
+        let reason = std::error::Error::source(&err).unwrap().to_string();
+        assert!(reason.contains("unknown field `listen_on`"), "{reason}");
+        assert!(matches!(
+            load_toml::<MeshConfig>(&dir.join("absent.toml")),
+            Err(ConfigError::Read { .. })
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -15,10 +15,9 @@ pub mod clock;
 mod config;
 mod history;
 mod lane;
-pub mod panic;
 mod shutdown;
 
-pub use config::{MeshConfig, Mode};
+pub use config::{ConfigError, MeshConfig, MeshOverrides, Mode, load_toml};
 pub use history::{DEFAULT_HISTORY_TICKS, History};
 pub use lane::Lane;
 pub use shutdown::Shutdown;
