@@ -15,6 +15,7 @@ pub mod clock;
 mod config;
 mod history;
 mod lane;
+pub mod panic;
 mod shutdown;
 
 pub use config::{ConfigError, MeshConfig, MeshOverrides, Mode, load_toml};
