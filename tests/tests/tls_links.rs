@@ -26,7 +26,7 @@ fn tls_config(
     connect: Option<&str>,
 ) -> zenoh::Config {
     // The same TLS section `mate acl` writes for the deployment's identities.
-    let tls = mate::acl::tls_section(dir.to_str().expect("utf-8"), cn, listen.is_some());
+    let tls = mate_deploy_policy::tls_section(dir.to_str().expect("utf-8"), cn, listen.is_some());
     let json = serde_json::json!({
         "mode": "peer",
         "listen": { "endpoints": listen.into_iter().collect::<Vec<_>>() },
