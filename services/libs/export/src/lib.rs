@@ -1,0 +1,848 @@
+//! Recorded episodes to training datasets (`mate export`): every (joint episode, robot) of the
+//! recordings becomes one LeRobot episode (v2.1 or v3.0 layout) with GR00T's
+//! `meta/modality.json`, the model-facing view of the paper:
+//!
+//! - `observation.state` (46-D) and `action` (78-D) exactly as `mate_proto::layout` (GR00T
+//!   `unitree_g1_sonic` order), `observation.state_psi0` (43-D: the state without projected
+//!   gravity, a view `layout` does not declare), `timestamp`, `frame_index`, `episode_index`,
+//!   `index`, `task_index`, `next.done`, `stage_index` (`WorldState.stage`) and `command_status`
+//!   (`CommandStatus` of the frame's action: 1 fresh, 2 held, 3 safe hold, 4 late) so users can
+//!   filter; the frame/action convention is in [`trajectory`];
+//! - the partner-conditioned scene as separate `partner.*` columns (object positions,
+//!   articulation positions, the partner's base pose), never in `observation.*`;
+//! - `observation.images.{camera}_left` / `_right` (`ego_left` / `ego_right` with the built-in
+//!   camera), one frame per tick from the offline re-render ([`video`]), MP4 H.264 yuv420p (AV1
+//!   when asked) through Debian's `ffmpeg`;
+//! - the task instruction of the robot's (task, role) from the caller;
+//! - splits by joint episode ([`split`]), EAIS re-indexed to dataset frames ([`eais`]),
+//!   statistics in one pass ([`stats`]).
+//!
+//! An episode that cannot be read whole (a file unreadable, a tick missing in every file, no
+//! start event) or rendered is skipped and listed in [`ExportSummary::skipped`] with its files
+//! and reason; nothing of it reaches the dataset. The dataset is written into
+//! `{out}.partial` and renamed into place only when complete, so an export that fails leaves
+//! no half-written dataset. An existing dataset is refused unless `overwrite` is asked.
+//!
+//! Layering: this library reads episodes through `mate-codec`, re-renders through
+//! `mate-renderer` and computes EAIS through `mate-eais-worker`; those are service crates, so
+//! this crate sits beside the services (it is used only by the `mate` composition root).
+
+pub mod eais;
+pub mod episode;
+pub mod fixture;
+pub mod lerobot;
+pub mod modality;
+pub mod split;
+pub mod stats;
+pub mod table;
+pub mod trajectory;
+pub mod video;
+
+pub use split::{Part, Split};
+pub use video::error_chain as video_error_chain;
+pub use video::{Codec, Eyes};
+
+use episode::Episode;
+use lerobot::{EpisodeMeta, Parquet};
+use mate_renderer::rerender::CamerasFile;
+use stats::Stats;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use table::{Layout, Placement, SceneWidths};
+use trajectory::Trajectory;
+use video::{Encoder, VideoKey};
+
+/// The dataset layout to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum Format {
+    /// LeRobot v2.1: one parquet and one MP4 per episode, JSON-lines metadata.
+    #[serde(rename = "lerobot-v2.1")]
+    LeRobotV21,
+    /// LeRobot v3.0: episodes packed into size-bounded files, parquet metadata.
+    #[default]
+    #[serde(rename = "lerobot-v3")]
+    LeRobotV3,
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "lerobot-v2.1" | "v2.1" => Ok(Format::LeRobotV21),
+            "lerobot-v3" | "lerobot-v3.0" | "v3" | "v3.0" => Ok(Format::LeRobotV3),
+            _ => Err(format!("unknown format `{s}`: lerobot-v2.1 or lerobot-v3")),
+        }
+    }
+}
+
+/// Which robots of a joint episode become trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Robots {
+    /// The robot whose role is `focal` (the lowest-indexed robot when none is).
+    #[default]
+    Focal,
+    /// Every robot: one trajectory each.
+    All,
+}
+
+/// What to export and how.
+#[derive(Debug, Clone)]
+pub struct ExportOptions {
+    /// Layout.
+    pub format: Format,
+    /// Robots per joint episode.
+    pub robots: Robots,
+    /// Split shares.
+    pub split: Split,
+    /// Dataset frame rate; `None` is the tick rate. Only the tick rate is supported (one frame
+    /// per tick): an episode recorded at another rate is skipped with that reason.
+    pub fps: Option<u32>,
+    /// Video codec.
+    pub codec: Codec,
+    /// Cameras to render (`None`: the built-in `ego` head camera, 640×480 per eye); its `fps`
+    /// is replaced by the dataset's.
+    pub cameras: Option<CamerasFile>,
+    /// Which eyes become video features ([`Eyes::None`]: no images, no rendering).
+    pub eyes: Eyes,
+    /// Natural-language instruction per (task, role), from the scene files.
+    pub instructions: BTreeMap<(String, String), String>,
+    /// Replace an existing dataset.
+    pub overwrite: bool,
+    /// Add to an existing dataset (not supported yet: refused with a reason).
+    pub append: bool,
+    /// Compute the EAIS manifest and its columns.
+    pub eais: bool,
+    /// Re-render worker threads.
+    pub render_workers: usize,
+}
+
+impl Default for ExportOptions {
+    fn default() -> Self {
+        ExportOptions {
+            format: Format::default(),
+            robots: Robots::default(),
+            split: Split::default(),
+            fps: None,
+            codec: Codec::default(),
+            cameras: None,
+            eyes: Eyes::default(),
+            instructions: BTreeMap::new(),
+            overwrite: false,
+            append: false,
+            eais: true,
+            render_workers: 1,
+        }
+    }
+}
+
+/// Why an export failed as a whole (an episode's own failure only skips it).
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    /// The output exists and neither overwrite nor append was asked.
+    #[error("{path} exists: ask for --overwrite (or --append)")]
+    Exists {
+        /// The dataset folder.
+        path: PathBuf,
+    },
+    /// Append was asked; it is not implemented.
+    #[error("--append is not supported yet: export into a new folder or --overwrite")]
+    AppendUnsupported,
+    /// The inputs cannot be listed.
+    #[error("cannot list the inputs")]
+    Inputs(#[source] mate_eais_worker::EaisWorkerError),
+    /// No episode could be exported.
+    #[error("no episode to export ({skipped} skipped)")]
+    NoEpisodes {
+        /// Episodes skipped.
+        skipped: usize,
+    },
+    /// A file cannot be read.
+    #[error("cannot read {path}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file or folder of the dataset cannot be written.
+    #[error("cannot write {path}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A parquet file cannot be written.
+    #[error("cannot write parquet {path}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// The writer's error.
+        #[source]
+        source: parquet::errors::ParquetError,
+    },
+    /// A record batch cannot be built (a column of the wrong length: a bug).
+    #[error("cannot build a record batch")]
+    Arrow {
+        /// Arrow's error.
+        #[source]
+        source: arrow_schema::ArrowError,
+    },
+    /// The video encoder failed.
+    #[error("ffmpeg cannot write {path}: {reason}")]
+    Ffmpeg {
+        /// The video file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// An episode cannot be rendered (the episode is skipped with this reason).
+    #[error("episode {episode} cannot be rendered: {reason}")]
+    Render {
+        /// The episode.
+        episode: String,
+        /// The renderer's error chain.
+        reason: String,
+    },
+    /// The EAIS manifest cannot be computed.
+    #[error("cannot compute the EAIS manifest")]
+    Eais(#[source] mate_eais_worker::EaisWorkerError),
+}
+
+/// How far an export is: `stage` is `read`, `render`, `write`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Progress<'a> {
+    /// The stage.
+    pub stage: &'a str,
+    /// Units done.
+    pub done: usize,
+    /// Units in all.
+    pub total: usize,
+}
+
+/// An episode that was not exported.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Skipped {
+    /// The episode id, when known.
+    pub episode: String,
+    /// Its files.
+    pub files: Vec<PathBuf>,
+    /// Why, as an error chain.
+    pub reason: String,
+}
+
+/// One exported trajectory.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ExportedEpisode {
+    /// Its `episode_index`.
+    pub episode_index: usize,
+    /// The recorded episode id.
+    pub episode_id: String,
+    /// The robot.
+    pub robot: u32,
+    /// The robot's role.
+    pub role: String,
+    /// Its split.
+    pub split: &'static str,
+    /// Frames.
+    pub frames: usize,
+    /// The instruction it was given.
+    pub task: String,
+}
+
+/// What an export did (`--json`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ExportSummary {
+    /// The dataset folder.
+    pub out_dir: PathBuf,
+    /// Layout written.
+    pub format: Format,
+    /// Exported trajectories.
+    pub episodes: Vec<ExportedEpisode>,
+    /// Episodes skipped, with their reasons.
+    pub skipped: Vec<Skipped>,
+    /// Frames written.
+    pub frames: usize,
+    /// Distinct instructions.
+    pub tasks: usize,
+    /// Video keys.
+    pub video_keys: Vec<String>,
+    /// LeRobot `splits` (`name → "from:to"` episode ranges).
+    pub splits: BTreeMap<String, String>,
+    /// (task, role) pairs without an instruction: their task string is `"{task}: {role}"`.
+    pub missing_instructions: Vec<(String, String)>,
+    /// Seconds spent re-rendering.
+    pub render_secs: f64,
+    /// Seconds of the whole export.
+    pub wall_secs: f64,
+    /// Frames per second of wall time.
+    pub frames_per_sec: f64,
+    /// Recorded seconds exported per second of wall time.
+    pub realtime_factor: f64,
+}
+
+fn focal_robots(e: &Episode, robots: Robots) -> Vec<u32> {
+    match robots {
+        Robots::All => e.states.keys().copied().collect(),
+        Robots::Focal => {
+            let focal = e
+                .roles
+                .iter()
+                .find(|(_, role)| role.as_str() == "focal")
+                .map(|(r, _)| *r)
+                .or_else(|| e.states.keys().next().copied());
+            focal.into_iter().collect()
+        }
+    }
+}
+
+/// Per video key, the encoder of the file being written (v3.0: the file is shared by the
+/// episodes packed into it) and its frame count so far.
+struct VideoFiles {
+    encoders: BTreeMap<String, (usize, Encoder)>,
+    next_file: BTreeMap<String, usize>,
+}
+
+/// The dataset files being written.
+struct Writer<'a> {
+    root: PathBuf,
+    options: &'a ExportOptions,
+    layout: Layout,
+    fps: u32,
+    keys: Vec<VideoKey>,
+    data: Option<(usize, Parquet)>,
+    next_data_file: usize,
+    videos: VideoFiles,
+    metas: Vec<EpisodeMeta>,
+    totals: BTreeMap<String, Stats>,
+    frames: usize,
+}
+
+impl Writer<'_> {
+    fn v3(&self) -> bool {
+        self.options.format == Format::LeRobotV3
+    }
+
+    fn write_trajectory(
+        &mut self,
+        t: &Trajectory,
+        task_index: usize,
+        task: &str,
+        eais: Option<&table::EaisColumns>,
+        rendered: Option<&video::RenderedEpisode>,
+    ) -> Result<(), ExportError> {
+        let index = self.metas.len();
+        let place = Placement {
+            episode_index: index as i64,
+            first_index: self.frames as i64,
+            task_index: task_index as i64,
+        };
+        let mut stats = BTreeMap::new();
+        let batch = table::batch(t, &self.layout, place, eais, &mut stats)
+            .map_err(|source| ExportError::Arrow { source })?;
+        let data_file = if self.v3() {
+            let limit = lerobot::DATA_FILE_SIZE_MB * 1024 * 1024;
+            if self.data.as_ref().is_some_and(|(_, w)| w.bytes() >= limit)
+                && let Some((_, w)) = self.data.take()
+            {
+                w.finish()?;
+            }
+            if self.data.is_none() {
+                let n = self.next_data_file;
+                self.next_data_file += 1;
+                let path = self.root.join(lerobot::v30_data_file(n));
+                self.data = Some((n, Parquet::create(&path, table::schema(&self.layout))?));
+            }
+            let (n, w) = self.data.as_mut().ok_or(ExportError::AppendUnsupported)?;
+            w.write(&batch)?;
+            *n
+        } else {
+            let path = self.root.join(lerobot::v21_data_file(index));
+            let mut w = Parquet::create(&path, table::schema(&self.layout))?;
+            w.write(&batch)?;
+            w.finish()?;
+            index
+        };
+        let mut videos = BTreeMap::new();
+        if let Some(rendered) = rendered {
+            for key in self.keys.clone() {
+                let mut image_stats = Stats::new(3);
+                let (file, from) = self.video_encoder(&key)?;
+                for tick in 0..t.len() as u64 {
+                    let frame = rendered.frame(t.robot, &key.camera, tick).ok_or_else(|| {
+                        ExportError::Render {
+                            episode: t.episode_id.clone(),
+                            reason: format!(
+                                "no re-rendered frame of {} at tick {tick}",
+                                key.camera
+                            ),
+                        }
+                    })?;
+                    let rgb =
+                        video::eye_rgb(frame, key.right).map_err(|reason| ExportError::Render {
+                            episode: t.episode_id.clone(),
+                            reason: format!("frame at tick {tick} does not decode: {reason}"),
+                        })?;
+                    video::add_image_stats(&mut image_stats, &rgb);
+                    if let Some((_, enc)) = self.videos.encoders.get_mut(&key.key) {
+                        enc.push(&rgb)?;
+                    }
+                }
+                let fps = f64::from(self.fps);
+                videos.insert(
+                    key.key.clone(),
+                    (file, from as f64 / fps, (from + t.len()) as f64 / fps),
+                );
+                if !self.v3()
+                    && let Some((_, enc)) = self.videos.encoders.remove(&key.key)
+                {
+                    enc.finish()?;
+                }
+                stats.insert(key.key.clone(), image_stats);
+            }
+        }
+        let mut stats_json = BTreeMap::new();
+        for (key, s) in &stats {
+            let is_video = self.keys.iter().any(|k| &k.key == key);
+            stats_json.insert(
+                key.clone(),
+                if is_video {
+                    s.to_image_json()
+                } else {
+                    s.to_json()
+                },
+            );
+            self.totals
+                .entry(key.clone())
+                .or_insert_with(|| Stats::new(s.width()))
+                .merge(s);
+        }
+        self.metas.push(EpisodeMeta {
+            index,
+            task: task.to_owned(),
+            length: t.len(),
+            from_index: self.frames,
+            data_file,
+            videos,
+            stats: stats_json,
+        });
+        self.frames += t.len();
+        Ok(())
+    }
+
+    /// The encoder for `key`'s next frames: its file number (v3.0: the packed file; v2.1: the
+    /// episode) and the frames already in it.
+    fn video_encoder(&mut self, key: &VideoKey) -> Result<(usize, usize), ExportError> {
+        let limit = lerobot::VIDEO_FILE_SIZE_MB * 1024 * 1024;
+        let full = self
+            .videos
+            .encoders
+            .get(&key.key)
+            .is_some_and(|(_, e)| e.bytes() >= limit);
+        if full && let Some((_, e)) = self.videos.encoders.remove(&key.key) {
+            e.finish()?;
+        }
+        if !self.videos.encoders.contains_key(&key.key) {
+            let (n, path) = if self.v3() {
+                let next = self.videos.next_file.entry(key.key.clone()).or_insert(0);
+                let n = *next;
+                *next += 1;
+                (n, self.root.join(lerobot::v30_video_file(n, &key.key)))
+            } else {
+                let n = self.metas.len();
+                (n, self.root.join(lerobot::v21_video_file(n, &key.key)))
+            };
+            let enc = Encoder::start(&path, key.width, key.height, self.fps, self.options.codec)?;
+            self.videos.encoders.insert(key.key.clone(), (n, enc));
+        }
+        let (n, enc) = &self.videos.encoders[&key.key];
+        Ok((*n, enc.frames))
+    }
+
+    fn finish(mut self) -> Result<(Vec<EpisodeMeta>, BTreeMap<String, Stats>), ExportError> {
+        if let Some((_, w)) = self.data.take() {
+            w.finish()?;
+        }
+        for (_, (_, e)) in std::mem::take(&mut self.videos.encoders) {
+            e.finish()?;
+        }
+        Ok((self.metas, self.totals))
+    }
+}
+
+/// Removes the staging folder of an export that did not finish: no half-written dataset stays.
+struct StagingGuard(Option<PathBuf>);
+
+impl Drop for StagingGuard {
+    fn drop(&mut self) {
+        if let Some(dir) = self.0.take() {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
+}
+
+fn staging_dir(out: &Path) -> PathBuf {
+    let mut name = out
+        .file_name()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".partial");
+    out.with_file_name(name)
+}
+
+/// Exports the episodes in `inputs` (files, or folders of `*.mcap`) into the dataset folder
+/// `out_dir`. `progress` is called as files are read, episodes rendered and written.
+pub fn export(
+    inputs: &[PathBuf],
+    out_dir: &Path,
+    options: &ExportOptions,
+    progress: &mut dyn FnMut(Progress<'_>),
+) -> Result<ExportSummary, ExportError> {
+    let start = Instant::now();
+    if options.append {
+        return Err(ExportError::AppendUnsupported);
+    }
+    let exists = out_dir
+        .read_dir()
+        .map(|mut d| d.next().is_some())
+        .unwrap_or(false);
+    if exists && !options.overwrite {
+        return Err(ExportError::Exists {
+            path: out_dir.to_owned(),
+        });
+    }
+    let files = mate_eais_worker::episode_files(inputs).map_err(ExportError::Inputs)?;
+    let mut skipped = Vec::new();
+    let mut episodes = Vec::new();
+    for result in episode::read_episodes(&files, |done, total| {
+        progress(Progress {
+            stage: "read",
+            done,
+            total,
+        })
+    }) {
+        match result {
+            Ok(e) => {
+                let tick_rate = 1e9 / e.period_nanos as f64;
+                match options.fps {
+                    Some(fps) if (f64::from(fps) - tick_rate).abs() > 1e-6 => skipped.push(Skipped {
+                        episode: e.episode_id.clone(),
+                        files: e.files.clone(),
+                        reason: format!(
+                            "recorded at {tick_rate} ticks/s; only a dataset at the tick rate (one frame per tick) is supported, not {fps} fps"
+                        ),
+                    }),
+                    _ => episodes.push(e),
+                }
+            }
+            Err((files, err)) => skipped.push(Skipped {
+                episode: files
+                    .first()
+                    .map(|f| episode::episode_of_file_name(f))
+                    .unwrap_or_default(),
+                files,
+                reason: video::error_chain(&err),
+            }),
+        }
+    }
+    // One dataset has one fps: episodes at another tick rate than the first are skipped.
+    let fps_of = |e: &Episode| (1e9 / e.period_nanos as f64).round() as u32;
+    let fps = options
+        .fps
+        .or_else(|| episodes.first().map(fps_of))
+        .unwrap_or(50);
+    let (keep, other): (Vec<Episode>, Vec<Episode>) =
+        episodes.into_iter().partition(|e| fps_of(e) == fps);
+    for e in other {
+        skipped.push(Skipped {
+            episode: e.episode_id.clone(),
+            files: e.files.clone(),
+            reason: format!(
+                "recorded at {} ticks/s, the dataset is at {fps}",
+                fps_of(&e)
+            ),
+        });
+    }
+    let mut episodes = keep;
+    if episodes.is_empty() {
+        return Err(ExportError::NoEpisodes {
+            skipped: skipped.len(),
+        });
+    }
+    let ids: Vec<String> = episodes.iter().map(|e| e.episode_id.clone()).collect();
+    let parts = split::assign(&ids, options.split);
+    let mut order: Vec<usize> = (0..episodes.len()).collect();
+    order.sort_by_key(|i| (parts[*i], *i));
+
+    let manifest = if options.eais {
+        let eais_files: Vec<PathBuf> = order
+            .iter()
+            .flat_map(|i| episodes[*i].files.clone())
+            .collect();
+        Some(
+            mate_eais_worker::manifest_for_files(&eais_files, &mate_eais::Params::default())
+                .map_err(ExportError::Eais)?,
+        )
+    } else {
+        None
+    };
+
+    // Trajectories, tasks and scene widths before anything is written: the schema must be
+    // the dataset's widest.
+    let mut trajectories: Vec<Vec<Trajectory>> = Vec::with_capacity(episodes.len());
+    for e in &episodes {
+        trajectories.push(
+            focal_robots(e, options.robots)
+                .into_iter()
+                .filter_map(|r| trajectory::trajectory(e, r))
+                .collect(),
+        );
+    }
+    let layout = Layout {
+        scene: SceneWidths::of(trajectories.iter().flatten()),
+        eais: manifest.is_some(),
+    };
+    let mut cameras = options
+        .cameras
+        .clone()
+        .unwrap_or_else(|| video::default_cameras(f64::from(fps)));
+    cameras.fps = f64::from(fps);
+    let keys = video::video_keys(&cameras, options.eyes);
+
+    let staging = staging_dir(out_dir);
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(lerobot::io_err(&staging))?;
+    }
+    std::fs::create_dir_all(&staging).map_err(lerobot::io_err(&staging))?;
+    let mut guard = StagingGuard(Some(staging.clone()));
+    let mut writer = Writer {
+        root: staging.clone(),
+        options,
+        layout,
+        fps,
+        keys: keys.clone(),
+        data: None,
+        next_data_file: 0,
+        videos: VideoFiles {
+            encoders: BTreeMap::new(),
+            next_file: BTreeMap::new(),
+        },
+        metas: Vec::new(),
+        totals: BTreeMap::new(),
+        frames: 0,
+    };
+    let mut tasks: Vec<String> = Vec::new();
+    let mut missing_instructions = Vec::new();
+    let mut exported = Vec::new();
+    let mut split_ranges: BTreeMap<Part, (usize, usize)> = BTreeMap::new();
+    let mut eais_json = Vec::new();
+    let mut render_secs = 0.0;
+    let mut recorded_secs = 0.0;
+    for (done, &i) in order.iter().enumerate() {
+        let e = &mut episodes[i];
+        let rendered = if keys.is_empty() {
+            None
+        } else {
+            let t0 = Instant::now();
+            let frames = e.ticks() - 1;
+            let r = video::render_episode(
+                e,
+                frames,
+                &cameras,
+                options.render_workers,
+                &staging.join(".render"),
+            );
+            render_secs += t0.elapsed().as_secs_f64();
+            match r {
+                Ok(r) => Some(r),
+                Err(err) => {
+                    skipped.push(Skipped {
+                        episode: e.episode_id.clone(),
+                        files: e.files.clone(),
+                        reason: video::error_chain(&err),
+                    });
+                    continue;
+                }
+            }
+        };
+        let robot_ids: Vec<u32> = e.states.keys().copied().collect();
+        for t in &trajectories[i] {
+            let key = (t.task.clone(), t.role.clone());
+            let task = match options.instructions.get(&key) {
+                Some(s) => s.clone(),
+                None => {
+                    if !missing_instructions.contains(&key) {
+                        missing_instructions.push(key.clone());
+                    }
+                    format!("{}: {}", t.task, t.role)
+                }
+            };
+            let task_index = match tasks.iter().position(|x| *x == task) {
+                Some(p) => p,
+                None => {
+                    tasks.push(task.clone());
+                    tasks.len() - 1
+                }
+            };
+            let position = robot_ids.iter().position(|r| *r == t.robot).unwrap_or(0);
+            let entry = manifest
+                .as_ref()
+                .and_then(|(m, _)| eais::entry(m, &t.episode_id, position));
+            let uniform = manifest
+                .as_ref()
+                .and_then(|(_, u)| eais::entry(u, &t.episode_id, position));
+            let columns = manifest.as_ref().map(|_| eais::columns(entry, t.len()));
+            let episode_index = writer.metas.len();
+            let from = writer.frames;
+            writer.write_trajectory(t, task_index, &task, columns.as_ref(), rendered.as_ref())?;
+            if manifest.is_some() {
+                let mut j = eais::trajectory_json(entry, episode_index, from, t.len());
+                j["uniform_windows"] =
+                    eais::trajectory_json(uniform, episode_index, from, t.len())["windows"].clone();
+                j["episode_id"] = serde_json::json!(t.episode_id);
+                j["robot"] = serde_json::json!(t.robot);
+                eais_json.push(j);
+            }
+            let range = split_ranges
+                .entry(parts[i])
+                .or_insert((episode_index, episode_index));
+            range.1 = episode_index + 1;
+            recorded_secs += t.len() as f64 * t.period_nanos as f64 / 1e9;
+            exported.push(ExportedEpisode {
+                episode_index,
+                episode_id: t.episode_id.clone(),
+                robot: t.robot,
+                role: t.role.clone(),
+                split: parts[i].name(),
+                frames: t.len(),
+                task,
+            });
+        }
+        // Free the episode's states once written: a large export holds one episode at a time.
+        e.worlds = Vec::new();
+        e.states = BTreeMap::new();
+        progress(Progress {
+            stage: "write",
+            done: done + 1,
+            total: order.len(),
+        });
+    }
+    let _ = std::fs::remove_dir_all(staging.join(".render"));
+    let (metas, totals) = writer.finish()?;
+    if metas.is_empty() {
+        return Err(ExportError::NoEpisodes {
+            skipped: skipped.len(),
+        });
+    }
+    let splits: BTreeMap<String, String> = split_ranges
+        .iter()
+        .map(|(p, (a, b))| (p.name().to_owned(), format!("{a}:{b}")))
+        .collect();
+
+    let mut features = table::features(&layout);
+    for k in &keys {
+        features.push((
+            k.key.clone(),
+            table::Feature {
+                dtype: "video",
+                shape: vec![k.height as usize, k.width as usize, 3],
+                names: Some(serde_json::json!(["height", "width", "channels"])),
+                info: Some(serde_json::json!({
+                    "video.height": k.height,
+                    "video.width": k.width,
+                    "video.codec": options.codec.name(),
+                    "video.pix_fmt": "yuv420p",
+                    "video.is_depth_map": false,
+                    "is_depth_map": false,
+                    "video.fps": fps,
+                    "video.channels": 3,
+                    "has_audio": false,
+                })),
+            },
+        ));
+    }
+    let v3 = options.format == Format::LeRobotV3;
+    let info = lerobot::info_json(&lerobot::InfoInput {
+        v3,
+        fps,
+        features: &features,
+        total_episodes: metas.len(),
+        total_frames: writer_frames(&metas),
+        total_tasks: tasks.len(),
+        video_keys: keys.len(),
+        splits: &splits,
+    });
+    let key_names: Vec<String> = keys.iter().map(|k| k.key.clone()).collect();
+    if v3 {
+        lerobot::write_v30_tasks(&staging, &tasks)?;
+        let stat_keys: Vec<String> = features
+            .iter()
+            .filter(|(_, f)| f.dtype != "video")
+            .map(|(k, _)| k.clone())
+            .collect();
+        lerobot::write_v30_episodes(&staging, &metas, &key_names, &stat_keys)?;
+        let stats: serde_json::Map<String, serde_json::Value> = totals
+            .iter()
+            .map(|(k, s)| {
+                let v = if key_names.contains(k) {
+                    s.to_image_json()
+                } else {
+                    s.to_json()
+                };
+                (k.clone(), v)
+            })
+            .collect();
+        lerobot::write_json(
+            &staging.join("meta/stats.json"),
+            &serde_json::Value::Object(stats),
+        )?;
+    } else {
+        lerobot::write_v21_meta(&staging, &metas, &tasks)?;
+    }
+    lerobot::write_json(&staging.join("meta/info.json"), &info)?;
+    lerobot::write_json(
+        &staging.join("meta/modality.json"),
+        &modality::modality_json(&key_names),
+    )?;
+    if let Some((m, _)) = &manifest {
+        lerobot::write_json(
+            &staging.join("meta/eais.json"),
+            &serde_json::json!({
+                "version": m.version,
+                "params": m.params,
+                "scales": m.scales,
+                "episodes": eais_json,
+            }),
+        )?;
+    }
+    if out_dir.exists() {
+        std::fs::remove_dir_all(out_dir).map_err(lerobot::io_err(out_dir))?;
+    }
+    std::fs::rename(&staging, out_dir).map_err(lerobot::io_err(out_dir))?;
+    guard.0 = None;
+    let frames = writer_frames(&metas);
+    let wall_secs = start.elapsed().as_secs_f64();
+    Ok(ExportSummary {
+        out_dir: out_dir.to_owned(),
+        format: options.format,
+        episodes: exported,
+        skipped,
+        frames,
+        tasks: tasks.len(),
+        video_keys: key_names,
+        splits,
+        missing_instructions,
+        render_secs,
+        wall_secs,
+        frames_per_sec: frames as f64 / wall_secs.max(1e-9),
+        realtime_factor: recorded_secs / wall_secs.max(1e-9),
+    })
+}
+
+fn writer_frames(metas: &[EpisodeMeta]) -> usize {
+    metas.iter().map(|m| m.length).sum()
+}
