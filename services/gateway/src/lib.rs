@@ -7,9 +7,10 @@
 //! the target tick, its wall time and the offset estimate so the authority can measure its age.
 //! A refused claim ends the gateway with the authority's reason before any command is sent.
 //!
-//! Operator sources: the scripted roles ([`operator::Scripted`]), the operator console served
-//! over HTTP + WebSocket ([`console`], commands retargeted through the IK in [`retarget`]) and
-//! the replay of a recorded robot's commands ([`replay::Replay`]).
+//! The caller picks the source ([`operator::Operator`]): the operator console served over HTTP +
+//! WebSocket ([`console`], commands retargeted through the IK in [`retarget`]), the replay of a
+//! recorded robot's commands ([`replay::Replay`]), or a source it builds itself once the claim
+//! names the robot's role (the composition root's scripted pilots, a policy).
 
 pub mod console;
 pub mod operator;
@@ -23,9 +24,8 @@ use mate_mesh::{
     Lane, MeshConfig, MeshError, Publisher, Shutdown, query, query_on, subscribe, wall_nanos,
 };
 use mate_proto::v1;
-use operator::OperatorSource;
+use operator::{Claimed, Operator, OperatorSource};
 use serde::Deserialize;
-use std::path::PathBuf;
 use std::time::Duration;
 
 /// Gateway settings (`mate gateway --config gateway.toml`).
@@ -40,17 +40,10 @@ pub struct GatewayConfig {
     pub device_id: String,
     /// Operator name for the manifest.
     pub operator: String,
-    /// Seed of the scripted operator.
+    /// Seed handed to the operator source the caller builds ([`operator::Claimed::seed`]).
     pub seed: u64,
     /// How long to wait for the authority at start-up (s).
     pub connect_timeout_secs: f64,
-    /// Serve the operator console on this address (e.g. `127.0.0.1:8080`) and take the
-    /// commands from it; `None` (the default) runs the scripted operator.
-    pub console_bind: Option<String>,
-    /// Serve the console over HTTPS with this certificate chain and key (PEM); both or neither.
-    pub console_tls: Option<console::TlsFiles>,
-    /// Replay the commands robot `robot` received in this episode file instead.
-    pub replay_file: Option<PathBuf>,
     /// How many copies of each command to send, one per command lane ([`mate_mesh::Lane`]):
     /// 1 (the default: a LAN or one process, where a copy is pure overhead) to 3. Behind a
     /// multi-link router hop (`mate acl`'s site router) each copy crosses on its own link, and a
@@ -69,9 +62,6 @@ impl Default for GatewayConfig {
             operator: "scripted".into(),
             seed: 0,
             connect_timeout_secs: 10.0,
-            console_bind: None,
-            console_tls: None,
-            replay_file: None,
             command_copies: 1,
             mesh: MeshConfig::default(),
         }
@@ -114,9 +104,6 @@ pub enum GatewayError {
     /// `command_copies` is not 1 or 2.
     #[error("command_copies must be 1, 2 or 3, not {0}")]
     CommandCopies(u8),
-    /// Both a console and a replay were asked for.
-    #[error("a gateway takes its commands from one source: console or replay, not both")]
-    TwoSources,
 }
 
 /// What a gateway did, reported when it stops.
@@ -142,7 +129,7 @@ pub struct GatewayReport {
 async fn clock_exchange(
     session: &mate_mesh::Session,
     keys: &Keys,
-) -> Result<(ClockSample, u64), MeshError> {
+) -> Result<(ClockSample, v1::ClockSyncReply), MeshError> {
     let t0 = wall_nanos();
     // On the realtime lane: a sample taken behind a stalled bulk link would inflate the lead.
     let reply: v1::ClockSyncReply = query_on(
@@ -162,46 +149,7 @@ async fn clock_exchange(
         t2: reply.server_send_nanos,
         t3,
     };
-    Ok((sample, reply.authority_instance))
-}
-
-/// The operator source for the claimed role: the task's scripted pilot where the scene has one
-/// (`mate-pilot`), else the open-floor role script.
-fn source_for(
-    scene: &v1::SceneDescription,
-    role: &str,
-    config: &GatewayConfig,
-) -> Result<Box<dyn OperatorSource>, GatewayError> {
-    if !mate_pilot::TaskPilot::supports(&scene.task) {
-        return Ok(Box::new(operator::Scripted::new(
-            role,
-            config.seed,
-            config.robot,
-            0.02,
-        )));
-    }
-    let fail = |reason: String| GatewayError::Scene {
-        task: scene.task.clone(),
-        reason,
-    };
-    let parsed =
-        mate_world::Scene::from_toml_str(&scene.scene_toml, std::path::Path::new(&scene.task))
-            .map_err(|e| fail(e.to_string()))?;
-    let robot_file = scene
-        .robot_files
-        .first()
-        .ok_or_else(|| fail("the authority sent no robot description".into()))?;
-    let model = mate_kinematics::RobotModel::from_toml_str(&robot_file.text)
-        .map_err(|e| fail(format!("robot description `{}`: {e}", robot_file.name)))?;
-    let height_m = model.standing_base_height_m();
-    let pilot = mate_pilot::TaskPilot::new(
-        &parsed,
-        std::sync::Arc::new(model),
-        config.robot as usize,
-        config.seed,
-    )
-    .map_err(|e| fail(e.to_string()))?;
-    Ok(Box::new(operator::Task::new(pilot, height_m)))
+    Ok((sample, reply))
 }
 
 /// Claims robot `config.robot` for `config.device_id`; a refusal is an error carrying the reason.
@@ -234,17 +182,17 @@ pub async fn claim(
     }
 }
 
-/// Runs the gateway until `shutdown`, with the operator source its config names: the console,
-/// a replay, or (by default) the scripted operator of its robot's role.
+/// Runs the gateway until `shutdown`, driving its robot from `operator`.
 pub async fn run(
     config: GatewayConfig,
+    operator: Operator,
     session: mate_mesh::Session,
     shutdown: Shutdown,
 ) -> Result<GatewayReport, GatewayError> {
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let timeout = Duration::from_secs_f64(config.connect_timeout_secs);
     mate_mesh::wait_for_alive(&session, &keys, Role::Authority, 1, timeout).await?;
-    let (mut filter, mut instance) = synced_clock(&session, &keys).await?;
+    let (mut filter, mut instance, period_nanos) = synced_clock(&session, &keys).await?;
     let mut claimed = claim(&session, &keys, &config).await?;
     let scene: v1::SceneDescription = query(
         &session,
@@ -253,12 +201,15 @@ pub async fn run(
         Duration::from_secs(5),
     )
     .await?;
-    let period_secs = 0.02;
+    let period_secs = if period_nanos > 0 {
+        period_nanos as f64 / 1e9
+    } else {
+        mate_proto::DEFAULT_PERIOD_SECS
+    };
     let (telemetry_tx, telemetry_rx) =
         tokio::sync::watch::channel(console::DriveTelemetry::default());
-    let mut source: Box<dyn OperatorSource> = match (&config.console_bind, &config.replay_file) {
-        (Some(_), Some(_)) => return Err(GatewayError::TwoSources),
-        (Some(bind), None) => {
+    let mut source: Box<dyn OperatorSource> = match operator {
+        Operator::Console { bind, tls } => {
             let (input_tx, input_rx) =
                 tokio::sync::watch::channel(console::source::StampedInput::default());
             let (status_tx, status_rx) =
@@ -270,8 +221,8 @@ pub async fn run(
                 telemetry: telemetry_rx,
             };
             console::serve(
-                bind,
-                config.console_tls.as_ref(),
+                &bind,
+                tls.as_ref(),
                 session.clone(),
                 keys.clone(),
                 config.robot,
@@ -281,12 +232,22 @@ pub async fn run(
             .await?;
             Box::new(source)
         }
-        (None, Some(file)) => {
-            let replay = replay::Replay::from_file(file, config.robot)?;
+        Operator::Replay(file) => {
+            let replay = replay::Replay::from_file(&file, config.robot)?;
             tracing::info!(file = %file.display(), commands = replay.len(), last_tick = replay.last_tick(), "replaying");
             Box::new(replay)
         }
-        (None, None) => source_for(&scene, &claimed.role, &config)?,
+        Operator::Build(make) => make(&Claimed {
+            scene: &scene,
+            role: &claimed.role,
+            robot: config.robot,
+            seed: config.seed,
+            period_secs,
+        })
+        .map_err(|reason| GatewayError::Scene {
+            task: scene.task.clone(),
+            reason,
+        })?,
     };
     tracing::info!(robot = config.robot, device = %config.device_id, role = %claimed.role, task = %scene.task, "claimed");
     let mut report = GatewayReport::default();
@@ -320,7 +281,7 @@ pub async fn run(
             _ = shutdown.wait() => None,
             rejoined = rejoin(&session, &keys, &config) => Some(rejoined),
         };
-        let Some(((new_filter, new_instance), new_claim)) = rejoined else {
+        let Some(((new_filter, new_instance, _), new_claim)) = rejoined else {
             break;
         };
         (filter, instance, claimed) = (new_filter, new_instance, new_claim);
@@ -349,19 +310,21 @@ pub async fn run(
     failure.map_or(Ok(report), Err)
 }
 
-/// A clock filter primed with eight exchanges, and the instance of the authority that answered.
+/// A clock filter primed with eight exchanges, the instance of the authority that answered and
+/// its control period (ns).
 async fn synced_clock(
     session: &mate_mesh::Session,
     keys: &Keys,
-) -> Result<(ClockFilter, u64), GatewayError> {
+) -> Result<(ClockFilter, u64, u64), GatewayError> {
     let mut filter = ClockFilter::new(8);
-    let mut instance = 0;
+    let (mut instance, mut period_nanos) = (0, 0);
     for _ in 0..8 {
-        let (sample, answered_by) = clock_exchange(session, keys).await?;
+        let (sample, reply) = clock_exchange(session, keys).await?;
         filter.add(sample);
-        instance = answered_by;
+        instance = reply.authority_instance;
+        period_nanos = reply.period_nanos;
     }
-    Ok((filter, instance))
+    Ok((filter, instance, period_nanos))
 }
 
 /// Waits for an authority, then syncs the clock and claims; retries every second until both
@@ -370,7 +333,7 @@ async fn rejoin(
     session: &mate_mesh::Session,
     keys: &Keys,
     config: &GatewayConfig,
-) -> ((ClockFilter, u64), v1::ClaimReply) {
+) -> ((ClockFilter, u64, u64), v1::ClaimReply) {
     loop {
         let attempt = async {
             mate_mesh::wait_for_alive(session, keys, Role::Authority, 1, Duration::from_secs(1))
@@ -450,8 +413,8 @@ pub async fn drive(
                 tokio::select! {
                     _ = shutdown.wait() => break,
                     _ = refresh.tick() => match clock_exchange(&session, &keys).await {
-                        Ok((_, answered_by)) if answered_by != instance => {
-                            let _ = restarted_tx.send(answered_by);
+                        Ok((_, reply)) if reply.authority_instance != instance => {
+                            let _ = restarted_tx.send(reply.authority_instance);
                             break;
                         }
                         Ok((sample, _)) => {

@@ -377,7 +377,7 @@ impl Monitor {
             "type": "status",
             "robot": self.robot,
             "tick": tick.as_ref().map(|t| t.seq),
-            "mode": tick.as_ref().map(|t| v1::TickMode::try_from(t.mode).map(|m| m.as_str_name()).unwrap_or("?")),
+            "mode": tick.as_ref().map(|t| mate_proto::domain::Pacing::from_wire(t.mode).name()),
             "episode_id": tick.as_ref().map(|t| t.episode_id.clone()),
             "episode_state": book.state,
             "stage": book.stage,
