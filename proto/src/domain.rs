@@ -267,3 +267,86 @@ mod tests {
         );
     }
 }
+
+/// How the authority paces its ticks: the one set of pacing names of the mesh (CLI values,
+/// manifests, reports, the console). The wire's `TICK_MODE_UNSPECIFIED` (and any value this
+/// build does not know) is [`Pacing::Lockstep`], the reproducible mode, everywhere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Pacing {
+    /// Wall-clock paced at the tick period; late commands are held.
+    Realtime,
+    /// Each tick waits (bounded) for the commands aimed at it: bit-identical episodes.
+    #[default]
+    Lockstep,
+    /// No waiting, no pacing.
+    Batch,
+}
+
+impl Pacing {
+    /// Every pacing, in the order the CLI lists them.
+    pub const ALL: [Pacing; 3] = [Pacing::Realtime, Pacing::Lockstep, Pacing::Batch];
+
+    /// The pacing's name: `realtime`, `lockstep` or `batch`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Pacing::Realtime => "realtime",
+            Pacing::Lockstep => "lockstep",
+            Pacing::Batch => "batch",
+        }
+    }
+
+    /// The pacing a wire `TickMode` value asks for (unspecified or unknown: lockstep).
+    pub fn from_wire(mode: i32) -> Self {
+        match v1::TickMode::try_from(mode) {
+            Ok(v1::TickMode::Realtime) => Pacing::Realtime,
+            Ok(v1::TickMode::Batch) => Pacing::Batch,
+            _ => Pacing::Lockstep,
+        }
+    }
+
+    /// The wire value of this pacing.
+    pub fn to_wire(self) -> v1::TickMode {
+        match self {
+            Pacing::Realtime => v1::TickMode::Realtime,
+            Pacing::Lockstep => v1::TickMode::Lockstep,
+            Pacing::Batch => v1::TickMode::Batch,
+        }
+    }
+}
+
+impl std::fmt::Display for Pacing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Pacing {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Pacing::ALL
+            .into_iter()
+            .find(|p| p.name() == s)
+            .ok_or_else(|| format!("unknown pacing `{s}` (realtime, lockstep or batch)"))
+    }
+}
+
+#[cfg(test)]
+mod pacing_tests {
+    use super::Pacing;
+    use crate::v1;
+
+    #[test]
+    fn names_round_trip_and_unspecified_is_lockstep() {
+        for p in Pacing::ALL {
+            assert_eq!(p.name().parse::<Pacing>(), Ok(p));
+            assert_eq!(Pacing::from_wire(p.to_wire() as i32), p);
+        }
+        assert_eq!(
+            Pacing::from_wire(v1::TickMode::Unspecified as i32),
+            Pacing::Lockstep
+        );
+        assert_eq!(Pacing::from_wire(99), Pacing::Lockstep);
+        assert!("fast".parse::<Pacing>().is_err());
+    }
+}

@@ -43,11 +43,7 @@ pub struct EpisodeResult {
 }
 
 fn mode_name(mode: i32) -> &'static str {
-    match v1::TickMode::try_from(mode) {
-        Ok(v1::TickMode::Realtime) => "realtime",
-        Ok(v1::TickMode::Batch) => "batch",
-        _ => "lockstep",
-    }
+    mate_proto::domain::Pacing::from_wire(mode).name()
 }
 
 fn ms(nanos: i64) -> f64 {

@@ -15,12 +15,7 @@ fn outcome_name(outcome: i32) -> &'static str {
 }
 
 fn mode_name(mode: i32) -> &'static str {
-    match v1::TickMode::try_from(mode) {
-        Ok(v1::TickMode::Realtime) => "realtime",
-        Ok(v1::TickMode::Lockstep) => "lockstep",
-        Ok(v1::TickMode::Batch) => "batch",
-        _ => "unspecified",
-    }
+    mate_proto::domain::Pacing::from_wire(mode).name()
 }
 
 /// What the recorder knows of an episode when it closes the file.
