@@ -24,8 +24,16 @@
 //! one gets an error reply and is counted) and handed to the render thread through a second
 //! bounded channel. The render thread serves the live streams first: it takes a lease only when
 //! no live job waits, and looks at the live channel again every few frames of the lease.
+//!
+//! The other side of those leases lives here too: [`rerender`] is the offline re-render
+//! (`mate render`), with the lease book, the thread mode and the pool's coordinator; [`bench`]
+//! measures it (`mate bench --render-pool`); [`synthetic`] writes the episodes its tests and
+//! benchmarks render.
 
+pub mod bench;
 pub mod offline;
+pub mod rerender;
+pub mod synthetic;
 
 use mate_keyspace::{Keys, Role};
 use mate_kinematics::RobotModel;

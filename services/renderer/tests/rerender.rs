@@ -1,18 +1,26 @@
-//! `mate render` (the offline re-render): the same episode re-rendered by 1 worker, by 2
-//! workers, and by 2 workers of which one dies holding a lease, gives the same file byte for
-//! byte, with a frame for every camera tick of every camera and robot.
+//! The offline re-render's thread mode (`mate render --workers`): the same episode re-rendered
+//! by 1 worker, by 2 workers, and by 2 workers of which one dies holding a lease, gives the same
+//! file byte for byte, with a frame for every camera tick of every camera and robot.
 
-mod common;
-
-use common::temp_dir;
-use mate::synthetic::PERIOD_NANOS;
+use mate_proto::DEFAULT_PERIOD_NANOS as PERIOD_NANOS;
 use mate_proto::v1;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// A fresh folder.
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "mate-renderer-{tag}-{}-{}",
+        std::process::id(),
+        mate_mesh::wall_nanos()
+    ));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    dir
+}
 
 /// A short episode of a task scene: its start event and `ticks` world states, as the recorder
-/// writes them (`mate::synthetic`).
+/// writes them (`mate_renderer::synthetic`).
 fn write_episode(path: &Path, ticks: u64) {
-    mate::synthetic::write_episode(path, "ep-rerender", "bottle-handoff", 5, ticks)
+    mate_renderer::synthetic::write_episode(path, "ep-rerender", "bottle-handoff", 5, ticks)
         .expect("episode");
 }
 
@@ -37,7 +45,7 @@ fn rerender_output_is_the_same_whatever_the_workers() {
     let input = dir.join("episode.mcap");
     let ticks = 40;
     write_episode(&input, ticks);
-    let cameras = mate::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
+    let cameras = mate_renderer::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
     let appearance: mate_render::Appearance =
         toml::from_str("sky_rgb = [0.2, 0.2, 0.2]\n[colors]\nbottle = [0.0, 1.0, 0.0]\n")
             .expect("appearance");
@@ -50,14 +58,15 @@ fn rerender_output_is_the_same_whatever_the_workers() {
     let mut outputs = Vec::new();
     for (name, workers, chunk_frames, kill) in runs {
         let out = dir.join(format!("{name}.mcap"));
-        let options = mate::rerender::RenderOptions {
+        let options = mate_renderer::rerender::RenderOptions {
             workers,
             chunk_frames,
             kill_worker_at_lease: kill,
             ..Default::default()
         };
-        let report = mate::rerender::rerender(&input, &cameras, &appearance, &out, &options)
-            .expect("render");
+        let report =
+            mate_renderer::rerender::rerender(&input, &cameras, &appearance, &out, &options)
+                .expect("render");
         println!("{name}: {report}");
         if kill.is_some() {
             assert!(
@@ -69,7 +78,7 @@ fn rerender_output_is_the_same_whatever_the_workers() {
     }
     // 40 ticks at 30 fps of 50 Hz: 24 camera ticks; head_wide for both robots, wrist for robot 1.
     let camera_ticks =
-        mate::rerender::camera_ticks(&(0..ticks).collect::<Vec<_>>(), PERIOD_NANOS, 30.0);
+        mate_renderer::rerender::camera_ticks(&(0..ticks).collect::<Vec<_>>(), PERIOD_NANOS, 30.0);
     assert_eq!(camera_ticks.len(), 24);
     assert_eq!(outputs[0].0.frames, 24 * 3);
     for (report, bytes) in &outputs[1..] {
