@@ -29,13 +29,14 @@ fn percentile(values: &mut [f64], p: f64) -> f64 {
 }
 
 fn write_episode(path: &Path, task: &str, ticks: u64) {
-    mate::synthetic::write_episode(path, &format!("bench-{task}"), task, 1, ticks).unwrap();
+    mate_renderer::synthetic::write_episode(path, &format!("bench-{task}"), task, 1, ticks)
+        .unwrap();
 }
 
 fn offline(ticks: u64, repeats: usize) {
     let dir = std::env::temp_dir().join(format!("mate-render-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let cameras = mate::rerender::CamerasFile::from_toml_str(
+    let cameras = mate_renderer::rerender::CamerasFile::from_toml_str(
         "[[camera]]\nname = \"head_rerender\"\nmount = \"head_camera\"\n",
     )
     .unwrap();
@@ -50,13 +51,18 @@ fn offline(ticks: u64, repeats: usize) {
         for r in 0..repeats {
             for workers in [1, 2] {
                 let out = dir.join(format!("{task}-{workers}-{r}.mcap"));
-                let options = mate::rerender::RenderOptions {
+                let options = mate_renderer::rerender::RenderOptions {
                     workers,
                     ..Default::default()
                 };
-                let report =
-                    mate::rerender::rerender(&input, &cameras, &Default::default(), &out, &options)
-                        .unwrap();
+                let report = mate_renderer::rerender::rerender(
+                    &input,
+                    &cameras,
+                    &Default::default(),
+                    &out,
+                    &options,
+                )
+                .unwrap();
                 frames = report.frames;
                 fps.entry(workers)
                     .or_default()

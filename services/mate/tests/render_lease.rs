@@ -40,7 +40,7 @@ const CHUNKS: u64 = FRAMES.div_ceil(CHUNK_FRAMES as u64);
 
 /// The episode, its cameras and appearance files, and the thread mode's output.
 fn prepare(dir: &Path) -> Vec<u8> {
-    mate::synthetic::write_episode(
+    mate_renderer::synthetic::write_episode(
         &dir.join("episode.mcap"),
         "ep-lease",
         "bottle-handoff",
@@ -50,15 +50,15 @@ fn prepare(dir: &Path) -> Vec<u8> {
     .expect("episode");
     std::fs::write(dir.join("cameras.toml"), CAMERAS).expect("cameras");
     std::fs::write(dir.join("appearance.toml"), APPEARANCE).expect("appearance");
-    let cameras = mate::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
+    let cameras = mate_renderer::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
     let appearance: mate_render::Appearance = toml::from_str(APPEARANCE).expect("appearance");
     let out = dir.join("threads.mcap");
-    let options = mate::rerender::RenderOptions {
+    let options = mate_renderer::rerender::RenderOptions {
         workers: 1,
         chunk_frames: CHUNK_FRAMES,
         ..Default::default()
     };
-    let report = mate::rerender::rerender(
+    let report = mate_renderer::rerender::rerender(
         &dir.join("episode.mcap"),
         &cameras,
         &appearance,
@@ -254,18 +254,19 @@ fn killing_one_of_two_renderers_mid_job_reissues_its_leases() {
             .await
             .expect("session");
         let keys = Keys::new(session).expect("keys");
-        let cameras = mate::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
+        let cameras =
+            mate_renderer::rerender::CamerasFile::from_toml_str(CAMERAS).expect("cameras");
         let appearance: mate_render::Appearance = toml::from_str(APPEARANCE).expect("appearance");
-        let options = mate::rerender::RenderOptions {
+        let options = mate_renderer::rerender::RenderOptions {
             chunk_frames: CHUNK_FRAMES,
             ..Default::default()
         };
-        let pool = mate::rerender::PoolOptions {
+        let pool = mate_renderer::rerender::PoolOptions {
             min_workers: 2,
             progress: Some(progress_tx),
             ..Default::default()
         };
-        let report = mate::rerender::rerender_pool(
+        let report = mate_renderer::rerender::rerender_pool(
             &zenoh,
             &keys,
             &dir.join("episode.mcap"),

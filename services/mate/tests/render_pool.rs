@@ -298,7 +298,8 @@ fn killing_one_of_two_workers_leaves_no_stream_without_frames_for_a_second() {
     }
     world_ticks.sort();
     world_ticks.dedup();
-    let expected = mate::rerender::camera_ticks(&world_ticks, 20_000_000, 30.0);
+    let expected =
+        mate_renderer::rerender::camera_ticks(&world_ticks, mate_proto::DEFAULT_PERIOD_NANOS, 30.0);
     assert!(expected.len() > 200);
     for robot in [0, 1] {
         assert_eq!(frame_ticks.get(&robot), Some(&expected), "robot {robot}");
