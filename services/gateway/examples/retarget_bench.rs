@@ -23,7 +23,7 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let mut rt = match Retargeter::new(RetargetConfig::default(), 0.02) {
+    let mut rt = match Retargeter::new(RetargetConfig::default(), mate_proto::DEFAULT_PERIOD_SECS) {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("retarget_bench: {e}");
@@ -36,7 +36,7 @@ fn main() -> ExitCode {
     let mut xr_us = Vec::with_capacity(steps);
     let mut errors_m = Vec::with_capacity(steps);
     for k in 0..steps {
-        let t = k as f64 * 0.02;
+        let t = k as f64 * mate_proto::DEFAULT_PERIOD_SECS;
         let (s, c) = (t * 2.0).sin_cos();
         let yaw = 0.3 * (0.5 * t).sin();
         let frame = XrFrame {

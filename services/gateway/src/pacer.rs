@@ -327,7 +327,7 @@ impl Pacer {
 mod tests {
     use super::*;
 
-    const PERIOD: i64 = 20_000_000;
+    const PERIOD: i64 = mate_proto::DEFAULT_PERIOD_NANOS as i64;
     const SLOT0: i64 = 1_000_000_000_000;
 
     fn tick(seq: u64, mode: v1::TickMode) -> v1::Tick {

@@ -398,7 +398,8 @@ mod tests {
 
     #[test]
     fn keys_drive_the_base_and_move_the_wrist_through_the_ik() {
-        let mut rt = Retargeter::new(RetargetConfig::default(), 0.02).expect("retargeter");
+        let mut rt = Retargeter::new(RetargetConfig::default(), mate_proto::DEFAULT_PERIOD_SECS)
+            .expect("retargeter");
         let start = *rt.q_body();
         let (_, right_before) = rt.wrist_targets();
         let input = DesktopInput {
@@ -438,7 +439,8 @@ mod tests {
 
     #[test]
     fn xr_displacement_moves_the_robot_wrist_the_same_way_in_base_axes() {
-        let mut rt = Retargeter::new(RetargetConfig::default(), 0.02).expect("retargeter");
+        let mut rt = Retargeter::new(RetargetConfig::default(), mate_proto::DEFAULT_PERIOD_SECS)
+            .expect("retargeter");
         let (left0, _) = rt.wrist_targets();
         let neutral = XrFrame {
             head: Some(pose([0.0, 1.6, 0.0])),
@@ -464,7 +466,8 @@ mod tests {
 
     #[test]
     fn non_finite_xr_input_is_ignored_not_propagated() {
-        let mut rt = Retargeter::new(RetargetConfig::default(), 0.02).expect("retargeter");
+        let mut rt = Retargeter::new(RetargetConfig::default(), mate_proto::DEFAULT_PERIOD_SECS)
+            .expect("retargeter");
         let bad = XrFrame {
             head: Some(XrPose {
                 p: [f64::NAN, 0.0, 0.0],

@@ -126,7 +126,8 @@ mod tests {
     fn stale_input_stops_the_base() {
         let (input_tx, input_rx) = watch::channel(StampedInput::default());
         let (status_tx, status_rx) = watch::channel(SourceStatus::default());
-        let mut source = ConsoleSource::new(input_rx, status_tx, 0.02).expect("source");
+        let mut source = ConsoleSource::new(input_rx, status_tx, mate_proto::DEFAULT_PERIOD_SECS)
+            .expect("source");
         let forward = DesktopInput {
             base: [1.0, 0.0, 0.0],
             ..DesktopInput::default()
