@@ -360,6 +360,15 @@ mod tests {
     }
 
     #[test]
+    fn errors_can_cross_threads_into_anyhow() {
+        fn send_sync<T: std::error::Error + Send + Sync + 'static>() {}
+        send_sync::<CamerasError>();
+        send_sync::<RerenderError>();
+        send_sync::<crate::bench::BenchError>();
+        send_sync::<crate::synthetic::SyntheticError>();
+    }
+
+    #[test]
     fn a_cameras_file_is_checked() {
         let ok = "[[camera]]\nname = \"head\"\n";
         assert!(CamerasFile::from_toml_str(ok).is_ok());
