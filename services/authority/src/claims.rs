@@ -4,8 +4,57 @@
 //! device, a device already bound to another robot, an unknown robot or another session's claim
 //! is refused with a reason. The same device claiming the same robot again (a rejoin) gets a new
 //! token, which voids the old one, so commands of the previous connection are refused.
+//!
+//! Tokens are 128 bits from the operating system's RNG ([`ClaimToken`]): one token says nothing
+//! about another, of this run or any other. They live only in the authority's memory and in the
+//! claim reply; the authority never publishes one (its history keeps commands without theirs).
+//!
+//! A claim is a lease ([`Claims::with_lease`]): whatever shows its gateway is there (an accepted
+//! command, its liveliness token, a rejoin) renews it, and a claim not renewed for a whole lease
+//! is dropped ([`Claims::expire`]): its robot goes into safe hold and another device may claim it.
 
 use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// How long a claim lasts without a sign of its gateway, by default.
+pub const DEFAULT_LEASE: Duration = Duration::from_secs(10);
+
+/// A claim token: 128 bits from the OS RNG.
+///
+/// On the wire, `ClaimReply.claim_token_v2` carries all 16 bytes and the older `claim_token`
+/// (u64) the first 8, little-endian ([`ClaimToken::legacy`]): that is what `Command.claim_token`
+/// and `LeaveRequest.claim_token` carry today and what the authority compares.
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ClaimToken([u8; 16]);
+
+impl ClaimToken {
+    /// A fresh token from the operating system's RNG.
+    pub fn random() -> Result<Self, getrandom::Error> {
+        let mut bytes = [0u8; 16];
+        getrandom::fill(&mut bytes)?;
+        Ok(Self(bytes))
+    }
+
+    /// The token's 16 bytes (`ClaimReply.claim_token_v2`).
+    pub fn bytes(&self) -> [u8; 16] {
+        self.0
+    }
+
+    /// The first 8 bytes as a little-endian u64 (the `claim_token` fields), never 0 (the value
+    /// of a command that carries no token).
+    pub fn legacy(&self) -> u64 {
+        let mut low = [0u8; 8];
+        low.copy_from_slice(&self.0[..8]);
+        u64::from_le_bytes(low) | 1
+    }
+}
+
+impl std::fmt::Debug for ClaimToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // A token in a log line is a token in clear: never print it.
+        f.write_str("ClaimToken(..)")
+    }
+}
 
 /// One accepted binding.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -15,7 +64,9 @@ pub struct Claim {
     /// Operator name for the manifest.
     pub operator: String,
     /// Token every command must carry.
-    pub token: u64,
+    pub token: ClaimToken,
+    /// Last sign of the claim's gateway; the claim ends a lease after it.
+    pub renewed: Instant,
 }
 
 /// Why a claim is refused.
@@ -41,7 +92,7 @@ pub enum ClaimError {
     #[error("device id must be 1-128 printable characters")]
     BadDevice,
     /// Another device already drives the robot.
-    #[error("robot {robot} is already claimed by device `{device}`")]
+    #[error("robot {robot} is already claimed by device `{device}` (until its lease runs out)")]
     RobotTaken {
         /// The robot asked for.
         robot: u32,
@@ -56,25 +107,39 @@ pub enum ClaimError {
         /// The robot it drives.
         robot: u32,
     },
+    /// The operating system's RNG failed: no token can be made.
+    #[error("no claim token: the OS random number generator failed ({0})")]
+    NoRandomness(String),
 }
 
 /// The session's claims.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct Claims {
     by_robot: BTreeMap<u32, Claim>,
-    next_token: u64,
+    lease: Duration,
+}
+
+impl Default for Claims {
+    fn default() -> Self {
+        Self::with_lease(DEFAULT_LEASE)
+    }
 }
 
 impl Claims {
-    /// No claims; tokens derive from `token_seed` so that they are not guessable across runs.
-    pub fn new(token_seed: u64) -> Self {
+    /// No claims; each lasts [`DEFAULT_LEASE`] without a sign of its gateway.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// No claims; each lasts `lease` without a sign of its gateway.
+    pub fn with_lease(lease: Duration) -> Self {
         Self {
             by_robot: BTreeMap::new(),
-            next_token: token_seed | 1,
+            lease,
         }
     }
 
-    /// Binds `device` to `robot`, returning the new token.
+    /// Binds `device` to `robot` at `now`, returning the new token.
     pub fn claim(
         &mut self,
         session_ok: Result<(), ClaimError>,
@@ -82,7 +147,8 @@ impl Claims {
         count: u32,
         device: &str,
         operator: &str,
-    ) -> Result<u64, ClaimError> {
+        now: Instant,
+    ) -> Result<ClaimToken, ClaimError> {
         session_ok?;
         if robot >= count {
             return Err(ClaimError::NoSuchRobot { robot, count });
@@ -90,6 +156,8 @@ impl Claims {
         if device.is_empty() || device.len() > 128 || device.chars().any(char::is_control) {
             return Err(ClaimError::BadDevice);
         }
+        // A claim whose lease ran out binds nothing, whether or not the sweep came by yet.
+        self.expire(now);
         if let Some(existing) = self.by_robot.get(&robot)
             && existing.device_id != device
         {
@@ -108,32 +176,50 @@ impl Claims {
                 robot: other,
             });
         }
-        // A splitmix step keeps tokens distinct and unpredictable without a RNG dependency.
-        self.next_token = self.next_token.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.next_token;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        let token = (z ^ (z >> 31)) | 1;
+        let token = ClaimToken::random().map_err(|e| ClaimError::NoRandomness(e.to_string()))?;
         self.by_robot.insert(
             robot,
             Claim {
                 device_id: device.to_owned(),
                 operator: operator.to_owned(),
                 token,
+                renewed: now,
             },
         );
         Ok(token)
     }
 
-    /// Removes `robot`'s claim if `device` and `token` match it.
+    /// Removes `robot`'s claim if `device` and `token` (the `claim_token` u64) match it.
     pub fn leave(&mut self, robot: u32, device: &str, token: u64) -> bool {
         match self.by_robot.get(&robot) {
-            Some(c) if c.device_id == device && c.token == token => {
+            Some(c) if c.device_id == device && c.token.legacy() == token => {
                 self.by_robot.remove(&robot);
                 true
             }
             _ => false,
         }
+    }
+
+    /// A sign of `robot`'s gateway at `now` (an accepted command, its liveliness token): its
+    /// claim's lease starts again.
+    pub fn renew(&mut self, robot: u32, now: Instant) {
+        if let Some(claim) = self.by_robot.get_mut(&robot) {
+            claim.renewed = claim.renewed.max(now);
+        }
+    }
+
+    /// Drops every claim not renewed for a whole lease before `now`; returns the robots freed.
+    pub fn expire(&mut self, now: Instant) -> Vec<(u32, Claim)> {
+        let lease = self.lease;
+        let gone: Vec<u32> = self
+            .by_robot
+            .iter()
+            .filter(|(_, c)| now.saturating_duration_since(c.renewed) > lease)
+            .map(|(r, _)| *r)
+            .collect();
+        gone.into_iter()
+            .filter_map(|r| self.by_robot.remove(&r).map(|c| (r, c)))
+            .collect()
     }
 
     /// The claim of `robot`.
@@ -151,39 +237,106 @@ impl Claims {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use std::time::Duration;
 
     #[test]
     fn conflicting_device_or_robot_is_refused_and_rejoin_rotates_the_token() {
-        let mut c = Claims::new(1);
-        let t0 = c.claim(Ok(()), 0, 2, "quest-A", "ann").unwrap();
+        let mut c = Claims::new();
+        let now = Instant::now();
+        let t0 = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
         assert_eq!(
-            c.claim(Ok(()), 0, 2, "quest-B", "bob"),
+            c.claim(Ok(()), 0, 2, "quest-B", "bob", now),
             Err(ClaimError::RobotTaken {
                 robot: 0,
                 device: "quest-A".into()
             })
         );
         assert_eq!(
-            c.claim(Ok(()), 1, 2, "quest-A", "ann"),
+            c.claim(Ok(()), 1, 2, "quest-A", "ann", now),
             Err(ClaimError::DeviceBusy {
                 device: "quest-A".into(),
                 robot: 0
             })
         );
         assert_eq!(
-            c.claim(Ok(()), 2, 2, "quest-C", "cat"),
+            c.claim(Ok(()), 2, 2, "quest-C", "cat", now),
             Err(ClaimError::NoSuchRobot { robot: 2, count: 2 })
         );
-        assert_eq!(c.claim(Ok(()), 1, 2, "", "x"), Err(ClaimError::BadDevice));
-        let t1 = c.claim(Ok(()), 0, 2, "quest-A", "ann").unwrap();
+        assert_eq!(
+            c.claim(Ok(()), 1, 2, "", "x", now),
+            Err(ClaimError::BadDevice)
+        );
+        let t1 = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
         assert_ne!(t0, t1);
-        assert!(!c.leave(0, "quest-A", t0));
-        assert!(c.leave(0, "quest-A", t1));
+        assert!(!c.leave(0, "quest-A", t0.legacy()));
+        assert!(c.leave(0, "quest-A", t1.legacy()));
         assert!(c.get(0).is_none());
         let wrong = Err(ClaimError::WrongSession {
             got: "x".into(),
             ours: "y".into(),
         });
-        assert!(c.claim(wrong, 0, 2, "quest-B", "bob").is_err());
+        assert!(c.claim(wrong, 0, 2, "quest-B", "bob", now).is_err());
+    }
+
+    /// The splitmix finalizer the old tokens went through, undone: a token gave away the
+    /// counter, and the counter the next token.
+    fn unmix(mut z: u64) -> u64 {
+        z = (z ^ (z >> 31) ^ (z >> 62)).wrapping_mul(0x3196_42B2_D24D_8EC3);
+        z = (z ^ (z >> 27) ^ (z >> 54)).wrapping_mul(0x96DE_1B17_3F11_9089);
+        z ^ (z >> 30) ^ (z >> 60)
+    }
+
+    fn mix(mut z: u64) -> u64 {
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    #[test]
+    fn a_token_does_not_give_away_the_next_one() {
+        assert_eq!(unmix(mix(0x1234_5678_9abc_def0)), 0x1234_5678_9abc_def0);
+        let mut c = Claims::new();
+        let now = Instant::now();
+        let first = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
+        let second = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
+        assert_ne!(first.bytes(), second.bytes());
+        assert_ne!(first.bytes()[8..], [0; 8], "128 bits, not a u64 widened");
+        assert_eq!(format!("{first:?}"), "ClaimToken(..)", "never printed");
+        let (first, second) = (first.legacy(), second.legacy());
+        // The low bit was forced to 1: both values it may have had, then the next counter.
+        let predicted: Vec<u64> = [first, first ^ 1]
+            .into_iter()
+            .map(|t| mix(unmix(t).wrapping_add(0x9E37_79B9_7F4A_7C15)) | 1)
+            .collect();
+        assert!(
+            !predicted.contains(&second),
+            "the second token follows from the first"
+        );
+    }
+
+    #[test]
+    fn a_claim_without_a_sign_of_its_gateway_for_a_lease_ends() {
+        let lease = Duration::from_secs(10);
+        let mut c = Claims::with_lease(lease);
+        let t0 = Instant::now();
+        c.claim(Ok(()), 0, 2, "quest-A", "ann", t0).unwrap();
+        c.claim(Ok(()), 1, 2, "quest-B", "bob", t0).unwrap();
+        // Robot 0's gateway shows up (a command, its liveliness) at 8 s; robot 1's never.
+        c.renew(0, t0 + Duration::from_secs(8));
+        assert!(c.expire(t0 + lease).is_empty(), "a whole lease is kept");
+        let gone = c.expire(t0 + Duration::from_secs(11));
+        assert_eq!(gone.len(), 1);
+        assert_eq!((gone[0].0, gone[0].1.device_id.as_str()), (1, "quest-B"));
+        assert!(c.get(0).is_some());
+        // Robot 0 is still taken; once its lease ran out another device may claim it, even
+        // before a sweep came by.
+        let later = t0 + Duration::from_secs(12);
+        assert!(matches!(
+            c.claim(Ok(()), 0, 2, "quest-C", "cat", later),
+            Err(ClaimError::RobotTaken { .. })
+        ));
+        let after = t0 + Duration::from_secs(19);
+        assert!(c.claim(Ok(()), 0, 2, "quest-C", "cat", after).is_ok());
+        assert_eq!(c.get(0).map(|c| c.device_id.as_str()), Some("quest-C"));
     }
 }

@@ -10,6 +10,7 @@ use mate_mesh::{
 use mate_proto::v1;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, oneshot};
 
 /// An episode-control request and where to send its answer.
@@ -50,10 +51,13 @@ impl Shared {
         Arc::new(Self {
             session_id: config.session.clone(),
             period_nanos: config.period().as_nanos() as u64,
-            claims: Mutex::new(Claims::new(wall_nanos())),
+            claims: Mutex::new(Claims::with_lease(Duration::from_secs_f64(
+                config.claim_lease_secs,
+            ))),
             scene: Mutex::new(scene_description(world.scene())),
-            history: Arc::new(mate_mesh::History::new(
+            history: Arc::new(mate_mesh::History::with_byte_limit(
                 (config.history_secs / config.period_secs).ceil().max(1.0) as usize,
+                usize::try_from(config.history_max_bytes).unwrap_or(usize::MAX),
             )),
             tick: AtomicU64::new(0),
             tick_wall_nanos: AtomicU64::new(0),
@@ -136,6 +140,49 @@ fn key_robot(query: &zenoh::query::Query) -> Option<u32> {
             ..
         }) => Some(robot),
         _ => None,
+    }
+}
+
+/// How often the claims' leases are looked at.
+const LEASE_SWEEP: Duration = Duration::from_secs(1);
+
+/// Keeps the claims' leases until `shutdown`: every [`LEASE_SWEEP`], a claimed robot whose
+/// gateway holds its liveliness token (`alive/gateway/robot{r}`, declared while it drives) is
+/// renewed, and a claim without any sign of its gateway for a whole lease is dropped, which puts
+/// its robot into safe hold and frees it for another device.
+pub(crate) async fn keep_leases(
+    session: mate_mesh::Session,
+    keys: Keys,
+    shared: Arc<Shared>,
+    shutdown: Shutdown,
+) {
+    let mut sweep = tokio::time::interval(LEASE_SWEEP);
+    sweep.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            _ = shutdown.wait() => return,
+            _ = sweep.tick() => {}
+        }
+        let alive = tokio::select! {
+            _ = shutdown.wait() => return,
+            alive = mate_mesh::alive_ids(&session, &keys, mate_keyspace::Role::Gateway) => alive,
+        };
+        let now = Instant::now();
+        let mut claims = shared.claims();
+        match alive {
+            Ok(ids) => {
+                for robot in ids
+                    .iter()
+                    .filter_map(|id| id.strip_prefix("robot")?.parse().ok())
+                {
+                    claims.renew(robot, now);
+                }
+            }
+            Err(err) => tracing::debug!(error = %err, "gateway liveliness unknown this sweep"),
+        }
+        for (robot, claim) in claims.expire(now) {
+            tracing::warn!(robot, device = %claim.device_id, "claim lease ran out: robot freed");
+        }
     }
 }
 
@@ -228,13 +275,15 @@ impl Control {
             count,
             &req.device_id,
             &req.operator,
+            Instant::now(),
         );
         let answer = match result {
             Ok(token) => {
                 tracing::info!(robot = req.robot_index, device = %req.device_id, "claim accepted");
                 v1::ClaimReply {
                     accepted: true,
-                    claim_token: token,
+                    claim_token: token.legacy(),
+                    claim_token_v2: token.bytes().to_vec(),
                     robot_index: req.robot_index,
                     robot_count: count,
                     role: self.shared.role(req.robot_index),

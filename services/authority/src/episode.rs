@@ -1,7 +1,13 @@
 //! The tick loop: episodes, pacing, and publication of everything the world does.
+//!
+//! Commands come in on one bounded queue per robot ([`COMMAND_QUEUE_DEPTH`]), so a flood on one
+//! robot's key fills only that robot's queue (the rest is dropped and counted by the
+//! subscription), and the loop takes them round robin, [`COMMAND_BURST`] per robot at a time:
+//! however much one gateway sends, every other robot's commands are taken within one round.
 
 use crate::control::{ControlRequest, Shared};
-use crate::inbox::{Inbox, Offered};
+use crate::inbox::{Inbox, Offered, history_copy};
+use crate::names::check_name;
 use crate::{AuthorityConfig, AuthorityError, mode_of};
 use mate_keyspace::{Key, Keys};
 use mate_mesh::{Publisher, Received, Shutdown, Subscription, subscribe, wall_nanos};
@@ -9,9 +15,16 @@ use mate_proto::v1;
 use mate_world::World;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
+use std::task::Poll;
 use std::time::Duration;
 use tokio::sync::mpsc;
 use tokio::time::Instant;
+
+/// Depth of each robot's command queue: 3 lanes at 50 Hz over a 1 s stall of the loop, and room.
+pub(crate) const COMMAND_QUEUE_DEPTH: usize = 512;
+
+/// Commands taken from one robot's queue before the next robot's turn.
+pub(crate) const COMMAND_BURST: usize = 16;
 
 struct Running {
     episode_id: String,
@@ -47,7 +60,10 @@ pub(crate) struct Ticker {
     task: String,
     shared: Arc<Shared>,
     control_rx: mpsc::Receiver<ControlRequest>,
-    commands: Subscription,
+    /// One command queue per robot of the world, in robot order.
+    commands: Vec<Subscription>,
+    /// The robot whose queue is looked at first next time (round robin).
+    next_queue: usize,
     inbox: Inbox,
     tick_pub: Publisher<v1::Tick>,
     world_pub: Publisher<v1::WorldState>,
@@ -67,7 +83,9 @@ impl Ticker {
         control_rx: mpsc::Receiver<ControlRequest>,
     ) -> Result<Self, AuthorityError> {
         let mut robot_pubs = Vec::new();
+        let mut commands = Vec::new();
         for r in 0..world.robot_count() as u32 {
+            commands.push(subscribe(session, keys.robot_cmd(r), COMMAND_QUEUE_DEPTH).await?);
             robot_pubs.push(
                 Publisher::declare(session, keys.robot_state(r))
                     .await?
@@ -83,8 +101,8 @@ impl Ticker {
             world,
             shared,
             control_rx,
-            // Deep enough for 8 robots' commands over a 1 s stall of the loop.
-            commands: subscribe(session, keys.robot_cmd_all(), 4096).await?,
+            commands,
+            next_queue: 0,
             tick_pub: Publisher::declare(session, keys.tick())
                 .await?
                 .with_history(history.clone()),
@@ -109,7 +127,37 @@ impl Ticker {
             tokio::select! {
                 _ = shutdown.wait() => return Ok(()),
                 Some(request) = self.control_rx.recv() => self.on_control(request).await?,
-                Some(sample) = self.commands.rx.recv() => self.offer(sample),
+                Some(sample) = next_command(&mut self.commands, self.next_queue) => {
+                    self.offer(sample);
+                    self.drain_commands();
+                }
+            }
+        }
+    }
+
+    /// Takes what waits in the robots' queues, round robin, [`COMMAND_BURST`] per robot per
+    /// round, until they are empty or each robot had a queue's depth: a queue refilled as fast
+    /// as it is read cannot hold the loop here.
+    fn drain_commands(&mut self) {
+        let queues = self.commands.len();
+        if queues == 0 {
+            return;
+        }
+        for _ in 0..COMMAND_QUEUE_DEPTH.div_ceil(COMMAND_BURST) {
+            let mut took = false;
+            for i in 0..queues {
+                let r = (self.next_queue + i) % queues;
+                for _ in 0..COMMAND_BURST {
+                    let Ok(sample) = self.commands[r].rx.try_recv() else {
+                        break;
+                    };
+                    took = true;
+                    self.offer(sample);
+                }
+            }
+            self.next_queue = (self.next_queue + 1) % queues;
+            if !took {
+                return;
             }
         }
     }
@@ -124,18 +172,31 @@ impl Ticker {
             Err(_) => None,
         };
         let decoded = sample.decode::<v1::Command>().ok();
-        let claims = self.shared.claims();
-        match self
-            .inbox
-            .offer_at(key_robot, decoded, &claims, next_tick, wall_nanos() as i64)
-        {
-            // Accepted commands join the history so a recorder can repair them like states.
+        let mut claims = self.shared.claims();
+        let offered = self.inbox.offer_at(
+            key_robot,
+            decoded.as_ref(),
+            &claims,
+            next_tick,
+            wall_nanos() as i64,
+        );
+        if let (Ok(_), Some(robot)) = (offered, key_robot) {
+            // A command of the claim is a sign of its gateway.
+            claims.renew(robot, std::time::Instant::now());
+        }
+        drop(claims);
+        match offered {
+            // Accepted commands join the history so a recorder can repair them like states:
+            // re-encoded from what validated, without padding or claim token.
             Ok(Offered::Accepted) if self.episode.is_some() => {
-                let schema = "mate.v1.Command";
-                let tick = mate_codec::tick_of(schema, &sample.payload).unwrap_or(0);
-                self.shared
-                    .history
-                    .record(&sample.key, schema, &sample.payload, tick);
+                if let Some(copy) = decoded.as_ref().and_then(history_copy) {
+                    let schema = "mate.v1.Command";
+                    let payload = mate_codec::encode(&copy);
+                    let tick = mate_codec::tick_of(schema, &payload).unwrap_or(0);
+                    self.shared
+                        .history
+                        .record(&sample.key, schema, &payload, tick);
+                }
             }
             Ok(_) => {}
             Err(why) => {
@@ -213,11 +274,17 @@ impl Ticker {
         if let Some(ep) = &self.episode {
             return Err(format!("episode {} is running", ep.episode_id));
         }
-        let task = if start.task.is_empty() {
+        // The configured task may be a path (the operator's own file); one asked for over the
+        // network is a name under `sim-scenes/`, never a path.
+        let task = if start.task.is_empty() || start.task == self.task {
             self.task.clone()
         } else {
+            check_name("task", &start.task).map_err(|e| e.to_string())?;
             start.task.clone()
         };
+        if !start.episode_id.is_empty() {
+            check_name("episode id", &start.episode_id).map_err(|e| e.to_string())?;
+        }
         if task != self.task {
             let world = mate_world::open_world(&task, start.seed)
                 .map_err(|e| mate_mesh::error_chain(&e))?;
@@ -235,14 +302,32 @@ impl Ticker {
         self.world.reset(start.seed);
         self.episode_counter += 1;
         let episode_id = if start.episode_id.is_empty() {
-            format!(
-                "{task}-s{}-{}-{}",
+            // Named after the scene, not the task (a configured task may be a path), and only
+            // of the characters a name may hold.
+            let scene: String = self
+                .world
+                .scene()
+                .scene
+                .name
+                .chars()
+                .take(24)
+                .map(|c| {
+                    if c.is_ascii_alphanumeric() || c == '_' {
+                        c
+                    } else {
+                        '-'
+                    }
+                })
+                .collect();
+            let made = format!(
+                "{scene}-s{}-{}-{}",
                 start.seed,
                 wall_nanos() / 1_000_000,
                 self.episode_counter
-            )
+            );
+            check_name("episode id", &made).map_err(|e| e.to_string())?;
+            made
         } else {
-            mate_keyspace::check_id("episode id", &start.episode_id).map_err(|e| e.to_string())?;
             start.episode_id.clone()
         };
         let planned_ticks = if start.ticks > 0 {
@@ -315,9 +400,7 @@ impl Ticker {
             _ => Instant::now() + Duration::from_secs_f64(self.config.lockstep_timeout_secs),
         };
         loop {
-            while let Ok(sample) = self.commands.rx.try_recv() {
-                self.offer(sample);
-            }
+            self.drain_commands();
             if self.episode.as_ref().is_some_and(|e| e.stop.is_some()) {
                 break;
             }
@@ -340,7 +423,7 @@ impl Ticker {
                     }
                     break;
                 }
-                Some(sample) = self.commands.rx.recv() => self.offer(sample),
+                Some(sample) = next_command(&mut self.commands, self.next_queue) => self.offer(sample),
                 Some(request) = self.control_rx.recv() => self.on_control(request).await?,
                 _ = tokio::time::sleep_until(deadline) => break,
             }
@@ -352,8 +435,10 @@ impl Ticker {
         let now = wall_nanos();
         let mut statuses = Vec::with_capacity(self.world.robot_count());
         for r in 0..self.world.robot_count() as u32 {
-            let claimed = self.shared.claims().get(r).is_some();
-            let selection = self.inbox.select(r, next, claimed);
+            let claim = self.shared.claims().get(r).map(|c| c.token);
+            // A claim that ended or changed since its commands came takes them with it.
+            self.inbox.bind(r, claim);
+            let selection = self.inbox.select(r, next, claim.is_some());
             let mut age_nanos = 0;
             // How early the applied command arrived before its target's slot.
             let lead_nanos = match (mode, selection.arrival, self.episode.as_ref()) {
@@ -525,4 +610,26 @@ impl Ticker {
         self.episode = None;
         Ok(())
     }
+}
+
+/// The next command on any robot's queue, looking first at robot `first`'s; `None` once every
+/// queue is closed.
+async fn next_command(queues: &mut [Subscription], first: usize) -> Option<Received> {
+    std::future::poll_fn(|cx| {
+        let count = queues.len();
+        let mut closed = 0;
+        for i in 0..count {
+            match queues[(first + i) % count].rx.poll_recv(cx) {
+                Poll::Ready(Some(sample)) => return Poll::Ready(Some(sample)),
+                Poll::Ready(None) => closed += 1,
+                Poll::Pending => {}
+            }
+        }
+        if closed == count {
+            Poll::Ready(None)
+        } else {
+            Poll::Pending
+        }
+    })
+    .await
 }

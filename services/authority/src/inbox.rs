@@ -9,13 +9,17 @@
 //! stale limit goes into safe hold; it leaves it only on an enabled command with a sequence number
 //! newer than any seen before the hold, so nothing from before a gap is ever applied.
 //!
+//! Sequence numbers belong to the claim, not to the robot: a new claim (another device, or the
+//! same one rejoining) starts a new window, so a `seq = u64::MAX` of one claim does not lock the
+//! robot for the next, and commands buffered for the previous claim are dropped with it.
+//!
 //! Gateways may send each command twice, on two lanes (`mate_mesh::Lane`), so commands can
 //! arrive out of order and in copies. Sequence numbers go through an anti-replay window (the one
 //! of IPsec, RFC 4303 §3.4.3): a number above the highest accepted, or within the window below it
 //! and not seen yet, is new; a number seen already is a duplicate (counted, not applied again,
 //! not a rejection); one below the window is refused as a replay.
 
-use crate::claims::Claims;
+use crate::claims::{ClaimToken, Claims};
 use mate_proto::domain::{BodyCommand, RobotCommand};
 use mate_proto::v1;
 use std::collections::BTreeMap;
@@ -89,6 +93,24 @@ pub struct Selection {
     pub hold_change: Option<bool>,
 }
 
+/// The copy of an accepted command the authority keeps in its history (which the recorder writes
+/// into repaired files): re-encoded from the validated domain value, so that unknown-field
+/// padding and the claim token are not kept. `None` when `wire` does not validate.
+pub fn history_copy(wire: &v1::Command) -> Option<v1::Command> {
+    let valid = RobotCommand::try_from(wire).ok()?;
+    Some(v1::Command {
+        robot_index: valid.robot_index,
+        device_id: valid.device_id,
+        seq: valid.seq,
+        target_tick: valid.target_tick,
+        sent_wall_nanos: wire.sent_wall_nanos,
+        clock_offset_nanos: wire.clock_offset_nanos,
+        enable: valid.enable,
+        body: Some(v1::WholeBodyCommand::from(&valid.body)),
+        claim_token: 0,
+    })
+}
+
 /// How far below the highest accepted sequence number a command may still arrive (commands).
 pub const SEQ_WINDOW: u64 = 64;
 
@@ -145,6 +167,8 @@ impl SeqWindow {
 
 #[derive(Debug, Default)]
 struct RobotInbox {
+    /// The claim whose commands `seqs` and `pending` hold.
+    claim: Option<ClaimToken>,
     pending: BTreeMap<u64, RobotCommand>,
     seqs: SeqWindow,
     applied_seq: u64,
@@ -249,7 +273,7 @@ impl Inbox {
     pub fn offer(
         &mut self,
         key_robot: Option<u32>,
-        decoded: Option<v1::Command>,
+        decoded: Option<&v1::Command>,
         claims: &Claims,
         next_tick: u64,
     ) -> Result<Offered, Rejection> {
@@ -262,7 +286,7 @@ impl Inbox {
     pub fn offer_at(
         &mut self,
         key_robot: Option<u32>,
-        decoded: Option<v1::Command>,
+        decoded: Option<&v1::Command>,
         claims: &Claims,
         next_tick: u64,
         arrived_nanos: i64,
@@ -282,13 +306,14 @@ impl Inbox {
         if claim.device_id != wire.device_id {
             return Err(self.reject(Some(robot), Rejection::WrongDevice));
         }
-        if claim.token != wire.claim_token {
+        if claim.token.legacy() != wire.claim_token {
             return Err(self.reject(Some(robot), Rejection::WrongToken));
         }
-        let Ok(mut command) = RobotCommand::try_from(&wire) else {
+        let Ok(mut command) = RobotCommand::try_from(wire) else {
             return Err(self.reject(Some(robot), Rejection::Invalid));
         };
         command.arrived_authority_nanos = arrived_nanos;
+        self.bind(robot, Some(claim.token));
         match self.robots[robot as usize].seqs.check(command.seq) {
             SeqCheck::New => {}
             SeqCheck::Duplicate => {
@@ -319,6 +344,21 @@ impl Inbox {
             }
         }
         Ok(Offered::Accepted)
+    }
+
+    /// Ties robot `robot`'s buffers to its current claim (`None`: unclaimed). When the claim is
+    /// another than the one they hold, the previous claim's sequence numbers and buffered
+    /// commands are dropped: every number of the new claim is newer than any hold.
+    pub fn bind(&mut self, robot: u32, claim: Option<ClaimToken>) {
+        let Some(slot) = self.robots.get_mut(robot as usize) else {
+            return;
+        };
+        if slot.claim != claim {
+            slot.claim = claim;
+            slot.seqs = SeqWindow::default();
+            slot.pending.clear();
+            slot.hold_seq = 0;
+        }
     }
 
     /// Whether robot `robot` has its command for `tick` or need not be waited for (in safe hold).
@@ -472,10 +512,14 @@ impl Inbox {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use std::time::Instant;
 
     fn setup() -> (Inbox, Claims, u64) {
-        let mut claims = Claims::new(9);
-        let token = claims.claim(Ok(()), 0, 2, "dev0", "op").unwrap();
+        let mut claims = Claims::new();
+        let token = claims
+            .claim(Ok(()), 0, 2, "dev0", "op", Instant::now())
+            .unwrap()
+            .legacy();
         let mut inbox = Inbox::new(2, 12);
         inbox.start_episode();
         (inbox, claims, token)
@@ -525,7 +569,7 @@ mod tests {
         // Lane A delivers 1, 2, 3; lane B's copies of 1 and 2 come late, its 3 before A's.
         for (seq, target) in [(1, 1), (1, 1), (2, 2), (3, 3), (2, 2), (3, 3)] {
             inbox
-                .offer(Some(0), Some(cmd(seq, target, token)), &claims, 1)
+                .offer(Some(0), Some(&cmd(seq, target, token)), &claims, 1)
                 .unwrap();
         }
         for tick in 1..=3 {
@@ -540,10 +584,10 @@ mod tests {
         assert_eq!((c.applied, c.duplicates, c.rejected), (3, 3, 0));
         // An older command for a tick that a newer one holds already never replaces it.
         inbox
-            .offer(Some(0), Some(cmd(9, 7, token)), &claims, 4)
+            .offer(Some(0), Some(&cmd(9, 7, token)), &claims, 4)
             .unwrap();
         inbox
-            .offer(Some(0), Some(cmd(8, 7, token)), &claims, 4)
+            .offer(Some(0), Some(&cmd(8, 7, token)), &claims, 4)
             .unwrap();
         let s = inbox.select(0, 7, true);
         assert_eq!((s.status, s.seq), (v1::CommandStatus::Fresh, 9));
@@ -554,7 +598,7 @@ mod tests {
         let (mut inbox, claims, token) = setup();
         for (seq, target, at) in [(1, 1, 100), (1, 1, 150), (2, 2, 180)] {
             inbox
-                .offer_at(Some(0), Some(cmd(seq, target, token)), &claims, 1, at)
+                .offer_at(Some(0), Some(&cmd(seq, target, token)), &claims, 1, at)
                 .unwrap();
         }
         assert_eq!(inbox.select(0, 1, true).arrival, Some((1, 100)));
@@ -571,56 +615,56 @@ mod tests {
             Err(Rejection::Malformed)
         );
         assert_eq!(
-            inbox.offer(Some(1), Some(cmd(1, 1, token)), &claims, 1),
+            inbox.offer(Some(1), Some(&cmd(1, 1, token)), &claims, 1),
             Err(Rejection::KeyMismatch)
         );
         let mut other = cmd(1, 1, token);
         other.robot_index = 7;
         assert_eq!(
-            inbox.offer(Some(7), Some(other), &claims, 1),
+            inbox.offer(Some(7), Some(&other), &claims, 1),
             Err(Rejection::UnknownRobot)
         );
         let mut wrong_dev = cmd(1, 1, token);
         wrong_dev.device_id = "evil".into();
         assert_eq!(
-            inbox.offer(Some(0), Some(wrong_dev), &claims, 1),
+            inbox.offer(Some(0), Some(&wrong_dev), &claims, 1),
             Err(Rejection::WrongDevice)
         );
         assert_eq!(
-            inbox.offer(Some(0), Some(cmd(1, 1, token ^ 2)), &claims, 1),
+            inbox.offer(Some(0), Some(&cmd(1, 1, token ^ 2)), &claims, 1),
             Err(Rejection::WrongToken)
         );
         let mut nan = cmd(1, 1, token);
         nan.body.as_mut().unwrap().body_joint_target_rad[4] = f64::NAN;
         assert_eq!(
-            inbox.offer(Some(0), Some(nan), &claims, 1),
+            inbox.offer(Some(0), Some(&nan), &claims, 1),
             Err(Rejection::Invalid)
         );
         inbox
-            .offer(Some(0), Some(cmd(500, 1, token)), &claims, 1)
+            .offer(Some(0), Some(&cmd(500, 1, token)), &claims, 1)
             .unwrap();
         // A number seen already is a copy, not applied again; one below the window is a replay.
         assert_eq!(
-            inbox.offer(Some(0), Some(cmd(500, 2, token)), &claims, 1),
+            inbox.offer(Some(0), Some(&cmd(500, 2, token)), &claims, 1),
             Ok(Offered::Duplicate)
         );
         assert_eq!(
             inbox.offer(
                 Some(0),
-                Some(cmd(500 - SEQ_WINDOW - 1, 2, token)),
+                Some(&cmd(500 - SEQ_WINDOW - 1, 2, token)),
                 &claims,
                 1
             ),
             Err(Rejection::Replayed)
         );
         assert_eq!(
-            inbox.offer(Some(0), Some(cmd(501, 10_000, token)), &claims, 1),
+            inbox.offer(Some(0), Some(&cmd(501, 10_000, token)), &claims, 1),
             Err(Rejection::TooFarAhead)
         );
         let mut unclaimed = cmd(1, 1, token);
         unclaimed.robot_index = 1;
         assert_eq!(
-            inbox.offer(Some(1), Some(unclaimed), &claims, 1),
+            inbox.offer(Some(1), Some(&unclaimed), &claims, 1),
             Err(Rejection::NotClaimed)
         );
         assert_eq!(inbox.rejections().values().sum::<u64>(), 9);
@@ -631,7 +675,7 @@ mod tests {
     fn fresh_then_held_then_late() {
         let (mut inbox, claims, token) = setup();
         inbox
-            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .offer(Some(0), Some(&cmd(1, 1, token)), &claims, 1)
             .unwrap();
         assert!(inbox.ready_for(0, 1));
         assert_eq!(inbox.select(0, 1, true).status, v1::CommandStatus::Fresh);
@@ -639,7 +683,7 @@ mod tests {
         assert_eq!(inbox.select(0, 2, true).status, v1::CommandStatus::Held);
         // The command for tick 3 arrives while the world is already stepping to 4.
         inbox
-            .offer(Some(0), Some(cmd(2, 3, token)), &claims, 4)
+            .offer(Some(0), Some(&cmd(2, 3, token)), &claims, 4)
             .unwrap();
         let s = inbox.select(0, 4, true);
         assert_eq!((s.status, s.seq), (v1::CommandStatus::Late, 2));
@@ -651,7 +695,7 @@ mod tests {
     fn watchdog_holds_and_only_a_newer_enabled_command_releases() {
         let (mut inbox, claims, token) = setup();
         inbox
-            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .offer(Some(0), Some(&cmd(1, 1, token)), &claims, 1)
             .unwrap();
         inbox.select(0, 1, true);
         for t in 2..=13 {
@@ -669,13 +713,13 @@ mod tests {
         // A disabled command does not release the hold.
         let mut disabled = cmd(2, 15, token);
         disabled.enable = false;
-        inbox.offer(Some(0), Some(disabled), &claims, 15).unwrap();
+        inbox.offer(Some(0), Some(&disabled), &claims, 15).unwrap();
         assert_eq!(
             inbox.select(0, 15, true).status,
             v1::CommandStatus::SafeHold
         );
         inbox
-            .offer(Some(0), Some(cmd(3, 16, token)), &claims, 16)
+            .offer(Some(0), Some(&cmd(3, 16, token)), &claims, 16)
             .unwrap();
         let s = inbox.select(0, 16, true);
         assert_eq!(
@@ -688,7 +732,7 @@ mod tests {
     fn a_late_backlog_after_a_freeze_does_not_release_the_hold() {
         let (mut inbox, claims, token) = setup();
         inbox
-            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .offer(Some(0), Some(&cmd(1, 1, token)), &claims, 1)
             .unwrap();
         inbox.select(0, 1, true);
         for t in 2..=14 {
@@ -697,7 +741,7 @@ mod tests {
         // The gateway wakes up and answers the ticks it slept through, all aimed in the past.
         for (seq, target) in [(2, 3), (3, 8), (4, 14)] {
             inbox
-                .offer(Some(0), Some(cmd(seq, target, token)), &claims, 20)
+                .offer(Some(0), Some(&cmd(seq, target, token)), &claims, 20)
                 .unwrap();
         }
         assert_eq!(
@@ -705,7 +749,7 @@ mod tests {
             v1::CommandStatus::SafeHold
         );
         inbox
-            .offer(Some(0), Some(cmd(5, 21, token)), &claims, 21)
+            .offer(Some(0), Some(&cmd(5, 21, token)), &claims, 21)
             .unwrap();
         let s = inbox.select(0, 21, true);
         assert_eq!(
@@ -718,12 +762,12 @@ mod tests {
     fn commands_buffered_before_a_hold_never_apply() {
         let (mut inbox, claims, token) = setup();
         inbox
-            .offer(Some(0), Some(cmd(1, 1, token)), &claims, 1)
+            .offer(Some(0), Some(&cmd(1, 1, token)), &claims, 1)
             .unwrap();
         inbox.select(0, 1, true);
         // A command aimed far ahead is buffered, then the stream stops.
         inbox
-            .offer(Some(0), Some(cmd(2, 40, token)), &claims, 2)
+            .offer(Some(0), Some(&cmd(2, 40, token)), &claims, 2)
             .unwrap();
         let mut entered = false;
         for t in 2..40 {
@@ -733,6 +777,25 @@ mod tests {
         assert_eq!(
             inbox.select(0, 40, true).status,
             v1::CommandStatus::SafeHold
+        );
+    }
+
+    /// The sequence window belongs to the claim: a hostile or broken gateway that sends
+    /// `seq = u64::MAX` must not lock the robot for the device that claims it next.
+    #[test]
+    fn a_seq_of_u64_max_does_not_lock_the_robot_for_the_next_claim() {
+        let (mut inbox, mut claims, token) = setup();
+        inbox
+            .offer(Some(0), Some(&cmd(u64::MAX, 1, token)), &claims, 1)
+            .unwrap();
+        assert!(claims.leave(0, "dev0", token));
+        let next = claims
+            .claim(Ok(()), 0, 2, "dev0", "op", Instant::now())
+            .unwrap()
+            .legacy();
+        assert_eq!(
+            inbox.offer(Some(0), Some(&cmd(1, 2, next)), &claims, 1),
+            Ok(Offered::Accepted)
         );
     }
 
