@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)]
 
 use super::*;
-use crate::synthetic::SplitMix64;
+use mate_rng::SplitMix64;
 
 fn cand(t: usize, w: f64) -> PlanCandidate {
     PlanCandidate {
