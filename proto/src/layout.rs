@@ -1,5 +1,12 @@
-//! The model-facing views of robot state and command (GR00T `unitree_g1_sonic` layout).
+//! The G1 joint layout of the wire contract and the model-facing views of robot state and
+//! command (GR00T `unitree_g1_sonic` layout). This is the one declaration of the layout:
+//! `mate-kinematics` re-exports it.
 //!
+//! - body joints (29, `RobotState.body_joint_position_rad`, `BodyCommand.body_target_rad`, ...)
+//!   in Unitree `unitree_sdk2` G1 29-DoF motor order: left leg 6, right leg 6, waist 3, left arm
+//!   7, right arm 7 ([`BODY_JOINT_NAMES`]);
+//! - hand joints (14) in Dex3-1 order per hand (thumb 0, 1, 2, middle 0, 1, index 0, 1), left
+//!   hand then right hand ([`HAND_JOINT_NAMES`]);
 //! - state 46 = left leg 6 | right leg 6 | waist 3 | left arm 7 | right arm 7 | left hand 7 |
 //!   right hand 7 | projected gravity 3;
 //! - action 78 = whole-body motion command 64 | left hand 7 | right hand 7.
@@ -12,6 +19,79 @@ use crate::domain::{BodyCommand, DomainError};
 use crate::{BODY_JOINTS, HAND_JOINTS};
 use std::ops::Range;
 
+/// Joints of one hand.
+pub const JOINTS_PER_HAND: usize = 7;
+
+/// Body joint names in Unitree SDK order (index = motor index).
+pub const BODY_JOINT_NAMES: [&str; BODY_JOINTS] = [
+    "left_hip_pitch_joint",
+    "left_hip_roll_joint",
+    "left_hip_yaw_joint",
+    "left_knee_joint",
+    "left_ankle_pitch_joint",
+    "left_ankle_roll_joint",
+    "right_hip_pitch_joint",
+    "right_hip_roll_joint",
+    "right_hip_yaw_joint",
+    "right_knee_joint",
+    "right_ankle_pitch_joint",
+    "right_ankle_roll_joint",
+    "waist_yaw_joint",
+    "waist_roll_joint",
+    "waist_pitch_joint",
+    "left_shoulder_pitch_joint",
+    "left_shoulder_roll_joint",
+    "left_shoulder_yaw_joint",
+    "left_elbow_joint",
+    "left_wrist_roll_joint",
+    "left_wrist_pitch_joint",
+    "left_wrist_yaw_joint",
+    "right_shoulder_pitch_joint",
+    "right_shoulder_roll_joint",
+    "right_shoulder_yaw_joint",
+    "right_elbow_joint",
+    "right_wrist_roll_joint",
+    "right_wrist_pitch_joint",
+    "right_wrist_yaw_joint",
+];
+
+/// Hand joint names: Dex3-1 order per hand, left hand then right hand.
+pub const HAND_JOINT_NAMES: [&str; HAND_JOINTS] = [
+    "left_hand_thumb_0_joint",
+    "left_hand_thumb_1_joint",
+    "left_hand_thumb_2_joint",
+    "left_hand_middle_0_joint",
+    "left_hand_middle_1_joint",
+    "left_hand_index_0_joint",
+    "left_hand_index_1_joint",
+    "right_hand_thumb_0_joint",
+    "right_hand_thumb_1_joint",
+    "right_hand_thumb_2_joint",
+    "right_hand_middle_0_joint",
+    "right_hand_middle_1_joint",
+    "right_hand_index_0_joint",
+    "right_hand_index_1_joint",
+];
+
+/// Body indices of the left leg (hip pitch, hip roll, hip yaw, knee, ankle pitch, ankle roll).
+pub const LEFT_LEG: Range<usize> = 0..6;
+/// Body indices of the right leg, same order as the left.
+pub const RIGHT_LEG: Range<usize> = 6..12;
+/// Body indices of the waist (yaw, roll, pitch).
+pub const WAIST: Range<usize> = 12..15;
+/// Body indices of the left arm (shoulder pitch, roll, yaw, elbow, wrist roll, pitch, yaw).
+pub const LEFT_ARM: Range<usize> = 15..22;
+/// Body indices of the right arm, same order as the left.
+pub const RIGHT_ARM: Range<usize> = 22..29;
+/// Body indices of both legs.
+pub const LEGS: Range<usize> = 0..12;
+/// Body indices of the waist and both arms (the default IK variables).
+pub const WAIST_AND_ARMS: Range<usize> = 12..29;
+/// Hand indices of the left hand.
+pub const LEFT_HAND: Range<usize> = 0..7;
+/// Hand indices of the right hand.
+pub const RIGHT_HAND: Range<usize> = 7..14;
+
 /// Length of the model-facing state vector.
 pub const STATE_DIM: usize = 46;
 /// Length of the model-facing action vector.
@@ -21,6 +101,16 @@ pub const MOTION_DIM: usize = 64;
 
 /// State 46: body joints 0..29 in SDK order (legs, waist, arms).
 pub const STATE_BODY: Range<usize> = 0..29;
+/// State slice: left leg joint positions (rad), body order.
+pub const STATE_LEFT_LEG: Range<usize> = 0..6;
+/// State slice: right leg joint positions (rad).
+pub const STATE_RIGHT_LEG: Range<usize> = 6..12;
+/// State slice: waist joint positions (rad).
+pub const STATE_WAIST: Range<usize> = 12..15;
+/// State slice: left arm joint positions (rad).
+pub const STATE_LEFT_ARM: Range<usize> = 15..22;
+/// State slice: right arm joint positions (rad).
+pub const STATE_RIGHT_ARM: Range<usize> = 22..29;
 /// State 46: left hand joints.
 pub const STATE_LEFT_HAND: Range<usize> = 29..36;
 /// State 46: right hand joints.
@@ -42,6 +132,16 @@ pub const MOTION_BODY_VELOCITY: Range<usize> = 35..64;
 pub const ACTION_LEFT_HAND: Range<usize> = 64..71;
 /// Action 78: right hand targets.
 pub const ACTION_RIGHT_HAND: Range<usize> = 71..78;
+
+/// Index of a body joint by name, in SDK order.
+pub fn body_index(name: &str) -> Option<usize> {
+    BODY_JOINT_NAMES.iter().position(|n| *n == name)
+}
+
+/// Index of a hand joint by name, in Dex3-1 order (left hand 0..7, right hand 7..14).
+pub fn hand_index(name: &str) -> Option<usize> {
+    HAND_JOINT_NAMES.iter().position(|n| *n == name)
+}
 
 /// The 46-D state from body joints, hand joints and projected gravity.
 pub fn state46(
@@ -100,6 +200,46 @@ pub fn command_from_action78(action: &[f64; ACTION_DIM]) -> Result<BodyCommand, 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn groups_tile_the_body_in_sdk_order() {
+        let groups = [LEFT_LEG, RIGHT_LEG, WAIST, LEFT_ARM, RIGHT_ARM];
+        let mut next = 0;
+        for g in groups {
+            assert_eq!(g.start, next);
+            next = g.end;
+        }
+        assert_eq!(next, BODY_JOINTS);
+        assert!(BODY_JOINT_NAMES[LEFT_LEG.start].starts_with("left_hip"));
+        assert!(BODY_JOINT_NAMES[WAIST.start].starts_with("waist_yaw"));
+        assert!(BODY_JOINT_NAMES[RIGHT_ARM.end - 1].starts_with("right_wrist_yaw"));
+        assert_eq!(body_index("left_knee_joint"), Some(3));
+        assert_eq!(body_index("right_elbow_joint"), Some(25));
+        assert_eq!(hand_index("right_hand_thumb_0_joint"), Some(7));
+        assert_eq!(hand_index("nope"), None);
+    }
+
+    #[test]
+    fn state_layout_is_46_and_contiguous() {
+        let slices = [
+            STATE_LEFT_LEG,
+            STATE_RIGHT_LEG,
+            STATE_WAIST,
+            STATE_LEFT_ARM,
+            STATE_RIGHT_ARM,
+            STATE_LEFT_HAND,
+            STATE_RIGHT_HAND,
+            STATE_PROJECTED_GRAVITY,
+        ];
+        let lens = [6, 6, 3, 7, 7, 7, 7, 3];
+        let mut next = 0;
+        for (s, len) in slices.into_iter().zip(lens) {
+            assert_eq!(s.start, next);
+            assert_eq!(s.len(), len);
+            next = s.end;
+        }
+        assert_eq!(next, STATE_DIM);
+    }
 
     #[test]
     fn action78_round_trips_and_layout_is_contiguous() {
