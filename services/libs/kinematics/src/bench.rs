@@ -89,7 +89,7 @@ fn run(
         ..IkConfig::default()
     };
     let solver = IkSolver::new(model, config)?;
-    let dt_secs = 0.02;
+    let dt_secs = mate_proto::DEFAULT_PERIOD_SECS;
     let start_poses = model.forward(&model.default_body(), &model.default_hands());
     let head0 = *start_poses.base_from_head();
     let left0 = *start_poses.base_from_left_wrist();

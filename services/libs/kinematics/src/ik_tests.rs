@@ -8,7 +8,7 @@ use crate::ik::{IkConfig, IkError, IkSolver, IkTargets, IkVariables, hold_target
 use crate::layout::{BODY_JOINTS, LEGS, WAIST_AND_ARMS};
 use crate::model::RobotModel;
 
-const DT_SECS: f64 = 0.02;
+const DT_SECS: f64 = mate_proto::DEFAULT_PERIOD_SECS;
 
 fn model() -> RobotModel {
     RobotModel::builtin_g1().unwrap()
@@ -245,7 +245,7 @@ fn non_finite_inputs_are_errors() {
         solver.solve(&q_bad, &IkTargets::default(), DT_SECS),
         Err(IkError::NonFiniteState(20))
     ));
-    for dt in [0.0, -0.02, f64::NAN] {
+    for dt in [0.0, -DT_SECS, f64::NAN] {
         assert!(matches!(
             solver.solve(&q, &IkTargets::default(), dt),
             Err(IkError::BadTimeStep(_))

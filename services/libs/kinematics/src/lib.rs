@@ -2,8 +2,9 @@
 //! geometric Jacobians and a Clarabel QP differential IK in the style of
 //! [mink](https://github.com/kevinzakka/mink). The physics authority and the operator gateways
 //! load the same description file (`sim-scenes/robots/g1.toml`) through [`RobotModel`]; the
-//! gateways retarget operator head and wrist poses with [`IkSolver`]. This crate depends on
-//! nothing else of the mesh.
+//! gateways retarget operator head and wrist poses with [`IkSolver`]. Of the mesh it depends only
+//! on `mate-proto` (the joint layout, which is the wire contract's) and `mate-scene` (the robot
+//! file format); no Zenoh, no physics engine.
 //!
 //! # Frames and units
 //! Everything is in the base (pelvis) frame: x forward, y left, z up, metres and radians.
@@ -16,9 +17,9 @@
 //! state layout.
 //!
 //! # Description format
-//! A TOML file; unknown keys are errors; SI units and radians. A pose is
-//! `{ xyz_m = [x, y, z], rpy_rad = [roll, pitch, yaw] }` (rpy optional, URDF convention
-//! `Rz(yaw)·Ry(pitch)·Rx(roll)`).
+//! Parsed by [`mate_scene::RobotFile`], validated here while the model is built. A TOML file;
+//! unknown keys are errors; SI units and radians. A pose is `{ xyz_m = [x, y, z], rpy_rad =
+//! [roll, pitch, yaw] }` (rpy optional, URDF convention `Rz(yaw)·Ry(pitch)·Rx(roll)`).
 //! - `[robot]`: `name`, `base_link` (floating base), `layout = "g1_29dof_dex3"` (the 29 body
 //!   joints and 14 hand joints by their Unitree names, nothing more, nothing less),
 //!   `standing_base_height_m` (base height above flat ground at the default posture).
@@ -53,7 +54,7 @@
 //! target.translation.vector.x += 0.05;
 //! let solver = IkSolver::new(&model, IkConfig::default())?;
 //! let targets = IkTargets { base_from_left_wrist: Some(target), ..IkTargets::default() };
-//! let solution = solver.solve(&q, &targets, 0.02)?;
+//! let solution = solver.solve(&q, &targets, mate_proto::DEFAULT_PERIOD_SECS)?;
 //! assert!(solution.q_body.iter().all(|v| v.is_finite()));
 //! # Ok(())
 //! # }
@@ -61,7 +62,6 @@
 
 pub mod bench;
 pub mod fk;
-pub mod format;
 pub mod ik;
 pub mod layout;
 pub mod model;

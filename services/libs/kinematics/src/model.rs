@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
 
-use crate::format::{CollisionSpec, Layout, PoseSpec, RobotFile, ShapeKind};
 use crate::layout::{BODY_JOINT_NAMES, BODY_JOINTS, HAND_JOINT_NAMES, HAND_JOINTS};
+use mate_scene::robot::{CollisionSpec, Layout, PoseSpec, RobotFile, ShapeKind};
 
 /// The G1 description shipped in `sim-scenes/robots/g1.toml`, embedded at compile time.
 pub const G1_TOML: &str = include_str!("../../../../sim-scenes/robots/g1.toml");
@@ -322,7 +322,7 @@ impl RobotModel {
 
     /// Parses and validates a description (the format of `sim-scenes/robots/g1.toml`).
     pub fn from_toml_str(text: &str) -> Result<Self, ModelError> {
-        let file: RobotFile = toml::from_str(text).map_err(ModelError::Parse)?;
+        let file = RobotFile::from_toml_str(text).map_err(ModelError::Parse)?;
         Self::from_file(&file)
     }
 

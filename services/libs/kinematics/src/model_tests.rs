@@ -4,9 +4,9 @@
 
 use std::path::PathBuf;
 
-use crate::format::ShapeKind;
 use crate::layout::{BODY_JOINT_NAMES, BODY_JOINTS, HAND_JOINT_NAMES, HAND_JOINTS};
 use crate::model::{G1_TOML, JointSlot, ModelError, RobotModel, Shape};
+use mate_scene::robot::ShapeKind;
 
 fn robots_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../sim-scenes/robots")
@@ -52,7 +52,7 @@ fn g1_loads_with_sdk_order_and_counts() {
         assert_eq!(m.hand_joint(i).unwrap().name, *name);
     }
     // The file itself lists the body joints in SDK order, then the hands.
-    let file: crate::format::RobotFile = toml::from_str(G1_TOML).unwrap();
+    let file = mate_scene::RobotFile::from_toml_str(G1_TOML).unwrap();
     let in_file: Vec<&str> = file.joints.iter().map(|j| j.name.as_str()).collect();
     let expected: Vec<&str> = BODY_JOINT_NAMES
         .iter()

@@ -1,16 +1,21 @@
 //! Turns a parsed [`RobotFile`] into a [`RobotModel`], checking everything the kinematics and
 //! the physics rely on. Each check returns the first problem found as a [`ModelError`].
+//!
+//! The file format itself (`mate_scene::robot`) only parses. The checks stay here, with the
+//! model, because each one guards the value being built from it (a link index, a normalised
+//! axis, an inertia computed from a shape, the joint tree): checking the file in a second,
+//! separate walk would duplicate every rule.
 
 use std::collections::{HashMap, HashSet, VecDeque};
 
 use nalgebra::{Unit, Vector3};
 
-use crate::format::{Layout, PoseSpec, RobotFile};
 use crate::layout::{BODY_JOINTS, HAND_JOINTS};
 use crate::model::{
     Camera, Collision, Frame, FrameId, Joint, JointSlot, Link, ModelError, REQUIRED_FRAMES,
     RobotModel, TaskFrames, inertia_in_link, isometry, isometry_from, layout_slots, shape_of,
 };
+use mate_scene::robot::{Layout, PoseSpec, RobotFile};
 
 fn finite(what: impl FnOnce() -> String, values: &[f64]) -> Result<(), ModelError> {
     if values.iter().all(|v| v.is_finite()) {

@@ -5,18 +5,19 @@
 
 use mate_kinematics::RobotModel;
 use mate_pilot::{Observation, TaskPilot};
+use mate_proto::DEFAULT_PERIOD_SECS;
 use mate_world::{ArticulatedWorld, World};
 use std::sync::Arc;
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
-    let scene = mate_world::load_scene(&a[1]).unwrap();
+    let scene = mate_scene::load_scene(&a[1]).unwrap();
     let seed: u64 = a[2].parse().unwrap();
     let ticks: u64 = a[3].parse().unwrap();
     let names: Vec<&str> = a[4].split(',').collect();
     let every: u64 = a.get(5).map_or(10, |s| s.parse().unwrap());
     let model =
-        Arc::new(RobotModel::load(mate_world::scene_dir().join("robots").join("g1.toml")).unwrap());
+        Arc::new(RobotModel::load(mate_scene::scene_dir().join("robots").join("g1.toml")).unwrap());
     let mut world = ArticulatedWorld::new(scene.clone(), Arc::clone(&model), seed);
     let mut pilots: Vec<TaskPilot> = (0..2)
         .map(|r| TaskPilot::new(&scene, Arc::clone(&model), r, seed).unwrap())
@@ -86,7 +87,7 @@ fn main() {
             }
             world.apply(r, &c).unwrap();
         }
-        world.step(0.02);
+        world.step(DEFAULT_PERIOD_SECS);
         for e in world.take_events() {
             println!("      event {e:?}");
         }

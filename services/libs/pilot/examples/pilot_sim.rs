@@ -16,9 +16,9 @@ fn main() {
         .map(|s| s.parse().unwrap())
         .collect();
     let max: u64 = args.get(3).map_or(3000, |s| s.parse().unwrap());
-    let scene = mate_world::load_scene(task).unwrap();
+    let scene = mate_scene::load_scene(task).unwrap();
     let model =
-        Arc::new(RobotModel::load(mate_world::scene_dir().join("robots").join("g1.toml")).unwrap());
+        Arc::new(RobotModel::load(mate_scene::scene_dir().join("robots").join("g1.toml")).unwrap());
     for seed in seeds {
         let t0 = std::time::Instant::now();
         let r = mate_pilot::simulate(&scene, Arc::clone(&model), seed, max).unwrap();

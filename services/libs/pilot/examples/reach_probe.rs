@@ -31,7 +31,10 @@ fn main() {
                         base_from_right_wrist: Some(target * palm_from_wrist),
                         ..IkTargets::default()
                     };
-                    q = ik.solve(&q, &t, 0.02).unwrap().q_body;
+                    q = ik
+                        .solve(&q, &t, mate_proto::DEFAULT_PERIOD_SECS)
+                        .unwrap()
+                        .q_body;
                 }
                 let p = model.forward(&q, &model.default_hands());
                 let err = (p.base_from_right_palm().translation.vector - target.translation.vector)

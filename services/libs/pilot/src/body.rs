@@ -17,8 +17,8 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-/// Control period (s).
-pub(crate) const DT_SECS: f64 = 0.02;
+/// Control period (s): the default tick, which every scripted episode runs at.
+pub(crate) const DT_SECS: f64 = mate_proto::DEFAULT_PERIOD_SECS;
 /// Largest Cartesian speed of a smoothed wrist target (m/s) and its rotation speed (rad/s).
 const WRIST_SPEED_MPS: f64 = 0.35;
 const WRIST_ROT_SPEED_RADPS: f64 = 1.5;

@@ -5,8 +5,10 @@
 
 use crate::{Observation, PilotError, TaskPilot};
 use mate_kinematics::RobotModel;
+use mate_proto::DEFAULT_PERIOD_SECS;
 use mate_proto::v1;
-use mate_world::{ArticulatedWorld, Scene, World, WorldEvent};
+use mate_scene::Scene;
+use mate_world::{ArticulatedWorld, World, WorldEvent};
 use std::sync::Arc;
 
 /// What a simulated episode did.
@@ -57,7 +59,7 @@ pub fn simulate(
             );
             let _ = world.apply(r, &command);
         }
-        world.step(0.02);
+        world.step(DEFAULT_PERIOD_SECS);
         report.ticks = tick + 1;
         for event in world.take_events() {
             if let WorldEvent::Grasp(g) = event {

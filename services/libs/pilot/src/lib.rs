@@ -32,7 +32,8 @@ pub use obs::Observation;
 use body::Body;
 use mate_kinematics::RobotModel;
 use mate_proto::domain::BodyCommand;
-use mate_world::{Scene, SplitMix64};
+use mate_rng::SplitMix64;
+use mate_scene::Scene;
 use script::{Ctx, Flow, Memory, Step};
 use std::sync::Arc;
 

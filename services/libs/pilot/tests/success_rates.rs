@@ -4,7 +4,7 @@
 //! (`tests/tests/tasks.rs` runs the same episodes through the mesh).
 
 use mate_kinematics::RobotModel;
-use mate_proto::v1;
+use mate_proto::{DEFAULT_TICK_HZ, v1};
 use std::sync::Arc;
 
 const SEEDS: u64 = 10;
@@ -13,7 +13,7 @@ const REQUIRED: usize = 8;
 #[test]
 fn every_task_succeeds_for_at_least_8_of_10_seeds() {
     let model = Arc::new(
-        RobotModel::load(mate_world::scene_dir().join("robots").join("g1.toml")).expect("robot"),
+        RobotModel::load(mate_scene::scene_dir().join("robots").join("g1.toml")).expect("robot"),
     );
     let jobs: Vec<(&str, u64)> = mate_pilot::tasks::TASKS
         .iter()
@@ -32,8 +32,8 @@ fn every_task_succeeds_for_at_least_8_of_10_seeds() {
                         let Some(&(task, seed)) = jobs.get(i) else {
                             break;
                         };
-                        let scene = mate_world::load_scene(task).expect("scene");
-                        let ticks = (scene.scene.duration_secs * 50.0) as u64;
+                        let scene = mate_scene::load_scene(task).expect("scene");
+                        let ticks = (scene.scene.duration_secs * DEFAULT_TICK_HZ) as u64;
                         let report = mate_pilot::simulate(&scene, Arc::clone(model), seed, ticks)
                             .expect("pilots");
                         let ok = matches!(report.outcome, Some((v1::EpisodeOutcome::Success, _)));

@@ -30,11 +30,11 @@ fn main() {
         "stereo {}x{} per eye, {frames} frames x {repeats} repeats, JPEG q80 4:2:0",
         stereo.width_px, stereo.height_px
     );
-    for task in mate_world::scene_names() {
+    for task in mate_scene::scene_names() {
         let mut world = mate_world::open_world(&task, 1).unwrap();
         // A few ticks in, so bodies have settled where the physics put them.
         for _ in 0..5 {
-            world.step(0.02);
+            world.step(mate_proto::DEFAULT_PERIOD_SECS);
         }
         let state = world.world_state();
         let scene = world.scene().clone();

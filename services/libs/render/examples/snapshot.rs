@@ -14,7 +14,7 @@ fn main() {
     let out = args.get(2).map_or("snapshot.jpg", String::as_str);
     let mut world = mate_world::open_world(task, 1).unwrap();
     for _ in 0..5 {
-        world.step(0.02);
+        world.step(mate_proto::DEFAULT_PERIOD_SECS);
     }
     let state = world.world_state();
     let robot = RobotModel::builtin_g1().unwrap();

@@ -25,7 +25,7 @@ pub use scene_model::{Appearance, Instance, Instances, SceneModel, isometry, obj
 
 use mate_kinematics::RobotModel;
 use mate_proto::v1;
-use mate_world::Scene;
+use mate_scene::Scene;
 use nalgebra::Isometry3;
 
 /// Why a view could not be rendered.

@@ -12,7 +12,7 @@ use crate::geometry::Primitive;
 use bytemuck::{Pod, Zeroable};
 use mate_kinematics::{RobotModel, Shape};
 use mate_proto::v1;
-use mate_world::Scene;
+use mate_scene::Scene;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 

@@ -9,7 +9,7 @@ use mate_render::{SKY_RGB, SceneModel, StereoConfig, StereoRenderer};
 #[test]
 fn every_scene_renders_from_every_robots_head_camera() {
     let robot = RobotModel::builtin_g1().unwrap();
-    let names = mate_world::scene_names();
+    let names = mate_scene::scene_names();
     assert!(!names.is_empty(), "no scene files found");
     let sky = SKY_RGB.map(|c| (c * 255.0).round() as i32);
     for task in names {

@@ -10,7 +10,7 @@ use mate_proto::v1;
 use mate_render::{
     Eye, JpegEncoder, SKY_RGB, StereoConfig, StereoRenderer, decode_rgb, object_color, shade,
 };
-use mate_world::Scene;
+use mate_scene::Scene;
 use nalgebra::Point3;
 use std::path::Path;
 

@@ -8,9 +8,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .and_then(|s| s.parse().ok())
         .unwrap_or(500);
     // Every task scene in sim-scenes/ (the scenes with a success condition).
-    let names: Vec<String> = mate_world::scene_names()
+    let names: Vec<String> = mate_scene::scene_names()
         .into_iter()
-        .filter(|t| mate_world::load_scene(t).is_ok_and(|s| s.success.is_some()))
+        .filter(|t| mate_scene::load_scene(t).is_ok_and(|s| s.success.is_some()))
         .collect();
     let tasks: Vec<&str> = names.iter().map(String::as_str).collect();
     let report = mate_world::bench_physics(ticks, &tasks, &[2, 4, 8])?;

@@ -2,8 +2,10 @@
 //! robots and for open floors with 2, 4 and 8 humanoids, with a breakdown of where the time goes
 //! (rapier step, the world's own bookkeeping after the step, building and encoding the states).
 
-use crate::{ArticulatedWorld, World, WorldError, load_scene};
+use crate::{ArticulatedWorld, World, WorldError};
+use mate_proto::DEFAULT_PERIOD_SECS;
 use mate_proto::domain::BodyCommand;
+use mate_scene::load_scene;
 use prost::Message;
 use std::fmt;
 use std::time::Instant;
@@ -73,7 +75,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// A moving command: walk slowly in a circle, swing the arms, open and close the hands.
 fn exercise(world: &ArticulatedWorld, r: usize, tick: usize) -> BodyCommand {
-    let t = tick as f64 * 0.02;
+    let t = tick as f64 * DEFAULT_PERIOD_SECS;
     let mut c = BodyCommand {
         base_vx_mps: 0.3,
         base_yaw_rate_radps: 0.3,
@@ -108,7 +110,7 @@ fn run(world: &mut ArticulatedWorld, label: String, ticks: usize) -> PhysicsBenc
             let c = exercise(world, r, n);
             let _ = world.apply(r, &c);
         }
-        world.step(0.02);
+        world.step(DEFAULT_PERIOD_SECS);
         let t1 = Instant::now();
         let mut bytes = 0;
         for r in 0..robots {
@@ -133,7 +135,7 @@ fn run(world: &mut ArticulatedWorld, label: String, ticks: usize) -> PhysicsBenc
         step_ms: median(step),
         bookkeeping_ms: median(book),
         state_ms: median(state),
-        realtime_factor: 20.0 / tick_ms.max(1e-9),
+        realtime_factor: DEFAULT_PERIOD_SECS * 1e3 / tick_ms.max(1e-9),
     }
 }
 

@@ -9,24 +9,22 @@
 //! model (a capsule base and servo joints), kept as the lightest world for comparisons.
 //! [`bench_physics`] measures tick times.
 //!
-//! Every world is deterministic: the same scene, seed and command sequence give bit-identical
-//! states (rapier3d is built with `enhanced-determinism`, and randomization uses [`SplitMix64`]).
+//! Scenes, their files and their validation are `mate-scene`'s; this crate builds worlds from
+//! them. Every world is deterministic: the same scene, seed and command sequence give
+//! bit-identical states (rapier3d is built with `enhanced-determinism`, and randomization uses
+//! [`mate_rng::SplitMix64`]).
 
 mod bench;
 mod humanoid;
 mod props;
-mod rng;
-mod scene;
-pub mod scene_task;
 mod servo;
 
 pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
 pub use humanoid::ArticulatedWorld;
-pub use rng::SplitMix64;
-pub use scene::{
-    Scene, SceneError, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir, scene_names,
-};
 pub use servo::ServoWorld;
+
+// Re-exported until every caller imports mate_scene.
+pub use mate_scene::{Scene, SceneError, load_scene, scene_dir, scene_names, scene_sha256};
 
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
@@ -99,11 +97,4 @@ pub fn open_world(task: &str, seed: u64) -> Result<Box<dyn World>, WorldError> {
     } else {
         Ok(Box::new(ArticulatedWorld::open(scene, seed)?))
     }
-}
-
-/// SHA-256 (hex) of the scene file's bytes, as recorded in manifests.
-pub fn scene_sha256(scene: &Scene) -> String {
-    use sha2::Digest;
-    let digest = sha2::Sha256::digest(scene.source_toml.as_bytes());
-    digest.iter().map(|b| format!("{b:02x}")).collect()
 }

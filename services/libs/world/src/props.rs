@@ -1,7 +1,8 @@
 //! Scene props shared by every world: fixed boxes and free box objects, built the same way (and
 //! drawing the same random numbers in the same order) whichever robots stand among them.
 
-use crate::{SceneObject, SceneStatic, SplitMix64};
+use mate_rng::SplitMix64;
+use mate_scene::{SceneObject, SceneStatic};
 use rapier3d::prelude::*;
 
 /// Inserts a fixed box; `groups` restricts what it collides with (`None`: everything).

@@ -7,10 +7,11 @@
 //! body and 14 hand joints are rate-limited position servos within their limits; they carry no
 //! collision geometry yet. The articulated G1 replaces this support model in its own world type.
 
-use crate::scene::Scene;
-use crate::{SplitMix64, World, WorldError, WorldEvent};
+use crate::{World, WorldError, WorldEvent};
 use mate_proto::domain::{BodyCommand, pose, vec3};
-use mate_proto::{BODY_JOINTS, HAND_JOINTS, v1};
+use mate_proto::{BODY_JOINTS, DEFAULT_PERIOD_SECS, HAND_JOINTS, v1};
+use mate_rng::SplitMix64;
+use mate_scene::Scene;
 use rapier3d::prelude::*;
 use std::collections::BTreeSet;
 
@@ -136,7 +137,7 @@ impl ServoWorld {
         let mut rng = SplitMix64::new(seed);
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
-        physics.integration_parameters.dt = 0.02 / SUBSTEPS as f32;
+        physics.integration_parameters.dt = DEFAULT_PERIOD_SECS as f32 / SUBSTEPS as f32;
         let floor = physics.insert_body(RigidBodyBuilder::fixed());
         physics.colliders.insert_with_parent(
             ColliderBuilder::cuboid(20.0, 20.0, 0.1)
@@ -481,7 +482,7 @@ impl World for ServoWorld {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::load_scene;
+    use mate_scene::load_scene;
     use prost::Message;
 
     fn run(seed: u64, ticks: usize) -> Vec<Vec<u8>> {
@@ -503,7 +504,7 @@ mod tests {
                     },
                 )
                 .unwrap();
-            world.step(0.02);
+            world.step(DEFAULT_PERIOD_SECS);
             out.push(world.world_state().encode_to_vec());
         }
         out
@@ -536,7 +537,7 @@ mod tests {
                     },
                 )
                 .unwrap();
-            world.step(0.02);
+            world.step(DEFAULT_PERIOD_SECS);
             acquired |= world.take_events().iter().any(|e| matches!(e, WorldEvent::Contact(c) if c.acquired && c.body_b == "robot0/pelvis"));
         }
         let crate_x1 = world.world_state().bodies[2]
@@ -563,7 +564,7 @@ mod tests {
         cmd.body_target_rad[3] = 10.0;
         assert_eq!(world.apply(0, &cmd).unwrap(), 4); // speed, yaw rate, height (0 < min), joint 3
         for _ in 0..50 {
-            world.step(0.02);
+            world.step(DEFAULT_PERIOD_SECS);
         }
         let state = world.robot_state(0).unwrap();
         let v = state.base_linear_velocity_mps.unwrap();
@@ -588,11 +589,11 @@ mod tests {
                     },
                 )
                 .unwrap();
-            world.step(0.02);
+            world.step(DEFAULT_PERIOD_SECS);
         }
         world.hold(1).unwrap();
         for _ in 0..25 {
-            world.step(0.02);
+            world.step(DEFAULT_PERIOD_SECS);
         }
         let v = world
             .robot_state(1)

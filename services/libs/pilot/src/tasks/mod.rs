@@ -11,7 +11,8 @@ use crate::script::{
     Ctx, Flow, Memory, READY_LIFT_M, Step, grasp_key, grip, hold_arm_in_base, hold_grip, reach,
     ready, release, rest_arm, step, stop, wait_secs, wait_until, walk,
 };
-use mate_world::{Scene, SplitMix64};
+use mate_rng::SplitMix64;
+use mate_scene::Scene;
 use nalgebra::Vector3;
 use roles::*;
 use skills::*;

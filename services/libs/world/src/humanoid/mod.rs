@@ -16,12 +16,13 @@ mod robot;
 mod state;
 mod task;
 
-use crate::scene::Scene;
-use crate::scene_task::ArticulationKind;
-use crate::{SplitMix64, World, WorldError, WorldEvent};
+use crate::{World, WorldError, WorldEvent};
 use mate_kinematics::RobotModel;
 use mate_proto::domain::BodyCommand;
-use mate_proto::v1;
+use mate_proto::{DEFAULT_PERIOD_SECS, v1};
+use mate_rng::SplitMix64;
+use mate_scene::ArticulationKind;
+use mate_scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rapier3d::prelude::*;
 use robot::Robot;
@@ -150,7 +151,7 @@ impl ArticulatedWorld {
     /// Loads the robot description from the scene folder (`robots/g1.toml`) and builds the
     /// world.
     pub fn open(scene: Scene, seed: u64) -> Result<Self, WorldError> {
-        let path = crate::scene_dir().join("robots").join("g1.toml");
+        let path = mate_scene::scene_dir().join("robots").join("g1.toml");
         let model = RobotModel::load(&path).map_err(|source| WorldError::Robot {
             path: path.clone(),
             source,
@@ -184,7 +185,7 @@ impl ArticulatedWorld {
         let mut rng = SplitMix64::new(seed);
         let mut physics = PhysicsWorld::new();
         physics.gravity = Vector::new(0.0, 0.0, -9.81);
-        physics.integration_parameters.dt = 0.02 / SUBSTEPS as f32;
+        physics.integration_parameters.dt = DEFAULT_PERIOD_SECS as f32 / SUBSTEPS as f32;
         physics.integration_parameters.num_solver_iterations = SOLVER_ITERATIONS;
         let floor = physics.insert_body(RigidBodyBuilder::fixed());
         physics.colliders.insert_with_parent(
@@ -249,14 +250,14 @@ impl ArticulatedWorld {
         self.contacts.clear();
         self.events.clear();
         self.task = task::TaskState::new(&self.scene);
-        self.refresh_artic_coords(0.02);
+        self.refresh_artic_coords(DEFAULT_PERIOD_SECS);
     }
 
     fn build_artic(
         physics: &mut PhysicsWorld,
         rng: &mut SplitMix64,
         i: usize,
-        a: &crate::scene_task::SceneArticulation,
+        a: &mate_scene::SceneArticulation,
     ) -> Artic {
         let [hx, hy, hz] = a.half_extents_m.map(|v| v as f32);
         let groups = Self::groups(GROUP_ARTIC);
@@ -366,7 +367,7 @@ impl ArticulatedWorld {
     }
 
     /// Hinge motor stiffness and torque limit: the latch while latched, else the door closer.
-    fn hinge_drive(a: &crate::scene_task::SceneArticulation, latched: bool) -> (f32, f32) {
+    fn hinge_drive(a: &mate_scene::SceneArticulation, latched: bool) -> (f32, f32) {
         if latched {
             (2000.0, a.latch_torque_n_m as f32)
         } else {

@@ -1,10 +1,10 @@
 //! Command clamping and the robot and world states the authority publishes.
 
 use super::{ArticulatedWorld, robot::Robot};
-use crate::scene_task::ArticulationKind;
 use mate_kinematics::RobotModel;
 use mate_proto::domain::{BodyCommand, pose, vec3};
 use mate_proto::v1;
+use mate_scene::ArticulationKind;
 use rapier3d::prelude::*;
 
 /// Command limits beyond the joint limits (clamped and counted).

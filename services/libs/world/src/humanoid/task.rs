@@ -1,9 +1,9 @@
 //! Task stages, success and failure, evaluated after every step from the scene's conditions.
 
 use super::{ArticulatedWorld, Entity, body_iso, convert::yaw_and_tilt};
-use crate::scene::Scene;
-use crate::scene_task::{Condition, ConditionKind, FailureKind};
 use mate_proto::v1;
+use mate_scene::Scene;
+use mate_scene::{Condition, ConditionKind, FailureKind};
 
 /// Progress of the task in an episode.
 #[derive(Debug, Clone, Default)]

@@ -1,7 +1,7 @@
 //! Tests of the articulated world: stability, determinism, contacts, grasp assist, fuzzing.
 
 use super::*;
-use crate::load_scene;
+use mate_scene::load_scene;
 use prost::Message;
 
 fn world(task: &str, seed: u64) -> ArticulatedWorld {
@@ -30,7 +30,7 @@ fn robots_stand_and_arms_reach_their_default_posture() {
     for _ in 0..100 {
         w.apply(0, &cmd).unwrap();
         w.apply(1, &cmd).unwrap();
-        w.step(0.02);
+        w.step(DEFAULT_PERIOD_SECS);
     }
     let s = w.world_state();
     let base = pos(body(&s, "robot0/pelvis"));
@@ -62,7 +62,7 @@ fn same_seed_same_bytes() {
             };
             c.body_target_rad[15] = -0.5 * (t as f64 * 0.1).sin();
             w.apply(0, &c).unwrap();
-            w.step(0.02);
+            w.step(DEFAULT_PERIOD_SECS);
             out.push(w.world_state().encode_to_vec());
         }
         out
@@ -109,7 +109,7 @@ fn extreme_commands_never_make_the_world_non_finite() {
             }
             clamped += w.apply(r, &c).unwrap();
         }
-        w.step(0.02);
+        w.step(DEFAULT_PERIOD_SECS);
         let s = w.world_state();
         for b in &s.bodies {
             let p = pos(b);
@@ -158,7 +158,7 @@ fn arm_targets_flipping_between_joint_limits_keep_the_multibody_finite() {
             }
             w.apply(r, &c).unwrap();
         }
-        w.step(0.02);
+        w.step(DEFAULT_PERIOD_SECS);
         for (_, b) in w.physics.bodies.iter() {
             assert!(
                 b.translation().is_finite() && b.linvel().is_finite() && b.angvel().is_finite(),
@@ -205,7 +205,7 @@ fn arms_follow_a_walking_base() {
         };
         for _ in 0..100 {
             w.apply(1, &c).unwrap();
-            w.step(0.02);
+            w.step(DEFAULT_PERIOD_SECS);
         }
         let s = w.world_state();
         let pelvis = body(&s, "robot1/pelvis").world_from_body.unwrap();
@@ -252,7 +252,7 @@ fn yaw_rate_follows_the_command() {
         };
         for _ in 0..50 {
             w.apply(1, &c).unwrap();
-            w.step(0.02);
+            w.step(DEFAULT_PERIOD_SECS);
         }
         let rs = w.robot_state(1).unwrap();
         let measured = rs.base_angular_velocity_radps.unwrap();

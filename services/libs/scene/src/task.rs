@@ -42,6 +42,16 @@ pub enum ArticulationKind {
     Planar,
 }
 
+impl ArticulationKind {
+    /// The kind as written in scene files (`revolute`, `planar`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Revolute => "revolute",
+            Self::Planar => "planar",
+        }
+    }
+}
+
 /// An articulated fixture.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -172,6 +182,20 @@ pub enum ConditionKind {
     ArticulationAtLeast,
 }
 
+impl ConditionKind {
+    /// The kind as written in scene files (`near`, `in_region`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Near => "near",
+            Self::Touching => "touching",
+            Self::Grasped => "grasped",
+            Self::Released => "released",
+            Self::InRegion => "in_region",
+            Self::ArticulationAtLeast => "articulation_at_least",
+        }
+    }
+}
+
 /// A stage or success condition (`[[stage]]`, `[success]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -247,7 +271,7 @@ fn default_grace() -> f64 {
 fn targets(scene: &Scene, names: &BTreeSet<&str>) -> BTreeSet<String> {
     let mut out: BTreeSet<String> = names.iter().map(|s| (*s).to_owned()).collect();
     for a in &scene.articulations {
-        if a.kind == crate::scene_task::ArticulationKind::Planar {
+        if a.kind == ArticulationKind::Planar {
             for axis in ["x", "y", "yaw"] {
                 out.insert(format!("{}/{axis}", a.name));
             }

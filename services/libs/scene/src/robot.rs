@@ -1,8 +1,10 @@
 //! The robot description file as written on disk (serde types, one per TOML table).
 //!
-//! These mirror the file one-to-one and reject unknown keys; [`crate::RobotModel`] validates them
-//! and turns them into the typed, indexed model. The format is documented at the top of
-//! `sim-scenes/robots/g1.toml` and in the crate docs.
+//! These mirror the file one-to-one and reject unknown keys. Turning them into a model is the
+//! kinematics crate's job (`mate_kinematics::RobotModel::from_file`): it validates the file while
+//! it builds the indexed model (link indices, normalised axes, inertia from the shapes, the joint
+//! tree), so every check runs once, on the way to the value that needs it. The format is
+//! documented at the top of `sim-scenes/robots/g1.toml` and in `mate_kinematics`'s crate docs.
 
 use serde::{Deserialize, Serialize};
 
@@ -22,6 +24,14 @@ pub struct RobotFile {
     /// `[[cameras]]`: stereo cameras mounted on frames.
     #[serde(default)]
     pub cameras: Vec<CameraSpec>,
+}
+
+impl RobotFile {
+    /// Parses a description's text: TOML syntax, required and unknown keys, value types. The
+    /// contents are checked when the model is built from it.
+    pub fn from_toml_str(text: &str) -> Result<Self, toml::de::Error> {
+        toml::from_str(text)
+    }
 }
 
 /// `[robot]`.
@@ -194,4 +204,26 @@ pub struct CameraSpec {
     pub stereo_baseline_m: f64,
     /// Horizontal field of view of each eye (rad).
     pub horizontal_fov_rad: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const G1: &str = include_str!("../../../../sim-scenes/robots/g1.toml");
+
+    #[test]
+    fn the_shipped_g1_parses() {
+        let file = RobotFile::from_toml_str(G1).expect("g1.toml parses");
+        assert_eq!(file.robot.layout, Layout::G1Dof29Dex3);
+        assert_eq!(file.joints.len(), 43);
+        assert!(file.cameras.iter().any(|c| c.name == "head_camera"));
+    }
+
+    #[test]
+    fn unknown_keys_are_refused() {
+        let text = G1.replacen("mass_kg = 3.8", "mass_kg = 3.8\ncolour = \"red\"", 1);
+        assert_ne!(text, G1);
+        assert!(RobotFile::from_toml_str(&text).is_err());
+    }
 }

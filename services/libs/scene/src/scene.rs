@@ -26,7 +26,7 @@
 //! spawn_yaw_rad = 0.0
 //! ```
 //! Task scenes add articulated fixtures, stages, the success condition and failure conditions;
-//! their tables are documented in [`crate::scene_task`]:
+//! their tables are documented in [`crate::task`]:
 //! ```toml
 //! [[articulation]]             # kind = "revolute" (hinged door) or "planar" (body on casters)
 //! name = "door"
@@ -41,7 +41,7 @@
 //! closer_max_torque_n_m = 6.0
 //! latched = true               # held closed until a robot hand touches the leaf
 //!
-//! [[stage]]                    # stages are reached in order; see scene_task::Condition
+//! [[stage]]                    # stages are reached in order; see task::Condition
 //! name = "approach"
 //! kind = "near"
 //! role = "focal"
@@ -67,7 +67,7 @@
 //! scenes without robots, conditions naming unknown roles, bodies or stages, each with the
 //! offending entry named.
 
-use crate::scene_task::{Failure, SceneArticulation, Stage, Success};
+use crate::task::{Failure, SceneArticulation, Stage, Success};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -283,7 +283,7 @@ impl Scene {
                 return Err(invalid(format!("duplicate name `{}`", a.name)));
             }
         }
-        crate::scene_task::validate_task(self, &names).map_err(invalid)?;
+        crate::task::validate_task(self, &names).map_err(invalid)?;
         for (i, r) in self.robots.iter().enumerate() {
             if r.spawn_m
                 .iter()
@@ -362,8 +362,14 @@ pub fn load_scene(task: &str) -> Result<Scene, SceneError> {
     Scene::from_toml_str(&text, &path)
 }
 
+/// SHA-256 (hex) of the scene file's bytes, as recorded in manifests.
+pub fn scene_sha256(scene: &Scene) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(scene.source_toml.as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 #[cfg(test)]
-#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -1,0 +1,26 @@
+//! The file formats of the MATE mesh's worlds: scene files (`sim-scenes/*.toml`, one per task)
+//! and robot description files (`sim-scenes/robots/*.toml`). This crate parses and validates
+//! them and describes a scene in a few lines; it knows no physics and no Zenoh, so anything that
+//! only needs to read a task (its roles, objects, stages) depends on it rather than on the world.
+//!
+//! - [`scene`]: [`Scene`] and [`load_scene`], with the validation of everything a scene names;
+//! - [`task`]: the task part of a scene (articulated fixtures, stages, success and failure);
+//! - [`robot`]: the robot description file ([`RobotFile`]), which `mate-kinematics` turns into a
+//!   validated model;
+//! - [`Scene::describe`]: the scene's task, roles by robot index, objects and stages.
+
+mod describe;
+pub mod robot;
+pub mod scene;
+pub mod task;
+
+pub use describe::Description;
+pub use robot::RobotFile;
+pub use scene::{
+    Scene, SceneError, SceneHeader, SceneObject, SceneRobot, SceneStatic, load_scene, scene_dir,
+    scene_names, scene_sha256,
+};
+pub use task::{
+    ArticulationKind, Condition, ConditionKind, Failure, FailureKind, SceneArticulation, Stage,
+    Success,
+};
