@@ -15,6 +15,7 @@
 //! [`mate_rng::SplitMix64`]).
 
 mod bench;
+mod clamp;
 mod humanoid;
 mod props;
 mod servo;

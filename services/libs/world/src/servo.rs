@@ -7,6 +7,7 @@
 //! body and 14 hand joints are rate-limited position servos within their limits; they carry no
 //! collision geometry yet. The articulated G1 replaces this support model in its own world type.
 
+use crate::clamp::{CommandLimits, clamp_command};
 use crate::{World, WorldError, WorldEvent};
 use mate_proto::domain::{BodyCommand, pose, vec3};
 use mate_proto::{BODY_JOINTS, DEFAULT_PERIOD_SECS, HAND_JOINTS, v1};
@@ -28,15 +29,19 @@ const STANDING_HEIGHT_M: f32 = ROBOT_RADIUS_M + ROBOT_HALF_HEIGHT_M;
 const MAX_BASE_FORCE_N: f32 = 400.0;
 const MAX_BASE_TORQUE_NM: f32 = 120.0;
 
-/// Command limits applied by [`World::apply`] (clamping, counted).
-const MAX_SPEED_MPS: f64 = 1.5;
-const MAX_YAW_RATE_RADPS: f64 = 2.0;
-const BASE_HEIGHT_RANGE_M: (f64, f64) = (0.45, 0.85);
-const TORSO_TILT_LIMIT_RAD: f64 = 0.5;
+/// Joint limits and servo speeds of the servo robot; [`World::apply`] clamps commands to the
+/// limits (counted), besides the base limits every world shares ([`crate::clamp`]).
 const BODY_JOINT_LIMIT_RAD: f64 = 2.6;
 const HAND_JOINT_RANGE_RAD: (f64, f64) = (-1.05, 1.75);
 const BODY_JOINT_SPEED_RADPS: f64 = 3.0;
 const HAND_JOINT_SPEED_RADPS: f64 = 6.0;
+/// The servo world's command limits: uniform joint ranges, the speed clamped as a whole.
+const SERVO_LIMITS: CommandLimits = CommandLimits {
+    clamp_axes_first: false,
+    body_target_rad: [Some((-BODY_JOINT_LIMIT_RAD, BODY_JOINT_LIMIT_RAD)); BODY_JOINTS],
+    body_velocity_radps: [Some(BODY_JOINT_SPEED_RADPS); BODY_JOINTS],
+    hand_target_rad: [Some(HAND_JOINT_RANGE_RAD); HAND_JOINTS],
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 enum Entity {
@@ -76,18 +81,6 @@ pub struct ServoWorld {
     names: Vec<String>,
     contacts: BTreeSet<(Entity, Entity)>,
     events: Vec<WorldEvent>,
-}
-
-fn clamp_count(value: f64, lo: f64, hi: f64, clamped: &mut usize) -> f64 {
-    if value < lo {
-        *clamped += 1;
-        lo
-    } else if value > hi {
-        *clamped += 1;
-        hi
-    } else {
-        value
-    }
 }
 
 fn approach(current: f64, target: f64, max_step: f64) -> f64 {
@@ -327,62 +320,7 @@ impl World for ServoWorld {
             .robots
             .get_mut(robot)
             .ok_or(WorldError::NoSuchRobot { robot, count })?;
-        let mut clamped = 0;
-        let mut c = command.clone();
-        let speed = c.base_vx_mps.hypot(c.base_vy_mps);
-        if speed > MAX_SPEED_MPS {
-            clamped += 1;
-            c.base_vx_mps *= MAX_SPEED_MPS / speed;
-            c.base_vy_mps *= MAX_SPEED_MPS / speed;
-        }
-        c.base_yaw_rate_radps = clamp_count(
-            c.base_yaw_rate_radps,
-            -MAX_YAW_RATE_RADPS,
-            MAX_YAW_RATE_RADPS,
-            &mut clamped,
-        );
-        c.base_height_m = clamp_count(
-            c.base_height_m,
-            BASE_HEIGHT_RANGE_M.0,
-            BASE_HEIGHT_RANGE_M.1,
-            &mut clamped,
-        );
-        c.torso_roll_rad = clamp_count(
-            c.torso_roll_rad,
-            -TORSO_TILT_LIMIT_RAD,
-            TORSO_TILT_LIMIT_RAD,
-            &mut clamped,
-        );
-        c.torso_pitch_rad = clamp_count(
-            c.torso_pitch_rad,
-            -TORSO_TILT_LIMIT_RAD,
-            TORSO_TILT_LIMIT_RAD,
-            &mut clamped,
-        );
-        for q in &mut c.body_target_rad {
-            *q = clamp_count(
-                *q,
-                -BODY_JOINT_LIMIT_RAD,
-                BODY_JOINT_LIMIT_RAD,
-                &mut clamped,
-            );
-        }
-        for qd in &mut c.body_velocity_radps {
-            *qd = clamp_count(
-                *qd,
-                -BODY_JOINT_SPEED_RADPS,
-                BODY_JOINT_SPEED_RADPS,
-                &mut clamped,
-            );
-        }
-        for q in &mut c.hand_target_rad {
-            *q = clamp_count(
-                *q,
-                HAND_JOINT_RANGE_RAD.0,
-                HAND_JOINT_RANGE_RAD.1,
-                &mut clamped,
-            );
-        }
+        let (c, clamped) = clamp_command(command, &SERVO_LIMITS);
         slot.command = c;
         Ok(clamped)
     }
@@ -482,6 +420,7 @@ impl World for ServoWorld {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::clamp::MAX_SPEED_MPS;
     use mate_scene::load_scene;
     use prost::Message;
 

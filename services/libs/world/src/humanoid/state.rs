@@ -1,83 +1,29 @@
 //! Command clamping and the robot and world states the authority publishes.
 
 use super::{ArticulatedWorld, robot::Robot};
+use crate::clamp::CommandLimits;
 use mate_kinematics::RobotModel;
 use mate_proto::domain::{BodyCommand, pose, vec3};
 use mate_proto::v1;
 use mate_scene::ArticulationKind;
 use rapier3d::prelude::*;
 
-/// Command limits beyond the joint limits (clamped and counted).
-const MAX_SPEED_MPS: f64 = 1.5;
-const MAX_YAW_RATE_RADPS: f64 = 2.0;
-const BASE_HEIGHT_RANGE_M: (f64, f64) = (0.45, 0.85);
-const TORSO_TILT_LIMIT_RAD: f64 = 0.5;
-
-fn clamp_count(value: f64, lo: f64, hi: f64, clamped: &mut usize) -> f64 {
-    // A NaN compares false both ways: it is replaced by the range's midpoint and counted.
-    if value.is_nan() {
-        *clamped += 1;
-        return 0.5 * (lo + hi);
-    }
-    if value < lo {
-        *clamped += 1;
-        lo
-    } else if value > hi {
-        *clamped += 1;
-        hi
-    } else {
-        value
-    }
-}
-
 /// The command clamped to the robot's limits (joint limits and velocity limits from the model),
 /// and how many values were clamped.
 pub(crate) fn clamp_command(model: &RobotModel, command: &BodyCommand) -> (BodyCommand, usize) {
-    let mut clamped = 0;
-    let mut c = command.clone();
-    c.base_vx_mps = clamp_count(c.base_vx_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS, &mut clamped);
-    c.base_vy_mps = clamp_count(c.base_vy_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS, &mut clamped);
-    let speed = c.base_vx_mps.hypot(c.base_vy_mps);
-    if speed > MAX_SPEED_MPS {
-        clamped += 1;
-        c.base_vx_mps *= MAX_SPEED_MPS / speed;
-        c.base_vy_mps *= MAX_SPEED_MPS / speed;
-    }
-    c.base_yaw_rate_radps = clamp_count(
-        c.base_yaw_rate_radps,
-        -MAX_YAW_RATE_RADPS,
-        MAX_YAW_RATE_RADPS,
-        &mut clamped,
-    );
-    c.base_height_m = clamp_count(
-        c.base_height_m,
-        BASE_HEIGHT_RANGE_M.0,
-        BASE_HEIGHT_RANGE_M.1,
-        &mut clamped,
-    );
-    for v in [&mut c.torso_roll_rad, &mut c.torso_pitch_rad] {
-        *v = clamp_count(
-            *v,
-            -TORSO_TILT_LIMIT_RAD,
-            TORSO_TILT_LIMIT_RAD,
-            &mut clamped,
-        );
-    }
-    for i in 0..c.body_target_rad.len() {
-        if let Some(j) = model.body_joint(i) {
-            c.body_target_rad[i] =
-                clamp_count(c.body_target_rad[i], j.lower_rad, j.upper_rad, &mut clamped);
-            let v = j.velocity_rad_per_sec;
-            c.body_velocity_radps[i] = clamp_count(c.body_velocity_radps[i], -v, v, &mut clamped);
-        }
-    }
-    for i in 0..c.hand_target_rad.len() {
-        if let Some(j) = model.hand_joint(i) {
-            c.hand_target_rad[i] =
-                clamp_count(c.hand_target_rad[i], j.lower_rad, j.upper_rad, &mut clamped);
-        }
-    }
-    (c, clamped)
+    let limits = CommandLimits {
+        clamp_axes_first: true,
+        body_target_rad: std::array::from_fn(|i| {
+            model.body_joint(i).map(|j| (j.lower_rad, j.upper_rad))
+        }),
+        body_velocity_radps: std::array::from_fn(|i| {
+            model.body_joint(i).map(|j| j.velocity_rad_per_sec)
+        }),
+        hand_target_rad: std::array::from_fn(|i| {
+            model.hand_joint(i).map(|j| (j.lower_rad, j.upper_rad))
+        }),
+    };
+    crate::clamp::clamp_command(command, &limits)
 }
 
 /// `v`, or 0 where it is not finite (published states never carry NaN or infinities).
