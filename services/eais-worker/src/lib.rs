@@ -7,6 +7,11 @@
 //! episode, so the whole plan is recomputed), writes `manifest.json` and the uniform ablation
 //! `manifest-uniform.json` next to the episodes, and publishes the manifest on `eais/manifest`.
 //! [`manifest_for_files`] is the same computation for offline datasets (`mate eais`).
+//!
+//! The worker keeps a [`signals::SignalCache`]: a file is read once per version, and a file it
+//! cannot read is skipped (logged with its reason and counted in each manifest's log line)
+//! instead of failing every later manifest. A panic in the manifest computation ends [`run`]
+//! with [`EaisWorkerError::Panicked`], so the process exits and its supervisor restarts it.
 
 pub mod signals;
 
@@ -66,6 +71,9 @@ pub enum EaisWorkerError {
         #[source]
         source: std::io::Error,
     },
+    /// The manifest computation panicked.
+    #[error("the manifest computation panicked")]
+    Panicked(#[from] mate_mesh::panic::Panicked),
     /// A folder could not be listed.
     #[error("cannot list {path}")]
     List {
@@ -149,6 +157,7 @@ pub async fn run(
         Publisher::declare(&session, keys.eais_manifest()).await?;
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Eais, &config.id).await?;
     let mut files: Vec<PathBuf> = Vec::new();
+    let mut cache = Some(signals::SignalCache::default());
     tracing::info!(dataset = %config.dataset, "EAIS worker ready");
     loop {
         let sample = tokio::select! {
@@ -172,16 +181,22 @@ pub async fn run(
             .clone()
             .unwrap_or_else(|| path.parent().map(Path::to_owned).unwrap_or_default());
         let batch = files.clone();
+        let mut signal_cache = cache.take().unwrap_or_default();
         // The computation is CPU work: keep it off the runtime's reactor threads.
-        let result = tokio::task::spawn_blocking(move || -> Result<Manifest, EaisWorkerError> {
-            let (eais, uniform) = manifest_for_files(&batch, &Params::default())?;
-            write_manifest(&out_dir.join("manifest.json"), &eais)?;
-            write_manifest(&out_dir.join("manifest-uniform.json"), &uniform)?;
-            Ok(eais)
+        let joined = tokio::task::spawn_blocking(move || {
+            let result = manifests_of(&mut signal_cache, &batch, &out_dir);
+            (signal_cache, result)
         })
         .await;
+        let result = match joined {
+            Ok((signal_cache, result)) => {
+                cache = Some(signal_cache);
+                result
+            }
+            Err(err) => return Err(panicked("manifest computation", err).into()),
+        };
         match result {
-            Ok(Ok(manifest)) => {
+            Ok(manifest) => {
                 let message = v1::SamplingManifest {
                     dataset: config.dataset.clone(),
                     episodes: manifest
@@ -197,10 +212,85 @@ pub async fn run(
                 tracing::info!(episodes = files.len(), "manifest updated");
                 publisher.put(&message).await?;
             }
-            Ok(Err(err)) => {
+            Err(err) => {
                 tracing::error!(error = %err, cause = ?std::error::Error::source(&err).map(ToString::to_string), "manifest failed")
             }
-            Err(err) => tracing::error!(error = %err, "manifest task failed"),
         }
+    }
+}
+
+/// The manifests of the episodes in `files`, read through `cache`, written into `out_dir`.
+/// Files that cannot be read are skipped and logged.
+fn manifests_of(
+    cache: &mut signals::SignalCache,
+    files: &[PathBuf],
+    out_dir: &Path,
+) -> Result<Manifest, EaisWorkerError> {
+    let read = cache.read(files);
+    for (path, why) in &read.skipped {
+        tracing::warn!(path = %path.display(), reason = %why, "episode file skipped");
+    }
+    let episodes: Vec<EpisodeSignals> = read.episodes.into_iter().map(|e| e.signals).collect();
+    let params = Params::default();
+    let eais = mate_eais::compute_manifest(&episodes, &params)?;
+    let uniform = mate_eais::uniform_manifest(&episodes, &params)?;
+    write_manifest(&out_dir.join("manifest.json"), &eais)?;
+    write_manifest(&out_dir.join("manifest-uniform.json"), &uniform)?;
+    tracing::info!(
+        episodes = episodes.len(),
+        skipped = read.skipped.len(),
+        files_read = cache.files_read(),
+        "manifests written"
+    );
+    Ok(eais)
+}
+
+/// What a panicked blocking task left: its panic, as the worker's error.
+fn panicked(task: &str, err: tokio::task::JoinError) -> mate_mesh::panic::Panicked {
+    let message = match err.try_into_panic() {
+        Ok(payload) => mate_mesh::panic::panic_message(payload.as_ref()),
+        Err(err) => err.to_string(),
+    };
+    tracing::error!(task, %message, "EAIS worker task panicked");
+    mate_mesh::panic::Panicked {
+        thread: task.to_owned(),
+        message,
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_panicked_blocking_task_is_the_workers_error() {
+        let joined = tokio::task::spawn_blocking(|| -> u32 { panic!("scale of 0") }).await;
+        let err = panicked("manifest computation", joined.expect_err("it panicked"));
+        assert_eq!(err.thread, "manifest computation");
+        assert_eq!(err.message, "scale of 0");
+        let worker: EaisWorkerError = err.into();
+        assert!(matches!(worker, EaisWorkerError::Panicked(_)));
+    }
+
+    /// One file that could not be read once failed every later manifest of the worker.
+    #[test]
+    fn a_dataset_with_an_unreadable_file_still_gets_its_manifests() {
+        let dir = std::env::temp_dir().join(format!("mate-eais-worker-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (bad, good) = (dir.join("bad.mcap"), dir.join("good.mcap"));
+        std::fs::write(&bad, b"garbage").unwrap();
+        signals::tests::write_file(&good, 0..50, false);
+        let files = [bad.clone(), good.clone()];
+        assert!(
+            manifest_for_files(&files, &Params::default()).is_err(),
+            "offline: all or nothing"
+        );
+        let mut cache = signals::SignalCache::default();
+        let manifest = manifests_of(&mut cache, &files, &dir).expect("manifest");
+        assert!(manifest.episodes.iter().all(|e| e.episode == "good"));
+        assert!(!manifest.episodes.is_empty());
+        assert!(dir.join("manifest.json").is_file());
+        let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -8,11 +8,16 @@
 //! previous frame; the number of such ticks is reported. An episode recorded in several files (a
 //! recorder restarted mid-episode writes `{episode}.rN.mcap`) is one episode: [`read_episodes`]
 //! merges the files of one episode id tick by tick.
+//!
+//! The worker reads its growing dataset through a [`SignalCache`]: each file is read once per
+//! version (length, modification time), so a new episode costs the reading of its own files
+//! only, and a file that cannot be read is skipped and reported, never retried until it changes.
 
 use mate_eais::{EpisodeSignals, RobotSignals};
 use mate_proto::v1;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::time::SystemTime;
 
 /// Why an episode file cannot become signals.
 #[derive(Debug, thiserror::Error)]
@@ -44,7 +49,7 @@ pub enum SignalsError {
 }
 
 /// Signals of one episode and what was filled in.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Extracted {
     /// The signals.
     pub signals: EpisodeSignals,
@@ -111,6 +116,134 @@ pub fn read_episodes(
         progress(i + 1, paths.len());
     }
     raws.into_iter().map(signals_of).collect()
+}
+
+/// A file's version as the cache knows it: length and modification time. The recorder never
+/// rewrites a closed file (a restarted one writes `{episode}.rN.mcap`), so a file whose version
+/// is unchanged holds what it held.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+struct Version {
+    len: u64,
+    modified: Option<SystemTime>,
+}
+
+fn version_of(path: &Path) -> Result<Version, SignalsError> {
+    let meta = std::fs::metadata(path).map_err(|source| SignalsError::Read {
+        path: path.display().to_string(),
+        source,
+    })?;
+    Ok(Version {
+        len: meta.len(),
+        modified: meta.modified().ok(),
+    })
+}
+
+/// What one version of one file gave: its episode id and its signals alone, or why it could not
+/// be read.
+#[derive(Debug, Clone)]
+enum FileRead {
+    Read {
+        episode_id: String,
+        alone: Result<Extracted, String>,
+    },
+    Unreadable(String),
+}
+
+/// A dataset's signals as [`SignalCache::read`] found them.
+#[derive(Debug, Default)]
+pub struct DatasetSignals {
+    /// One per episode id, in the order first seen (as [`read_episodes`]).
+    pub episodes: Vec<Extracted>,
+    /// Files (or, for an episode whose files together give no signals, its first file) left
+    /// out, with the reason.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// Per-file signals keyed by (path, length, modification time), so that only new or changed
+/// files are read again.
+#[derive(Debug, Default)]
+pub struct SignalCache {
+    files: BTreeMap<PathBuf, (Version, FileRead)>,
+    /// Episodes of several files, by the versions of their files.
+    merged: BTreeMap<Vec<(PathBuf, Version)>, Result<Extracted, String>>,
+    reads: usize,
+}
+
+fn reason(err: &SignalsError) -> String {
+    match std::error::Error::source(err) {
+        Some(cause) => format!("{err}: {cause}"),
+        None => err.to_string(),
+    }
+}
+
+impl SignalCache {
+    /// Files read from disk so far (a cached version is not read again).
+    pub fn files_read(&self) -> usize {
+        self.reads
+    }
+
+    /// The signals of the episodes in `paths` (the files of one episode id merge, as in
+    /// [`read_episodes`]). A file that cannot be read is skipped and listed, not an error:
+    /// one bad file must not stop the dataset's manifest.
+    pub fn read(&mut self, paths: &[PathBuf]) -> DatasetSignals {
+        let mut out = DatasetSignals::default();
+        // Episode ids in the order first seen, each with its files and their versions.
+        let mut groups: Vec<(String, Vec<(PathBuf, Version)>)> = Vec::new();
+        for path in paths {
+            let version = match version_of(path) {
+                Ok(v) => v,
+                Err(err) => {
+                    self.files.remove(path);
+                    out.skipped.push((path.clone(), reason(&err)));
+                    continue;
+                }
+            };
+            let fresh = !matches!(self.files.get(path), Some((v, _)) if *v == version);
+            if fresh {
+                self.reads += 1;
+                let read = match read_raw(path) {
+                    Ok(raw) => FileRead::Read {
+                        episode_id: raw.episode_id.clone(),
+                        alone: signals_of(raw).map_err(|e| reason(&e)),
+                    },
+                    Err(err) => FileRead::Unreadable(reason(&err)),
+                };
+                self.files.insert(path.clone(), (version, read));
+            }
+            match &self.files[path].1 {
+                FileRead::Unreadable(why) => out.skipped.push((path.clone(), why.clone())),
+                FileRead::Read { episode_id, .. } => {
+                    match groups.iter_mut().find(|(id, _)| id == episode_id) {
+                        Some((_, files)) => files.push((path.clone(), version)),
+                        None => groups.push((episode_id.clone(), vec![(path.clone(), version)])),
+                    }
+                }
+            }
+        }
+        for (_, files) in groups {
+            let extracted = if let [(path, _)] = files.as_slice() {
+                match &self.files[path].1 {
+                    FileRead::Read { alone, .. } => alone.clone(),
+                    FileRead::Unreadable(why) => Err(why.clone()),
+                }
+            } else {
+                if !self.merged.contains_key(&files) {
+                    let paths: Vec<PathBuf> = files.iter().map(|(p, _)| p.clone()).collect();
+                    self.reads += paths.len();
+                    let merged = read_episodes(&paths, |_, _| {})
+                        .map_err(|e| reason(&e))
+                        .and_then(|mut e| e.pop().ok_or_else(|| "no episode".to_owned()));
+                    self.merged.insert(files.clone(), merged);
+                }
+                self.merged[&files].clone()
+            };
+            match extracted {
+                Ok(e) => out.episodes.push(e),
+                Err(why) => out.skipped.push((files[0].0.clone(), why)),
+            }
+        }
+        out
+    }
 }
 
 /// `{episode}` of `{episode}.mcap` or `{episode}.rN.mcap` (the recorder's names).
@@ -298,7 +431,7 @@ fn signals_of(raw: Raw) -> Result<Extracted, SignalsError> {
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use std::borrow::Cow;
     use std::collections::BTreeMap as Map;
@@ -306,7 +439,7 @@ mod tests {
 
     /// An episode file with the robot and world states of `ticks` (the start event only if
     /// `with_start`), as the recorder writes them.
-    fn write_file(path: &Path, ticks: std::ops::Range<u64>, with_start: bool) {
+    pub(crate) fn write_file(path: &Path, ticks: std::ops::Range<u64>, with_start: bool) {
         let mut w = mcap::Writer::new(std::io::BufWriter::new(
             std::fs::File::create(path).unwrap(),
         ))
@@ -392,6 +525,66 @@ mod tests {
         assert_eq!(alone.signals.episode_id, "ep-7");
         assert_eq!(alone.filled_ticks, 40);
         assert_eq!(episode_of_file_name(Path::new("a.rx.mcap")), "a.rx");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    /// One file that could not be read once wedged every later manifest of the worker, which
+    /// also read the whole dataset again on every episode close.
+    #[test]
+    fn an_unreadable_file_is_skipped_and_only_new_or_changed_files_are_read() {
+        let dir = std::env::temp_dir().join(format!("mate-signal-cache-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (a, bad, b) = (dir.join("a.mcap"), dir.join("bad.mcap"), dir.join("b.mcap"));
+        write_file(&a, 0..10, false);
+        std::fs::write(&bad, b"not an episode file").unwrap();
+        let mut cache = SignalCache::default();
+        let got = cache.read(&[a.clone(), bad.clone()]);
+        assert_eq!(got.episodes.len(), 1);
+        assert_eq!(got.skipped.len(), 1);
+        assert_eq!(got.skipped[0].0, bad);
+        assert!(
+            got.skipped[0].1.contains("bad.mcap"),
+            "{}",
+            got.skipped[0].1
+        );
+        assert_eq!(cache.files_read(), 2);
+        // A new episode: only its file is read; the bad one is not retried.
+        write_file(&b, 0..20, false);
+        let got = cache.read(&[a.clone(), b.clone(), bad.clone()]);
+        assert_eq!(got.episodes.len(), 2);
+        assert_eq!(got.skipped.len(), 1);
+        assert_eq!(cache.files_read(), 3);
+        // A changed file is read again, and what it holds now counts.
+        write_file(&a, 0..30, false);
+        let got = cache.read(&[a.clone(), b.clone(), bad.clone()]);
+        assert_eq!(cache.files_read(), 4);
+        assert_eq!(got.episodes[0].signals.robots[0].body.len(), 30);
+        // A file gone is skipped with its reason.
+        std::fs::remove_file(&b).unwrap();
+        let got = cache.read(&[a.clone(), b.clone()]);
+        assert_eq!((got.episodes.len(), got.skipped.len()), (1, 1));
+        // The same signals as reading the files afresh.
+        let afresh = read_episodes(std::slice::from_ref(&a), |_, _| {}).unwrap();
+        assert_eq!(afresh[0].signals, got.episodes[0].signals);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn a_resumed_episode_is_merged_from_the_cache_too() {
+        let dir = std::env::temp_dir().join(format!("mate-signal-merge-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (first, resumed) = (dir.join("ep-7.mcap"), dir.join("ep-7.r1.mcap"));
+        write_file(&first, 0..60, true);
+        write_file(&resumed, 40..100, false);
+        let files = [first.clone(), resumed.clone()];
+        let mut cache = SignalCache::default();
+        let got = cache.read(&files);
+        assert_eq!(got.episodes.len(), 1);
+        assert_eq!(got.episodes[0].signals.robots[0].body.len(), 100);
+        let read = cache.files_read();
+        let again = cache.read(&files);
+        assert_eq!(cache.files_read(), read, "nothing changed, nothing read");
+        assert_eq!(again.episodes[0].signals, got.episodes[0].signals);
         let _ = std::fs::remove_dir_all(dir);
     }
 }
