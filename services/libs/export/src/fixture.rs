@@ -20,7 +20,7 @@ pub enum FixtureError {
         task: String,
         /// The world's error.
         #[source]
-        source: mate_world::WorldError,
+        source: Box<mate_world::WorldError>,
     },
     /// The file cannot be written.
     #[error("episode file")]
@@ -73,7 +73,7 @@ pub fn write_episode(
 ) -> Result<(), FixtureError> {
     let world_err = |source| FixtureError::World {
         task: task.to_owned(),
-        source,
+        source: Box::new(source),
     };
     let mut world = mate_world::open_world(task, seed).map_err(world_err)?;
     let mut file = mate_recorder::EpisodeFile::create(path, mate_recorder::CHUNK_SIZE_BYTES)?;

@@ -129,8 +129,8 @@ fn pose_of(s: &v1::RobotState) -> [f32; PARTNER_POSE_DIM] {
     let Some(pose) = s.world_from_base.as_ref() else {
         return [0.0; PARTNER_POSE_DIM];
     };
-    let p = pose.position_m.clone().unwrap_or_default();
-    let q = pose.orientation.clone().unwrap_or(v1::Quat {
+    let p = pose.position_m.unwrap_or_default();
+    let q = pose.orientation.unwrap_or(v1::Quat {
         w: 1.0,
         ..Default::default()
     });

@@ -16,7 +16,7 @@ const TICKS: u64 = 24;
 fn temp_dir(tag: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("mate-export-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::create_dir_all(&dir).expect("export test");
     dir
 }
 
@@ -33,7 +33,7 @@ fn episodes(dir: &Path) -> Vec<PathBuf> {
             written,
             skip,
         )
-        .unwrap();
+        .expect("export test");
         path
     };
     vec![
@@ -45,28 +45,28 @@ fn episodes(dir: &Path) -> Vec<PathBuf> {
 }
 
 fn read_parquet(path: &Path) -> Vec<RecordBatch> {
-    let file = std::fs::File::open(path).unwrap();
+    let file = std::fs::File::open(path).expect("export test");
     ParquetRecordBatchReaderBuilder::try_new(file)
-        .unwrap()
+        .expect("export test")
         .build()
-        .unwrap()
-        .map(|b| b.unwrap())
+        .expect("export test")
+        .map(|b| b.expect("export test"))
         .collect()
 }
 
 fn rows(batch: &RecordBatch, key: &str) -> Vec<Vec<f32>> {
     let list = batch
         .column_by_name(key)
-        .unwrap()
+        .expect("export test")
         .as_any()
         .downcast_ref::<FixedSizeListArray>()
-        .unwrap();
+        .expect("export test");
     (0..list.len())
         .map(|i| {
             let v = list.value(i);
             v.as_any()
                 .downcast_ref::<Float32Array>()
-                .unwrap()
+                .expect("export test")
                 .values()
                 .to_vec()
         })
@@ -76,10 +76,10 @@ fn rows(batch: &RecordBatch, key: &str) -> Vec<Vec<f32>> {
 fn ints(batch: &RecordBatch, key: &str) -> Vec<i64> {
     batch
         .column_by_name(key)
-        .unwrap()
+        .expect("export test")
         .as_any()
         .downcast_ref::<Int64Array>()
-        .unwrap()
+        .expect("export test")
         .values()
         .to_vec()
 }
@@ -88,11 +88,11 @@ fn ints(batch: &RecordBatch, key: &str) -> Vec<i64> {
 fn recorded_states(files: &[PathBuf], robot: u32) -> BTreeMap<u64, v1::RobotState> {
     let mut out = BTreeMap::new();
     for f in files {
-        let bytes = std::fs::read(f).unwrap();
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let m = m.unwrap();
-            if m.channel.schema.as_ref().unwrap().name == "mate.v1.RobotState" {
-                let s: v1::RobotState = mate_codec::decode_untagged(&m.data).unwrap();
+        let bytes = std::fs::read(f).expect("export test");
+        for m in mcap::MessageStream::new(&bytes).expect("export test") {
+            let m = m.expect("export test");
+            if m.channel.schema.as_ref().expect("export test").name == "mate.v1.RobotState" {
+                let s: v1::RobotState = mate_codec::decode_untagged(&m.data).expect("export test");
                 if s.robot_index == robot {
                     out.entry(s.tick).or_insert(s);
                 }
@@ -103,7 +103,7 @@ fn recorded_states(files: &[PathBuf], robot: u32) -> BTreeMap<u64, v1::RobotStat
 }
 
 fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    serde_json::from_str(&std::fs::read_to_string(path).expect("export test")).expect("export test")
 }
 
 #[test]
@@ -121,7 +121,8 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         )]),
         ..ExportOptions::default()
     };
-    let summary = mate_export::export(&[dir.clone()], &out, &options, &mut |_| {}).unwrap();
+    let summary =
+        mate_export::export(&[dir.clone()], &out, &options, &mut |_| {}).expect("export test");
     // Two joint episodes with two robots each; ep-gap is listed, not written.
     assert_eq!(summary.episodes.len(), 4, "{summary:?}");
     assert_eq!(summary.skipped.len(), 1);
@@ -145,13 +146,14 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         serde_json::json!([43])
     );
     assert!(info["features"]["partner.object_positions"].is_object());
-    let episodes_jsonl = std::fs::read_to_string(out.join("meta/episodes.jsonl")).unwrap();
+    let episodes_jsonl =
+        std::fs::read_to_string(out.join("meta/episodes.jsonl")).expect("export test");
     assert_eq!(episodes_jsonl.lines().count(), 4);
-    let tasks = std::fs::read_to_string(out.join("meta/tasks.jsonl")).unwrap();
+    let tasks = std::fs::read_to_string(out.join("meta/tasks.jsonl")).expect("export test");
     assert!(tasks.contains("take the bottle from your partner"));
     assert_eq!(
         std::fs::read_to_string(out.join("meta/episodes_stats.jsonl"))
-            .unwrap()
+            .expect("export test")
             .lines()
             .count(),
         4
@@ -173,9 +175,9 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
             .iter()
             .filter(|f| {
                 f.file_name()
-                    .unwrap()
+                    .expect("export test")
                     .to_str()
-                    .unwrap()
+                    .expect("export test")
                     .starts_with(&e.episode_id)
             })
             .cloned()
@@ -210,10 +212,10 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         index += e.frames as i64;
         let done = b
             .column_by_name("next.done")
-            .unwrap()
+            .expect("export test")
             .as_any()
             .downcast_ref::<BooleanArray>()
-            .unwrap();
+            .expect("export test");
         assert!(done.value(e.frames - 1) && !done.value(0));
     }
     // An existing dataset is refused, and replaced only when asked.
@@ -227,7 +229,8 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         robots: Robots::Focal,
         ..options
     };
-    let s = mate_export::export(&[dir.clone()], &out, &overwrite, &mut |_| {}).unwrap();
+    let s =
+        mate_export::export(&[dir.clone()], &out, &overwrite, &mut |_| {}).expect("export test");
     assert_eq!(s.episodes.len(), 2);
     assert!(s.episodes.iter().all(|e| e.role == "focal"));
     assert_eq!(json(&out.join("meta/info.json"))["total_episodes"], 2);
@@ -239,9 +242,9 @@ fn v3_export_packs_episodes_with_offsets_and_videos_have_one_frame_per_row() {
     let dir = temp_dir("v3");
     let files = episodes(&dir);
     let cameras = mate_renderer::rerender::CamerasFile::from_toml_str(
-        "[[camera]]\nname = \"ego\"\nstereo = { width_px = 64, height_px = 48, horizontal_fov_rad = 1.2, baseline_m = 0.06 }\n",
+        "[[camera]]\nname = \"ego\"\nstereo = { width_px = 160, height_px = 120, horizontal_fov_rad = 1.2, baseline_m = 0.06 }\n",
     )
-    .unwrap();
+    .expect("export test");
     let out = dir.join("dataset");
     let options = ExportOptions {
         format: Format::LeRobotV3,
@@ -250,7 +253,8 @@ fn v3_export_packs_episodes_with_offsets_and_videos_have_one_frame_per_row() {
         cameras: Some(cameras),
         ..ExportOptions::default()
     };
-    let summary = mate_export::export(&files[..3], &out, &options, &mut |_| {}).unwrap();
+    let summary =
+        mate_export::export(&files[..3], &out, &options, &mut |_| {}).expect("export test");
     assert_eq!(summary.episodes.len(), 4, "{summary:?}");
     assert_eq!(
         summary.video_keys,
@@ -270,10 +274,55 @@ fn v3_export_packs_episodes_with_offsets_and_videos_have_one_frame_per_row() {
     let from = ints(&eps[0], "dataset_from_index");
     let to = ints(&eps[0], "dataset_to_index");
     assert_eq!(from[0], 0);
-    assert_eq!(*to.last().unwrap() as usize, summary.frames);
+    assert_eq!(*to.last().expect("export test") as usize, summary.frames);
     for key in &summary.video_keys {
         let video = out.join(format!("videos/{key}/chunk-000/file-000.mp4"));
         assert_eq!(count_frames(&video), summary.frames, "{key}");
+    }
+    // The images are the offline re-render's, one per tick: the video decodes to them within
+    // codec error (PSNR >= 35 dB per frame) for every frame of ep-a's robots.
+    let ep_a = mate_export::episode::read_episodes(&files[..1], |_, _| {})
+        .remove(0)
+        .expect("ep-a reads");
+    let rendered = mate_export::video::render_episode(
+        &ep_a,
+        ep_a.ticks() - 1,
+        &mate_renderer::rerender::CamerasFile {
+            fps: 50.0,
+            ..options.cameras.clone().expect("cameras")
+        },
+        1,
+        &dir.join("render-check"),
+    )
+    .expect("re-render");
+    for (key, right) in [
+        ("observation.images.ego_left", false),
+        ("observation.images.ego_right", true),
+    ] {
+        let decoded = decode_rgb(&out.join(format!("videos/{key}/chunk-000/file-000.mp4")));
+        let frame_bytes = 160 * 120 * 3;
+        let mut offset = 0;
+        let mut min_db = f64::INFINITY;
+        for e in &summary.episodes {
+            if e.episode_id == "ep-a" {
+                for t in 0..e.frames {
+                    let want = mate_export::video::eye_rgb(
+                        rendered.frame(e.robot, "ego", t as u64).unwrap_or_else(|| {
+                            panic!("no rendered frame robot {} tick {t}", e.robot)
+                        }),
+                        right,
+                    )
+                    .expect("jpeg");
+                    let start = (offset + t) * frame_bytes;
+                    let got = &decoded[start..start + frame_bytes];
+                    let db = psnr(&want, got);
+                    assert!(db >= 35.0, "{key} robot {} frame {t}: {db:.1} dB", e.robot);
+                    min_db = min_db.min(db);
+                }
+            }
+            offset += e.frames;
+        }
+        eprintln!("{key}: lowest PSNR {min_db:.1} dB");
     }
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -295,5 +344,35 @@ fn count_frames(video: &Path) -> usize {
         .arg(video)
         .output()
         .expect("ffprobe (apt-get install ffmpeg)");
-    String::from_utf8_lossy(&out.stdout).trim().parse().unwrap()
+    String::from_utf8_lossy(&out.stdout)
+        .trim()
+        .parse()
+        .expect("export test")
+}
+
+/// Every frame of a video as RGB bytes, decoded by ffmpeg.
+fn decode_rgb(video: &Path) -> Vec<u8> {
+    let out = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(video)
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .expect("ffmpeg (apt-get install ffmpeg)");
+    assert!(out.status.success());
+    out.stdout
+}
+
+/// Peak signal-to-noise ratio of two 8-bit images (dB).
+fn psnr(a: &[u8], b: &[u8]) -> f64 {
+    let mse: f64 = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).powi(2))
+        .sum::<f64>()
+        / a.len() as f64;
+    if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (255.0f64 * 255.0 / mse).log10()
+    }
 }
