@@ -19,7 +19,8 @@ use mate_proto::v1;
 use serde::Deserialize;
 use std::time::Duration;
 
-/// Authority settings (`mate authority --config authority.toml`).
+/// Authority settings: what `mate authority --config FILE` parses ([`mate_mesh::load_toml`],
+/// `deploy/config/authority.toml`); unknown keys are refused, missing ones keep their default.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AuthorityConfig {
@@ -43,7 +44,7 @@ pub struct AuthorityConfig {
     /// A claim whose gateway shows no sign (command, liveliness token, rejoin) for this long is
     /// dropped and its robot freed (s).
     pub claim_lease_secs: f64,
-    /// How to join the mesh.
+    /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
 

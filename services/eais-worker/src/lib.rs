@@ -22,7 +22,8 @@ use mate_proto::v1;
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-/// EAIS worker settings.
+/// EAIS worker settings: what `mate eais-worker --config FILE` parses ([`mate_mesh::load_toml`]);
+/// unknown keys are refused, missing ones keep their default.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EaisWorkerConfig {
@@ -34,7 +35,7 @@ pub struct EaisWorkerConfig {
     pub dataset: String,
     /// Where manifests are written (default: the folder of the episodes).
     pub out_dir: Option<PathBuf>,
-    /// How to join the mesh.
+    /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
 

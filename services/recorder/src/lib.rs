@@ -27,7 +27,8 @@ use mate_mesh::{MeshConfig, MeshError, Shutdown, subscribe};
 use serde::Deserialize;
 use std::path::PathBuf;
 
-/// Recorder settings (`mate recorder --config recorder.toml`).
+/// Recorder settings: what `mate recorder --config FILE` parses ([`mate_mesh::load_toml`]);
+/// unknown keys are refused, missing ones keep their default.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RecorderConfig {
@@ -43,7 +44,7 @@ pub struct RecorderConfig {
     pub repair_every_ticks: u64,
     /// Fault injection for tests: drop this fraction of incoming samples (0 in production).
     pub inject_loss_fraction: f64,
-    /// How to join the mesh.
+    /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
 
