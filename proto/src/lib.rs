@@ -26,7 +26,7 @@ pub const FILE_DESCRIPTOR_SET: &[u8] =
 /// recording does not say.
 pub const DEFAULT_PERIOD_NANOS: u64 = 20_000_000;
 /// [`DEFAULT_PERIOD_NANOS`] in seconds.
-pub const DEFAULT_PERIOD_SECS: f64 = DEFAULT_PERIOD_NANOS as f64 * 1e-9;
+pub const DEFAULT_PERIOD_SECS: f64 = DEFAULT_PERIOD_NANOS as f64 / 1e9;
 /// Ticks per second at [`DEFAULT_PERIOD_NANOS`].
 pub const DEFAULT_TICK_HZ: f64 = 1e9 / DEFAULT_PERIOD_NANOS as f64;
 

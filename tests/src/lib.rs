@@ -44,7 +44,7 @@ pub async fn task_episode(
     ticks: u64,
     mode: v1::TickMode,
 ) -> anyhow::Result<EpisodeResult> {
-    let robots = mate_world::load_scene(task)?.robots.len() as u32;
+    let robots = mate_scene::load_scene(task)?.robots.len() as u32;
     let session = MeshConfig::embedded().open().await?;
     let plan = MeshPlan {
         session: "e2e".into(),
@@ -92,9 +92,9 @@ pub fn world_states(path: &Path) -> Vec<Vec<u8>> {
 
 /// Scene files with exactly `robots` robots (every task of two humanoids), sorted.
 pub fn scenes_with_robots(robots: usize) -> Vec<String> {
-    mate_world::scene_names()
+    mate_scene::scene_names()
         .into_iter()
-        .filter(|task| mate_world::load_scene(task).is_ok_and(|s| s.robots.len() == robots))
+        .filter(|task| mate_scene::load_scene(task).is_ok_and(|s| s.robots.len() == robots))
         .collect()
 }
 

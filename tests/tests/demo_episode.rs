@@ -45,10 +45,10 @@ async fn demo_episode_decodes_completely_with_third_party_reader() {
 /// third-party reader decodes completely.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_scene_records_an_episode_the_third_party_reader_decodes() {
-    let scenes = mate_world::scene_names();
+    let scenes = mate_scene::scene_names();
     assert!(!scenes.is_empty());
     for task in scenes {
-        let robots = mate_world::load_scene(&task).expect("scene").robots.len();
+        let robots = mate_scene::load_scene(&task).expect("scene").robots.len();
         let out = temp_dir(&format!("scene-{task}"));
         let result = within(
             180,

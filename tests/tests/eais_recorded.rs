@@ -16,7 +16,7 @@ async fn eais_on_recorded_episodes_matches_the_python_reference() {
     let mut files = Vec::new();
     for task in &scenes {
         // Task scenes run whole episodes (to success or failure); the others 400 ticks.
-        let scene = mate_world::load_scene(task).expect("scene");
+        let scene = mate_scene::load_scene(task).expect("scene");
         let ticks = if scene.success.is_some() {
             (scene.scene.duration_secs * 50.0) as u64
         } else {

@@ -55,7 +55,7 @@ async fn five_percent_loss_is_repaired_to_full_coverage() {
 
     assert!(result.closed.complete, "{result}");
     assert_eq!(result.closed.ticks_recorded, 601, "{result}");
-    let inspection = mate::inspect::inspect(result.closed.path.as_ref()).expect("inspect");
+    let inspection = mate_recorder::inspect::inspect(result.closed.path.as_ref()).expect("inspect");
     let manifest = &inspection.metadata["mate.episode"];
     let injected: u64 = manifest["injected_losses"].parse().expect("count");
     let repaired: u64 = manifest["repaired_samples"].parse().expect("count");

@@ -49,7 +49,7 @@ fn attached(g: &[(u32, String, bool)], robot: u32, body: &str) -> bool {
 async fn every_task_succeeds_with_its_scripted_operators_and_replays_exactly() {
     // Robot 0 is the partner, robot 1 the focal robot, in every task scene.
     for task in mate_pilot::tasks::TASKS {
-        let scene = mate_world::load_scene(task).expect("scene");
+        let scene = mate_scene::load_scene(task).expect("scene");
         assert_eq!(scene.robots[0].role, "partner", "{task}");
         assert_eq!(scene.robots[1].role, "focal", "{task}");
         let ticks = (scene.scene.duration_secs * 50.0) as u64;
@@ -109,7 +109,7 @@ async fn every_task_succeeds_with_its_scripted_operators_and_replays_exactly() {
             }
             other => panic!("no expectations for task {other}"),
         }
-        let report = mate::replay::replay_check(path).expect("replay");
+        let report = mate_authority::replay::replay_check(path).expect("replay");
         assert!(report.identical(), "{task}: {report:?}");
         let _ = std::fs::remove_dir_all(out);
     }

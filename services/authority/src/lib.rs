@@ -13,6 +13,7 @@ mod control;
 mod episode;
 pub mod inbox;
 pub mod names;
+pub mod replay;
 
 use mate_mesh::{MeshConfig, MeshError, Shutdown};
 use mate_proto::v1;
@@ -30,7 +31,7 @@ pub struct AuthorityConfig {
     pub id: String,
     /// Scene loaded at start-up (a file stem under `sim-scenes/` or a path).
     pub task: String,
-    /// Control period (s): 0.02 is 50 Hz.
+    /// Control period (s); default [`mate_proto::DEFAULT_PERIOD_SECS`] (50 Hz).
     pub period_secs: f64,
     /// Longest a lockstep tick waits for the commands aimed at it (s).
     pub lockstep_timeout_secs: f64,
@@ -54,7 +55,7 @@ impl Default for AuthorityConfig {
             session: "default".into(),
             id: "authority".into(),
             task: "open-floor".into(),
-            period_secs: 0.02,
+            period_secs: mate_proto::DEFAULT_PERIOD_SECS,
             lockstep_timeout_secs: 1.0,
             stale_limit_secs: 0.25,
             history_secs: 30.0,
@@ -238,13 +239,10 @@ async fn futures_first(
     .await
 }
 
-/// Maps the wire mode to the tick loop's pacing (unspecified = lockstep, the reproducible one).
+/// Maps the wire mode to the tick loop's pacing (unspecified = lockstep, the reproducible one:
+/// [`mate_proto::domain::Pacing::from_wire`]).
 pub fn mode_of(mode: i32) -> v1::TickMode {
-    match v1::TickMode::try_from(mode) {
-        Ok(v1::TickMode::Realtime) => v1::TickMode::Realtime,
-        Ok(v1::TickMode::Batch) => v1::TickMode::Batch,
-        _ => v1::TickMode::Lockstep,
-    }
+    mate_proto::domain::Pacing::from_wire(mode).to_wire()
 }
 
 #[cfg(test)]

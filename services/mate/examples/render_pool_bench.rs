@@ -43,7 +43,7 @@ fn offline(ticks: u64, repeats: usize) {
     println!(
         "offline re-render, {ticks} ticks, head camera 640x480 stereo at 30 fps, {repeats} repeats"
     );
-    for task in mate_world::scene_names() {
+    for task in mate_scene::scene_names() {
         let input = dir.join(format!("{task}.mcap"));
         write_episode(&input, &task, ticks);
         let mut fps: BTreeMap<usize, Vec<f64>> = BTreeMap::new();

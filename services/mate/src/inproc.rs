@@ -2,6 +2,7 @@
 
 use mate_authority::AuthorityConfig;
 use mate_eais_worker::EaisWorkerConfig;
+use mate_gateway::operator::Operator;
 use mate_gateway::{GatewayConfig, GatewayReport};
 use mate_mesh::Shutdown;
 use mate_recorder::RecorderConfig;
@@ -180,7 +181,8 @@ fn spawn_gateways(
                 ..GatewayConfig::default()
             };
             let (s, d) = (session.clone(), shutdown.clone());
-            tokio::spawn(async move { Ok(mate_gateway::run(config, s, d).await?) })
+            let operator = Operator::Build(crate::operators::scripted());
+            tokio::spawn(async move { Ok(mate_gateway::run(config, operator, s, d).await?) })
         })
         .collect()
 }

@@ -1,17 +1,11 @@
-//! The `mate` command line as a library: the whole mesh in one process ([`inproc`]), running an
-//! episode on a mesh that is up ([`orchestrate`]), the offline tools ([`inspect`]) and the
-//! benchmarks ([`bench`]). `main.rs` only parses arguments and calls these; the end-to-end
-//! tests call them directly.
+//! The `mate` command line as a library: the composition of the services into one process
+//! ([`inproc`]), the scripted operator sources it hands the gateways ([`operators`]), running an
+//! episode on a mesh that is up ([`orchestrate`]), the access probe ([`probe`]) and the mesh
+//! benchmark ([`bench`]). `main.rs` and `cmd/` only parse arguments and call these or the
+//! service crates; the end-to-end tests call them directly.
 
-pub mod acl;
 pub mod bench;
 pub mod inproc;
-pub mod inspect;
+pub mod operators;
 pub mod orchestrate;
 pub mod probe;
-pub mod render_bench;
-pub mod replay;
-pub mod rerender;
-pub mod synthetic;
-/// `mate verify` and `mate recover` (the recorder's file checks).
-pub use mate_recorder::verify;

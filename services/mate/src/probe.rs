@@ -79,7 +79,7 @@ pub async fn run(
             ticks
                 .put(&v1::Tick {
                     seq,
-                    period_nanos: 20_000_000,
+                    period_nanos: mate_proto::DEFAULT_PERIOD_NANOS,
                     ..Default::default()
                 })
                 .await?;

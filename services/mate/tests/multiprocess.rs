@@ -129,7 +129,7 @@ async fn separate_processes_record_the_same_episode_as_one_process() {
         world_states(local.closed.path.as_ref()),
     );
     assert_eq!(remote_states.len(), 201);
-    let inspection = mate::inspect::inspect(&path).expect("inspect");
+    let inspection = mate_recorder::inspect::inspect(&path).expect("inspect");
     let commands: u64 = inspection
         .channels
         .values()

@@ -116,7 +116,7 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
         "{}",
         String::from_utf8_lossy(&both.stdout)
     );
-    let alone = mate::verify::verify(std::slice::from_ref(cut)).expect("verify cut");
+    let alone = mate_recorder::verify::verify(std::slice::from_ref(cut)).expect("verify cut");
     assert!(
         !alone.files[0].finalized,
         "a killed writer cannot have finalized"
@@ -127,7 +127,7 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
     );
     assert_eq!(alone.files[0].decode_errors, 0);
     let resumed_alone =
-        mate::verify::verify(std::slice::from_ref(resumed)).expect("verify resumed");
+        mate_recorder::verify::verify(std::slice::from_ref(resumed)).expect("verify resumed");
     assert!(resumed_alone.ok, "{resumed_alone}");
     let recovered = out.join("recovered.mcap");
     let status = Command::new(MATE)
@@ -138,7 +138,7 @@ fn kill_9_then_restart_loses_no_tick_and_both_files_verify() {
         .status()
         .expect("recover");
     assert!(status.success());
-    let check = mate::verify::verify(&[recovered]).expect("verify recovered");
+    let check = mate_recorder::verify::verify(&[recovered]).expect("verify recovered");
     assert!(check.files[0].finalized);
     assert_eq!(
         check.files[0].messages, alone.files[0].messages,
@@ -174,7 +174,7 @@ fn a_restart_after_the_history_moved_on_is_completed_by_the_earlier_file() {
         .iter()
         .find(|p| p.to_string_lossy().contains(".r1."))
         .expect("resumed");
-    let manifest = &mate::inspect::inspect(resumed).expect("inspect").metadata["mate.episode"];
+    let manifest = &mate_recorder::inspect::inspect(resumed).expect("inspect").metadata["mate.episode"];
     assert_eq!(manifest["complete"], "true", "{manifest:?}");
     let in_file: u64 = manifest["ticks_in_this_file"].parse().expect("count");
     let from_earlier: u64 = manifest["ticks_from_earlier_files"].parse().expect("count");
@@ -192,9 +192,9 @@ fn a_restart_after_the_history_moved_on_is_completed_by_the_earlier_file() {
     );
     assert!(stdout.contains("resumed"), "{stdout}");
     // Alone, the resumed file lacks the first ticks; with the earlier file nothing is missing.
-    let alone = mate::verify::verify(std::slice::from_ref(resumed)).expect("verify");
+    let alone = mate_recorder::verify::verify(std::slice::from_ref(resumed)).expect("verify");
     assert_eq!(alone.missing_ticks.len() as u64, from_earlier, "{alone}");
-    let both = mate::verify::verify(&files).expect("verify");
+    let both = mate_recorder::verify::verify(&files).expect("verify");
     assert!(both.ok && both.missing_ticks.is_empty(), "{both}");
     let _ = std::fs::remove_dir_all(out);
     let _ = std::fs::remove_dir_all(cfg_dir);
@@ -218,7 +218,7 @@ fn sigterm_finalizes_the_file_with_its_manifest() {
     drop(procs);
     let files = mcap_files(&out);
     assert_eq!(files.len(), 1);
-    let inspection = mate::inspect::inspect(&files[0]).expect("inspect");
+    let inspection = mate_recorder::inspect::inspect(&files[0]).expect("inspect");
     assert!(
         inspection.finalized,
         "SIGTERM must leave a finalized file, not an empty or cut one"

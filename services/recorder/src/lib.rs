@@ -16,6 +16,7 @@
 pub mod bench;
 mod file;
 mod foxglove_view;
+pub mod inspect;
 mod manifest;
 pub mod verify;
 mod writer;

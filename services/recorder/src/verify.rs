@@ -32,7 +32,7 @@ pub enum VerifyError {
     },
 }
 
-fn read(path: &Path) -> Result<Vec<u8>, VerifyError> {
+pub(crate) fn read(path: &Path) -> Result<Vec<u8>, VerifyError> {
     std::fs::read(path).map_err(|source| VerifyError::Io {
         what: "read",
         path: path.to_owned(),

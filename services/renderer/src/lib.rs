@@ -43,7 +43,7 @@ use mate_mesh::{
 };
 use mate_proto::v1;
 use mate_render::{JpegEncoder, StereoConfig, StereoRenderer};
-use mate_world::Scene;
+use mate_scene::Scene;
 use offline::{ChunkRenderer, Lease};
 use serde::Deserialize;
 use std::collections::BTreeMap;

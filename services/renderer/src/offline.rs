@@ -10,7 +10,7 @@
 use mate_kinematics::RobotModel;
 use mate_proto::v1;
 use mate_render::{Appearance, JpegEncoder, Mount, RenderError, StereoConfig, StereoRenderer};
-use mate_world::Scene;
+use mate_scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -106,7 +106,7 @@ pub enum OfflineError {
         scene: String,
         /// Why.
         #[source]
-        source: mate_world::SceneError,
+        source: mate_scene::SceneError,
     },
     /// This worker's scene file differs from the coordinator's.
     #[error("scene `{scene}` here has SHA-256 {here}, the lease asks for {wanted}")]
@@ -505,11 +505,11 @@ impl ChunkRenderer {
     /// Loads `setup`'s scene (refusing a file other than the coordinator's) and the built-in
     /// robot, and builds the renderers: what a pool worker does for a lease of a new setup.
     pub fn load(setup: &OfflineSetup) -> Result<Self, OfflineError> {
-        let scene = mate_world::load_scene(&setup.scene).map_err(|source| OfflineError::Scene {
+        let scene = mate_scene::load_scene(&setup.scene).map_err(|source| OfflineError::Scene {
             scene: setup.scene.clone(),
             source,
         })?;
-        let here = mate_world::scene_sha256(&scene);
+        let here = mate_scene::scene_sha256(&scene);
         if here != setup.scene_sha256 {
             return Err(OfflineError::SceneMismatch {
                 scene: setup.scene.clone(),

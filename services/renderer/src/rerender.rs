@@ -260,7 +260,7 @@ pub enum RerenderError {
         task: String,
         /// The loader's error.
         #[source]
-        source: mate_world::SceneError,
+        source: mate_scene::SceneError,
     },
     /// The built-in robot description does not load.
     #[error("cannot load the robot model")]

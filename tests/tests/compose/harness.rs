@@ -492,8 +492,8 @@ pub(crate) fn episode_files(dir: &Path) -> BTreeMap<String, Vec<PathBuf>> {
     episodes
 }
 
-pub(crate) fn verify(files: &[PathBuf]) -> mate::verify::Verification {
-    mate::verify::verify(files).expect("verify")
+pub(crate) fn verify(files: &[PathBuf]) -> mate_recorder::verify::Verification {
+    mate_recorder::verify::verify(files).expect("verify")
 }
 
 /// What one robot did at one tick, from its recorded `RobotState`.
@@ -589,7 +589,7 @@ pub(crate) fn percentile(sorted: &[i64], p: f64) -> f64 {
 }
 
 /// The single episode recorded in `dir`, checked: verified with 0 ticks missing.
-pub(crate) fn the_verified_episode(dir: &Path) -> (Vec<PathBuf>, mate::verify::Verification) {
+pub(crate) fn the_verified_episode(dir: &Path) -> (Vec<PathBuf>, mate_recorder::verify::Verification) {
     let episodes = episode_files(dir);
     assert_eq!(episodes.len(), 1, "one episode expected: {episodes:?}");
     let files = episodes.into_values().next().expect("episode");

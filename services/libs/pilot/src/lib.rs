@@ -23,6 +23,7 @@
 mod body;
 mod harness;
 mod obs;
+pub mod open_floor;
 mod script;
 pub mod tasks;
 

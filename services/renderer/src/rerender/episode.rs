@@ -74,7 +74,7 @@ pub(super) struct Prepared {
     /// What every worker renders with.
     pub setup: OfflineSetup,
     /// The episode's scene.
-    pub scene: mate_world::Scene,
+    pub scene: mate_scene::Scene,
     /// The robot.
     pub robot: mate_kinematics::RobotModel,
     /// The frames, chunk by chunk: one lease each.
@@ -95,7 +95,7 @@ pub(super) fn prepare(
     })?;
     let episode = read_episode(&bytes, input)?;
     let scene =
-        mate_world::load_scene(&episode.started.task).map_err(|source| RerenderError::Scene {
+        mate_scene::load_scene(&episode.started.task).map_err(|source| RerenderError::Scene {
             task: episode.started.task.clone(),
             source,
         })?;
@@ -129,7 +129,7 @@ pub(super) fn prepare(
         .collect();
     let setup = OfflineSetup {
         scene: episode.started.task.clone(),
-        scene_sha256: mate_world::scene_sha256(&scene),
+        scene_sha256: mate_scene::scene_sha256(&scene),
         cameras: cameras
             .cameras
             .iter()

@@ -154,7 +154,7 @@ struct WorkerContext {
     chunks: Arc<Vec<Vec<FrameJob>>>,
     worlds: Arc<BTreeMap<u64, v1::WorldState>>,
     setup: OfflineSetup,
-    scene: mate_world::Scene,
+    scene: mate_scene::Scene,
     robot: mate_kinematics::RobotModel,
     die_at_lease: Option<usize>,
 }

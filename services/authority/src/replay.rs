@@ -1,4 +1,4 @@
-//! `mate replay --check`: re-run a recorded episode's applied commands through a fresh world and
+//! Replay checking (`mate replay --check`): re-run a recorded episode's applied commands through a fresh world and
 //! compare every recorded world state byte for byte.
 //!
 //! The recording is the ground truth of what the authority did: each tick's `RobotState` carries
@@ -6,11 +6,45 @@
 //! same command for `FRESH`/`LATE`, nothing for `HELD` (zero-order hold), `hold` for
 //! `SAFE_HOLD`, then steps one period, exactly as the tick loop does.
 
-use anyhow::{Context, bail};
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
 use std::collections::BTreeMap;
 use std::path::Path;
+
+/// Why a recording cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The file cannot be read.
+    #[error("cannot read {path}")]
+    Read {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The file is not an MCAP file.
+    #[error("{path} is not an MCAP file")]
+    NotMcap {
+        /// The file.
+        path: String,
+        /// The reader's error.
+        #[source]
+        source: mcap::McapError,
+    },
+    /// A recorded message does not decode.
+    #[error("a recorded message does not decode")]
+    Decode(#[from] mate_codec::CodecError),
+    /// A recorded command is not a valid command.
+    #[error("a recorded command is invalid")]
+    Command(#[from] mate_proto::domain::DomainError),
+    /// The world refused a recorded command or could not be built.
+    #[error("the world")]
+    World(#[from] mate_world::WorldError),
+    /// The recording lacks what a replay needs.
+    #[error("{0}")]
+    Incomplete(String),
+}
 
 /// What a replay found.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -52,13 +86,21 @@ impl std::fmt::Display for ReplayReport {
 }
 
 /// Replays `path` and compares (see the module documentation).
-pub fn replay_check(path: &Path) -> anyhow::Result<ReplayReport> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+pub fn replay_check(path: &Path) -> Result<ReplayReport, ReplayError> {
+    let shown = || path.display().to_string();
+    let bytes = std::fs::read(path).map_err(|source| ReplayError::Read {
+        path: shown(),
+        source,
+    })?;
     let stream = mcap::MessageStream::new_with_options(
         &bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
     )
-    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    .map_err(|source| ReplayError::NotMcap {
+        path: shown(),
+        source,
+    })?;
+    let missing = |what: String| ReplayError::Incomplete(what);
     let mut started: Option<v1::EpisodeStarted> = None;
     let mut worlds: BTreeMap<u64, Vec<u8>> = BTreeMap::new();
     let mut states: BTreeMap<(u64, u32), v1::RobotState> = BTreeMap::new();
@@ -85,9 +127,9 @@ pub fn replay_check(path: &Path) -> anyhow::Result<ReplayReport> {
             _ => {}
         }
     }
-    let started = started.context("no EpisodeStarted event in the file")?;
+    let started = started.ok_or_else(|| missing("no EpisodeStarted event in the file".into()))?;
     let Some(&last) = worlds.keys().next_back() else {
-        bail!("no world states in the file")
+        return Err(missing("no world states in the file".into()));
     };
     let period_secs = started.period_nanos as f64 / 1e9;
     // As the authority: the world of the task, then reset to the episode's seed.
@@ -112,11 +154,11 @@ pub fn replay_check(path: &Path) -> anyhow::Result<ReplayReport> {
             for r in 0..robots {
                 let state = states
                     .get(&(tick, r))
-                    .with_context(|| format!("robot {r} has no state at tick {tick}"))?;
+                    .ok_or_else(|| missing(format!("robot {r} has no state at tick {tick}")))?;
                 match v1::CommandStatus::try_from(state.command_status) {
                     Ok(v1::CommandStatus::Fresh | v1::CommandStatus::Late) => {
-                        let wire = state.applied_command.as_ref().with_context(|| {
-                            format!("tick {tick} robot {r}: no applied command")
+                        let wire = state.applied_command.as_ref().ok_or_else(|| {
+                            missing(format!("tick {tick} robot {r}: no applied command"))
                         })?;
                         world.apply(r as usize, &BodyCommand::try_from(wire)?)?;
                     }
@@ -128,7 +170,9 @@ pub fn replay_check(path: &Path) -> anyhow::Result<ReplayReport> {
             let _ = world.take_events();
         }
         let Some(recorded) = worlds.get(&tick) else {
-            bail!("the recording has no world state at tick {tick}: repair it first")
+            return Err(missing(format!(
+                "the recording has no world state at tick {tick}: repair it first"
+            )));
         };
         if encode_world(world.as_ref(), tick) != *recorded {
             report.first_mismatch = Some(tick);

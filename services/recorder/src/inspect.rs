@@ -1,6 +1,8 @@
-//! `mate inspect`: what an episode file holds.
+//! What an episode file holds (`mate inspect`): channels with their schemas and counts, the
+//! metadata records (the episode manifest), attachments and the sim-time range; a file cut short
+//! by a crash is read up to the damage.
 
-use anyhow::Context;
+use crate::verify::{VerifyError, read};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -31,15 +33,37 @@ pub struct ChannelInfo {
 }
 
 /// Reads `path`.
-pub fn inspect(path: &Path) -> anyhow::Result<Inspection> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+pub fn inspect(path: &Path) -> Result<Inspection, VerifyError> {
+    let bytes = read(path)?;
+    inspect_bytes(path, &bytes)
+}
+
+/// [`inspect`] of a file already in memory; `path` names it. A file is read up to its first
+/// record that is unsafe to parse ([`crate::mcap_guard`]).
+pub fn inspect_bytes(path: &Path, bytes: &[u8]) -> Result<Inspection, VerifyError> {
+    crate::mcap_guard::guarded(bytes, |checked| inspect_prefix(path, checked)).map_err(
+        |reason| VerifyError::Unreadable {
+            path: path.to_owned(),
+            reason,
+        },
+    )?
+}
+
+fn inspect_prefix(
+    path: &Path,
+    checked: &crate::mcap_guard::Checked<'_>,
+) -> Result<Inspection, VerifyError> {
+    let bytes = checked.prefix;
     let mut channels: BTreeMap<String, ChannelInfo> = BTreeMap::new();
     let mut range: Option<(u64, u64)> = None;
     let stream = mcap::MessageStream::new_with_options(
-        &bytes,
+        bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
     )
-    .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    .map_err(|source| VerifyError::Mcap {
+        path: path.to_owned(),
+        source,
+    })?;
     for message in stream {
         let Ok(message) = message else { break };
         let schema = message
@@ -58,12 +82,17 @@ pub fn inspect(path: &Path) -> anyhow::Result<Inspection> {
         let t = message.log_time;
         range = Some(range.map_or((t, t), |(a, b)| (a.min(t), b.max(t))));
     }
-    let summary = mcap::Summary::read(&bytes).ok().flatten();
+    let summary = checked
+        .summary_readable()
+        .then(|| mcap::Summary::read(bytes).ok().flatten())
+        .flatten();
     let mut metadata = BTreeMap::new();
     let mut attachments = Vec::new();
     if let Some(summary) = &summary {
         for index in &summary.metadata_indexes {
-            if let Ok(m) = mcap::read::metadata(&bytes, index) {
+            if checked.is_record(index.offset, mcap::records::op::METADATA)
+                && let Ok(m) = mcap::read::metadata(bytes, index)
+            {
                 metadata.insert(m.name.clone(), m.metadata.clone());
             }
         }

@@ -1,0 +1,78 @@
+//! Deployment: `mate acl` (the routers' TLS + access-control configs, `mate-deploy-policy`) and
+//! `mate probe` (what an identity must not be able to do).
+
+use super::args::{self, MeshArgs};
+use clap::Args;
+use std::path::PathBuf;
+
+/// `mate acl`.
+#[derive(Args)]
+pub struct Acl {
+    /// The assignment (deploy/config/assignment.toml).
+    #[arg(long)]
+    assignment: PathBuf,
+    /// Folder holding the certificates where the configs are used (e.g. /tls in containers).
+    #[arg(long, default_value = "/tls")]
+    tls_dir: String,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+impl Acl {
+    pub fn run(self) -> anyhow::Result<()> {
+        let assignment = mate_deploy_policy::Assignment::load(&self.assignment)?;
+        for path in mate_deploy_policy::write(&assignment, &self.tls_dir, &self.out)? {
+            println!("{}", path.display());
+        }
+        Ok(())
+    }
+}
+
+/// `mate probe`.
+#[derive(Args)]
+pub struct Probe {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// The robot this identity may drive.
+    #[arg(long, default_value_t = 0)]
+    own_robot: u32,
+    /// A robot it must not claim, drive or read.
+    #[arg(long, default_value_t = 1)]
+    other_robot: u32,
+    /// A session it must not reach.
+    #[arg(long, default_value = "other")]
+    other_session: String,
+    /// Device id of the claim attempts.
+    #[arg(long, default_value = "probe")]
+    device: String,
+    /// How long to try (s).
+    #[arg(long, default_value_t = 4.0)]
+    secs: f64,
+    /// Only publish ticks into the other session (run with a trusted identity).
+    #[arg(long)]
+    publish_other_session: bool,
+    /// Only count what arrives (run with a trusted identity).
+    #[arg(long)]
+    listen_only: bool,
+}
+
+impl Probe {
+    pub async fn run(self) -> anyhow::Result<()> {
+        args::init_tracing("warn");
+        let session = self.mesh.open().await?;
+        let request = mate::probe::ProbeRequest {
+            session: self.mesh.session(),
+            own_robot: self.own_robot,
+            other_robot: self.other_robot,
+            other_session: self.other_session,
+            device_id: self.device,
+            secs: self.secs,
+            publish_other_session: self.publish_other_session,
+            listen_only: self.listen_only,
+        };
+        let report = mate::probe::run(&session, &request).await?;
+        println!("{}", serde_json::to_string(&report)?);
+        Ok(())
+    }
+}

@@ -1,0 +1,84 @@
+//! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
+//! (`episode`), recorded files (`files`), offline re-rendering (`render`), deployment
+//! (`deploy`) and benchmarks (`bench`).
+
+mod args;
+mod bench;
+mod deploy;
+mod episode;
+mod files;
+mod render;
+mod serve;
+
+use clap::Subcommand;
+
+/// Every subcommand of `mate`.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Run a scripted two-robot episode on the embedded mesh and record it.
+    Demo(episode::Demo),
+    /// Run the whole mesh in one process until Ctrl-C (listen with --listen to let others join).
+    Up(episode::Up),
+    /// Start one episode on a running mesh and wait until it is recorded.
+    Episode(episode::Episode),
+    /// The physics authority.
+    Authority(serve::Authority),
+    /// An operator gateway driving one robot: scripted (default), from the operator console
+    /// (--console), or replaying a recorded robot's commands (--replay).
+    Gateway(serve::Gateway),
+    /// The recorder.
+    Recorder(serve::Recorder),
+    /// A renderer worker.
+    Renderer(serve::Renderer),
+    /// The EAIS worker.
+    EaisWorker(serve::EaisWorker),
+    /// A Zenoh router (for sites that connect as clients).
+    Router(serve::Router),
+    /// Generate the routers' TLS + access-control configs (and one client config per identity)
+    /// from the operator → robot assignment.
+    Acl(deploy::Acl),
+    /// Try what an identity must not be able to do (claim, drive, read another robot or
+    /// session); prints a JSON report.
+    Probe(deploy::Probe),
+    /// Print what an episode file holds.
+    Inspect(files::Inspect),
+    /// Check the integrity and tick coverage of an episode's file(s); exit 1 if not OK.
+    Verify(files::Verify),
+    /// Re-render a recorded episode's world states through new cameras (and colours) into a
+    /// new MCAP file with the new camera channels.
+    Render(render::Render),
+    /// Re-run a recorded episode's applied commands and compare every world state byte for byte.
+    Replay(files::Replay),
+    /// Rewrite an episode file cut short by a crash into a complete file.
+    Recover(files::Recover),
+    /// Compute the EAIS sampling manifest of recorded episodes.
+    Eais(files::Eais),
+    /// Benchmarks of the mesh against raw baselines measured in the same run.
+    Bench(bench::Bench),
+}
+
+impl Command {
+    /// Runs the subcommand.
+    pub async fn run(self) -> anyhow::Result<()> {
+        match self {
+            Command::Demo(c) => c.run().await,
+            Command::Up(c) => c.run().await,
+            Command::Episode(c) => c.run().await,
+            Command::Authority(c) => c.run().await,
+            Command::Gateway(c) => c.run().await,
+            Command::Recorder(c) => c.run().await,
+            Command::Renderer(c) => c.run().await,
+            Command::EaisWorker(c) => c.run().await,
+            Command::Router(c) => c.run().await,
+            Command::Acl(c) => c.run(),
+            Command::Probe(c) => c.run().await,
+            Command::Inspect(c) => c.run(),
+            Command::Verify(c) => c.run(),
+            Command::Render(c) => c.run().await,
+            Command::Replay(c) => c.run(),
+            Command::Recover(c) => c.run(),
+            Command::Eais(c) => c.run(),
+            Command::Bench(c) => c.run().await,
+        }
+    }
+}

@@ -1,0 +1,211 @@
+//! The service subcommands: each loads its config (`--config`, unknown keys refused), lets the
+//! flags override it, and runs the service through [`args::serve`].
+
+use super::args::{self, MeshArgs};
+use clap::Args;
+use mate_gateway::operator::Operator;
+use mate_mesh::Mode;
+use std::path::PathBuf;
+
+/// `mate authority`.
+#[derive(Args)]
+pub struct Authority {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// TOML config (mate_authority::AuthorityConfig); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Scene the authority starts with (a name under sim-scenes/).
+    #[arg(long)]
+    task: Option<String>,
+}
+
+impl Authority {
+    pub async fn run(self) -> anyhow::Result<()> {
+        let mut cfg: mate_authority::AuthorityConfig = args::load_config(self.config.as_deref())?;
+        cfg.session = self.mesh.session_or(&cfg.session);
+        cfg.mesh = self.mesh.over(cfg.mesh);
+        if let Some(task) = self.task {
+            cfg.task = task;
+        }
+        let mesh = cfg.mesh.clone();
+        args::serve(&mesh, |session, shutdown| {
+            mate_authority::run(cfg, session, shutdown)
+        })
+        .await
+    }
+}
+
+/// `mate gateway`.
+#[derive(Args)]
+pub struct Gateway {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// TOML config (mate_gateway::GatewayConfig); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Robot to claim [default: the config file's, else 0].
+    #[arg(long)]
+    robot: Option<u32>,
+    /// Operator device id, unique in the session [default: `<source>-<robot>`].
+    #[arg(long)]
+    device: Option<String>,
+    /// Seed of the scripted operator [default: the config file's, else 0].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Serve the operator console on ADDR (e.g. 127.0.0.1:8080) and drive from it.
+    #[arg(long, value_name = "ADDR", conflicts_with = "replay")]
+    console: Option<String>,
+    /// Serve the console over HTTPS with this certificate chain (PEM; needs --console-key).
+    #[arg(long, value_name = "PEM", requires = "console_key")]
+    console_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, value_name = "PEM", requires = "console_cert")]
+    console_key: Option<PathBuf>,
+    /// Replay this robot's commands from an episode file.
+    #[arg(long, value_name = "MCAP")]
+    replay: Option<PathBuf>,
+    /// Copies of each command, one per command lane: behind a site router made by `mate acl`
+    /// (one link per lane to the core) use 3, so that a command is late only when all three
+    /// links stall at once; 1 on a LAN [default: the config file's, else 1].
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=3))]
+    command_copies: Option<u8>,
+}
+
+impl Gateway {
+    pub async fn run(self) -> anyhow::Result<()> {
+        let mut cfg: mate_gateway::GatewayConfig = args::load_config(self.config.as_deref())?;
+        let operator = match (self.console, self.replay) {
+            (Some(bind), _) => Operator::Console {
+                bind,
+                tls: self
+                    .console_cert
+                    .zip(self.console_key)
+                    .map(|(cert, key)| mate_gateway::console::TlsFiles { cert, key }),
+            },
+            (None, Some(file)) => Operator::Replay(file),
+            (None, None) => Operator::Build(mate::operators::scripted()),
+        };
+        cfg.session = self.mesh.session_or(&cfg.session);
+        cfg.mesh = self.mesh.over(cfg.mesh);
+        cfg.robot = self.robot.unwrap_or(cfg.robot);
+        cfg.seed = self.seed.unwrap_or(cfg.seed);
+        cfg.command_copies = self.command_copies.unwrap_or(cfg.command_copies);
+        cfg.operator = operator.kind().into();
+        cfg.device_id = self
+            .device
+            .unwrap_or_else(|| format!("{}-{}", operator.kind(), cfg.robot));
+        let mesh = cfg.mesh.clone();
+        args::serve(&mesh, |session, shutdown| async move {
+            let report = mate_gateway::run(cfg, operator, session, shutdown).await?;
+            tracing::info!(?report, "gateway stopped");
+            Ok::<_, mate_gateway::GatewayError>(())
+        })
+        .await
+    }
+}
+
+/// `mate recorder`.
+#[derive(Args)]
+pub struct Recorder {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// TOML config (mate_recorder::RecorderConfig); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Recording folder [default: the config file's, else `episodes`].
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+impl Recorder {
+    pub async fn run(self) -> anyhow::Result<()> {
+        let mut cfg: mate_recorder::RecorderConfig = args::load_config(self.config.as_deref())?;
+        cfg.session = self.mesh.session_or(&cfg.session);
+        cfg.mesh = self.mesh.over(cfg.mesh);
+        if let Some(out) = self.out {
+            cfg.out_dir = out;
+        }
+        let mesh = cfg.mesh.clone();
+        args::serve(&mesh, |session, shutdown| {
+            mate_recorder::run(cfg, session, shutdown)
+        })
+        .await
+    }
+}
+
+/// `mate renderer`.
+#[derive(Args)]
+pub struct Renderer {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// Worker id, unique in the pool [default: the config file's, else `renderer-0`].
+    #[arg(long)]
+    id: Option<String>,
+    /// TOML config (mate_renderer::RendererConfig: fps, stereo rig, JPEG quality); flags
+    /// override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl Renderer {
+    pub async fn run(self) -> anyhow::Result<()> {
+        let mut cfg: mate_renderer::RendererConfig = args::load_config(self.config.as_deref())?;
+        cfg.session = self.mesh.session_or(&cfg.session);
+        cfg.mesh = self.mesh.over(cfg.mesh);
+        if let Some(id) = self.id {
+            cfg.id = id;
+        }
+        let mesh = cfg.mesh.clone();
+        args::serve(&mesh, |session, shutdown| {
+            mate_renderer::run(cfg, session, shutdown)
+        })
+        .await
+    }
+}
+
+/// `mate eais-worker`.
+#[derive(Args)]
+pub struct EaisWorker {
+    #[command(flatten)]
+    mesh: MeshArgs,
+    /// TOML config (mate_eais_worker::EaisWorkerConfig); flags override it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+impl EaisWorker {
+    pub async fn run(self) -> anyhow::Result<()> {
+        let mut cfg: mate_eais_worker::EaisWorkerConfig =
+            args::load_config(self.config.as_deref())?;
+        cfg.session = self.mesh.session_or(&cfg.session);
+        cfg.mesh = self.mesh.over(cfg.mesh);
+        let mesh = cfg.mesh.clone();
+        args::serve(&mesh, |session, shutdown| {
+            mate_eais_worker::run(cfg, session, shutdown)
+        })
+        .await
+    }
+}
+
+/// `mate router`.
+#[derive(Args)]
+pub struct Router {
+    #[command(flatten)]
+    mesh: MeshArgs,
+}
+
+impl Router {
+    pub async fn run(self) -> anyhow::Result<()> {
+        args::exit_on_panic("router");
+        let mut mesh = self.mesh.config();
+        mesh.mode = Mode::Router;
+        let listen = mesh.listen.clone();
+        args::serve(&mesh, |session, shutdown| async move {
+            tracing::info!(?listen, "router up");
+            shutdown.wait().await;
+            session.close().await.map_err(|e| anyhow::anyhow!("{e}"))
+        })
+        .await
+    }
+}
