@@ -43,6 +43,11 @@ async fn conflicting_device_robot_or_session_is_refused() {
         .expect("first claim");
     assert!(first.accepted);
     assert_eq!(first.role, "pusher");
+    // The whole token is 128 bits from the OS RNG; the u64 commands carry is its first 8 bytes.
+    assert_eq!(first.claim_token_v2.len(), 16, "a 128-bit token");
+    let mut low = [0u8; 8];
+    low.copy_from_slice(&first.claim_token_v2[..8]);
+    assert_eq!(first.claim_token, u64::from_le_bytes(low) | 1);
     let refused = |r: Result<_, GatewayError>| match r {
         Err(GatewayError::Refused { reason, .. }) => reason,
         other => panic!("expected a refusal, got {other:?}"),
@@ -64,6 +69,26 @@ async fn conflicting_device_robot_or_session_is_refused() {
         .await
         .expect("rejoin");
     assert_ne!(rejoin.claim_token, first.claim_token);
+    assert_ne!(rejoin.claim_token_v2, first.claim_token_v2);
+    // A refusal carries no token.
+    let taken = within(
+        10,
+        mate_mesh::query::<_, mate_proto::v1::ClaimReply>(
+            &session,
+            &keys.control_claim_robot(0),
+            &mate_proto::v1::ClaimRequest {
+                robot_index: 0,
+                device_id: "quest-9".into(),
+                operator: "x".into(),
+                session: "claims".into(),
+            },
+            std::time::Duration::from_secs(5),
+        ),
+    )
+    .await
+    .expect("reply");
+    assert!(!taken.accepted);
+    assert!(taken.claim_token_v2.is_empty() && taken.claim_token == 0);
 
     shutdown.trigger();
     within(10, authority)
