@@ -369,30 +369,42 @@ impl Writer<'_> {
         };
         let mut videos = BTreeMap::new();
         if let Some(rendered) = rendered {
-            for key in self.keys.clone() {
-                let mut image_stats = Stats::new(3);
-                let (file, from) = self.video_encoder(&key)?;
-                for tick in 0..t.len() as u64 {
-                    let frame = rendered.frame(t.robot, &key.camera, tick).ok_or_else(|| {
-                        ExportError::Render {
-                            episode: t.episode_id.clone(),
-                            reason: format!(
-                                "no re-rendered frame of {} at tick {tick}",
-                                key.camera
-                            ),
-                        }
-                    })?;
-                    let rgb =
-                        video::eye_rgb(frame, key.right).map_err(|reason| ExportError::Render {
+            let keys = self.keys.clone();
+            let mut spans = Vec::with_capacity(keys.len());
+            for key in &keys {
+                spans.push(self.video_encoder(key)?);
+            }
+            let mut image_stats: Vec<Stats> = keys.iter().map(|_| Stats::new(3)).collect();
+            for tick in 0..t.len() as u64 {
+                // Each camera's frame is decoded once; its eyes go to their own encoders.
+                let mut decoded: BTreeMap<&str, video::Decoded> = BTreeMap::new();
+                for (k, key) in keys.iter().enumerate() {
+                    if !decoded.contains_key(key.camera.as_str()) {
+                        let frame =
+                            rendered.frame(t.robot, &key.camera, tick).ok_or_else(|| {
+                                ExportError::Render {
+                                    episode: t.episode_id.clone(),
+                                    reason: format!(
+                                        "no re-rendered frame of {} at tick {tick}",
+                                        key.camera
+                                    ),
+                                }
+                            })?;
+                        let d = video::decode(frame).map_err(|reason| ExportError::Render {
                             episode: t.episode_id.clone(),
                             reason: format!("frame at tick {tick} does not decode: {reason}"),
                         })?;
-                    video::add_image_stats(&mut image_stats, &rgb);
+                        decoded.insert(key.camera.as_str(), d);
+                    }
+                    let rgb = decoded[key.camera.as_str()].eye(key.right);
+                    video::add_image_stats(&mut image_stats[k], &rgb);
                     if let Some((_, enc)) = self.videos.encoders.get_mut(&key.key) {
                         enc.push(&rgb)?;
                     }
                 }
-                let fps = f64::from(self.fps);
+            }
+            let fps = f64::from(self.fps);
+            for ((key, (file, from)), s) in keys.iter().zip(spans).zip(image_stats) {
                 videos.insert(
                     key.key.clone(),
                     (file, from as f64 / fps, (from + t.len()) as f64 / fps),
@@ -402,7 +414,7 @@ impl Writer<'_> {
                 {
                     enc.finish()?;
                 }
-                stats.insert(key.key.clone(), image_stats);
+                stats.insert(key.key.clone(), s);
             }
         }
         let mut stats_json = BTreeMap::new();

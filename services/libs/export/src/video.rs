@@ -243,19 +243,33 @@ pub fn error_chain(e: &dyn std::error::Error) -> String {
     s
 }
 
+/// A decoded side-by-side stereo frame (RGB).
+pub struct Decoded(turbojpeg::Image<Vec<u8>>);
+
+/// Decodes a re-rendered frame's JPEG.
+pub fn decode(frame: &v1::CameraFrame) -> Result<Decoded, String> {
+    turbojpeg::decompress(&frame.data, turbojpeg::PixelFormat::RGB)
+        .map(Decoded)
+        .map_err(|e| e.to_string())
+}
+
+impl Decoded {
+    /// The RGB pixels of one eye: the left half of the frame, or the right.
+    pub fn eye(&self, right: bool) -> Vec<u8> {
+        let image = &self.0;
+        let eye_w = image.width / 2;
+        let mut out = Vec::with_capacity(eye_w * image.height * 3);
+        for row in 0..image.height {
+            let start = row * image.pitch + if right { eye_w * 3 } else { 0 };
+            out.extend_from_slice(&image.pixels[start..start + eye_w * 3]);
+        }
+        out
+    }
+}
+
 /// The RGB pixels of one eye of a side-by-side stereo frame.
 pub fn eye_rgb(frame: &v1::CameraFrame, right: bool) -> Result<Vec<u8>, String> {
-    let image: turbojpeg::Image<Vec<u8>> =
-        turbojpeg::decompress(&frame.data, turbojpeg::PixelFormat::RGB)
-            .map_err(|e| e.to_string())?;
-    let (w, h) = (image.width, image.height);
-    let eye_w = w / 2;
-    let mut out = Vec::with_capacity(eye_w * h * 3);
-    for row in 0..h {
-        let start = row * image.pitch + if right { eye_w * 3 } else { 0 };
-        out.extend_from_slice(&image.pixels[start..start + eye_w * 3]);
-    }
-    Ok(out)
+    decode(frame).map(|d| d.eye(right))
 }
 
 impl RenderedEpisode {
