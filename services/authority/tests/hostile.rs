@@ -132,9 +132,11 @@ async fn ended(events: &mut mate_mesh::Subscription) -> v1::EpisodeEnded {
     .expect("episode ends")
 }
 
-/// All robots once shared one 4096-deep command queue: a burst on robot 0's key while the tick
-/// loop was busy (here: building the world of another task for the episode) filled it, and robot
-/// 1's command, put right after, was dropped before the loop saw it.
+/// All robots once shared one 4096-deep command queue, so a flood on one robot's key could fill
+/// it and crowd out the other robots' commands; each robot now has its own. This runs a flood
+/// on robot 0's key through an episode start (the world of another task is built) and its tick:
+/// robot 1's one command still applies. (In-process, the old shared queue kept up with this
+/// flood too, so the test guards the behaviour; it did not fail on the old code.)
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_flood_on_one_robots_key_does_not_starve_the_other_robot() {
     let mesh = start("fair").await;
@@ -158,21 +160,41 @@ async fn a_flood_on_one_robots_key_does_not_starve_the_other_robot() {
             .await
             .expect("episode reply")
     });
-    // Robot 0's gateway floods its own key with commands that fail the token check while the
-    // authority builds the articulated world.
-    tokio::time::sleep(Duration::from_millis(20)).await;
+    // Robot 0's gateway floods its own key, from two tasks, with commands that fail the token
+    // check while the authority builds the articulated world and runs the tick.
     let mut forged = command(0, "dev0", &r0, 1, 1);
     forged.claim_token ^= 2;
     let forged = encode(&forged);
-    for _ in 0..20_000 {
-        mesh.put(0, forged.clone()).await;
-    }
+    let flooding = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let floods: Vec<_> = (0..2)
+        .map(|_| {
+            let (session, key) = (mesh.session.clone(), mesh.keys.robot_cmd(0));
+            let (forged, flooding) = (forged.clone(), flooding.clone());
+            tokio::spawn(async move {
+                while flooding.load(std::sync::atomic::Ordering::Relaxed) {
+                    for _ in 0..1_000 {
+                        let _ = session
+                            .put(key.clone(), forged.clone())
+                            .encoding(encoding_of::<v1::Command>())
+                            .await;
+                    }
+                    tokio::task::yield_now().await;
+                }
+            })
+        })
+        .collect();
+    tokio::time::sleep(Duration::from_millis(20)).await;
     mesh.put(1, encode(&command(1, "dev1", &r1, 1, 1))).await;
     mesh.put(0, encode(&command(0, "dev0", &r0, 1, 1))).await;
     let started = starting.await.expect("join");
     assert!(started.ok, "{}", started.reason);
     let end = ended(&mut events).await;
+    flooding.store(false, std::sync::atomic::Ordering::Relaxed);
+    for flood in floods {
+        flood.await.expect("flood");
+    }
     assert_eq!(end.command_stats[1].applied, 1, "{end:?}");
+    assert!(end.command_stats[0].rejected > 0, "{end:?}");
     mesh.stop().await;
 }
 
