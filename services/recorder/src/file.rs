@@ -3,7 +3,9 @@
 //! Channels are created on first use, one per key; every protobuf channel's schema is the whole
 //! `mate.v1` FileDescriptorSet under the message's fully qualified name, which is what MCAP
 //! readers (Foxglove, `mcap-protobuf-support`) expect. Chunks are zstd-compressed; log time is
-//! sim time (tick × period), publish time is the recorder's wall clock at receipt.
+//! sim time (tick × period), publish time is the recorder's wall clock at receipt. A file is
+//! durable when [`EpisodeFile::finish`] returns: the file (its manifest included) is fsynced, and
+//! so is its folder's entry when the file is created.
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions, Writer};
@@ -24,6 +26,15 @@ pub enum FileError {
         #[source]
         source: std::io::Error,
     },
+    /// The file or its folder cannot be synced to the device.
+    #[error("cannot sync {path}")]
+    Sync {
+        /// The file (or folder).
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
     /// The MCAP writer failed (disk full, I/O error).
     #[error("cannot write {path}")]
     Write {
@@ -39,8 +50,37 @@ pub enum FileError {
 /// 50 Hz with two robots a chunk closes every few seconds.
 pub const CHUNK_SIZE_BYTES: u64 = 256 * 1024;
 
+/// Storage an episode file is written to, which can be made durable.
+pub trait Durable: Write + Seek {
+    /// Returns once everything written is on the device (`fsync`).
+    fn sync(&mut self) -> std::io::Result<()>;
+}
+
+impl Durable for File {
+    fn sync(&mut self) -> std::io::Result<()> {
+        self.sync_all()
+    }
+}
+
+/// In memory: nothing to sync.
+impl Durable for std::io::Cursor<Vec<u8>> {
+    fn sync(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Fsyncs the folder holding `path`, so that a file created or renamed there survives a crash of
+/// the host (the file's own fsync does not cover its directory entry).
+pub(crate) fn sync_folder_of(path: &Path) -> std::io::Result<()> {
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    File::open(folder)?.sync_all()
+}
+
 /// An open episode file.
-pub struct EpisodeFile<W: Write + Seek = File> {
+pub struct EpisodeFile<W: Durable = File> {
     path: PathBuf,
     writer: Writer<W>,
     schemas: HashMap<String, u16>,
@@ -60,6 +100,10 @@ impl EpisodeFile {
                 path: path.to_owned(),
                 source,
             })?;
+        sync_folder_of(path).map_err(|source| FileError::Sync {
+            path: path.to_owned(),
+            source,
+        })?;
         // Unbuffered on purpose: the MCAP writer assembles each chunk in memory and writes it in
         // one go, so a finished chunk is in the kernel the moment it is written and survives a
         // kill -9 of the recorder; a user-space buffer would hold back the last one.
@@ -67,7 +111,7 @@ impl EpisodeFile {
     }
 }
 
-impl<W: Write + Seek> EpisodeFile<W> {
+impl<W: Durable> EpisodeFile<W> {
     /// An episode file written to `writer`; `path` names it in errors and notices.
     pub fn with_writer(path: &Path, writer: W, chunk_size_bytes: u64) -> Result<Self, FileError> {
         let writer = WriteOptions::new()
@@ -187,7 +231,8 @@ impl<W: Write + Seek> EpisodeFile<W> {
         Ok(())
     }
 
-    /// Writes metadata and attachments, then the summary; the file is complete after this.
+    /// Writes metadata and attachments, then the summary, and fsyncs the file: it is complete and
+    /// on the device after this.
     pub fn finish(
         mut self,
         metadata: Vec<Metadata>,
@@ -200,6 +245,11 @@ impl<W: Write + Seek> EpisodeFile<W> {
             self.writer.attach(a).map_err(self.err())?;
         }
         self.writer.finish().map_err(self.err())?;
+        let mut storage = self.writer.into_inner();
+        storage.sync().map_err(|source| FileError::Sync {
+            path: self.path.clone(),
+            source,
+        })?;
         Ok(self.path)
     }
 }
@@ -234,6 +284,75 @@ mod tests {
         fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
             self.inner.seek(pos)
         }
+    }
+
+    impl Durable for FullDisk {
+        fn sync(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    /// Storage that records, at each sync, how many bytes had been written.
+    #[derive(Default)]
+    struct SyncLog {
+        inner: Cursor<Vec<u8>>,
+        synced_at: std::rc::Rc<std::cell::RefCell<Vec<usize>>>,
+    }
+
+    impl Write for SyncLog {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            self.inner.write(buf)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Seek for SyncLog {
+        fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(pos)
+        }
+    }
+
+    impl Durable for SyncLog {
+        fn sync(&mut self) -> std::io::Result<()> {
+            self.synced_at.borrow_mut().push(self.inner.get_ref().len());
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn finish_fsyncs_the_file_after_its_manifest_and_summary() {
+        let storage = SyncLog::default();
+        let synced_at = storage.synced_at.clone();
+        let mut file = EpisodeFile::with_writer(Path::new("e.mcap"), storage, 4 * 1024).unwrap();
+        file.write("/x", "mate/v1/s/x", "mate.v1.Tick", &[8, 1], 0, 0)
+            .unwrap();
+        assert!(synced_at.borrow().is_empty());
+        let manifest = Metadata {
+            name: "mate.episode".into(),
+            metadata: BTreeMap::from([("complete".to_owned(), "true".to_owned())]),
+        };
+        file.finish(vec![manifest], Vec::new()).unwrap();
+        let synced_at = synced_at.borrow();
+        assert_eq!(synced_at.len(), 1, "one fsync at close");
+        assert!(synced_at[0] > 0);
+    }
+
+    #[test]
+    fn a_created_file_is_durable_at_finish() {
+        let dir = std::env::temp_dir().join(format!("mate-fsync-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("e.mcap");
+        let _ = std::fs::remove_file(&path);
+        let file = EpisodeFile::create(&path, 4 * 1024).unwrap();
+        assert_eq!(file.finish(Vec::new(), Vec::new()).unwrap(), path);
+        assert!(
+            mcap::Summary::read(&std::fs::read(&path).unwrap())
+                .unwrap()
+                .is_some()
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -189,20 +189,29 @@ pub fn scene(world: &v1::WorldState, statics: &[v1::StaticBox]) -> Option<Derive
 }
 
 /// A camera frame as a Foxglove image (raw encodings only; compressed frames keep their own
-/// schema until the renderer publishes JPEG).
+/// schema until the renderer publishes JPEG). A frame whose dimensions are out of bounds or do
+/// not match its data has no view: nothing is multiplied or allocated by what it claims.
 pub fn image(frame: &v1::CameraFrame, sim_nanos: u64) -> Option<Derived> {
-    let bytes_per_pixel = match frame.format.as_str() {
-        "mono8" => 1,
-        "rgb8" => 3,
-        _ => return None,
-    };
+    let bytes_per_pixel = crate::sample::raw_bytes_per_pixel(&frame.format)?;
+    if !crate::sample::image_within_bounds(
+        &frame.format,
+        frame.width,
+        frame.height,
+        frame.data.len(),
+    ) {
+        return None;
+    }
+    // Within bounds: width <= MAX_IMAGE_SIDE_PX, so the row fits a u32.
+    let step = frame
+        .width
+        .checked_mul(u32::try_from(bytes_per_pixel).ok()?)?;
     let image = fg::RawImage {
         timestamp: Some(timestamp(sim_nanos)),
         frame_id: format!("robot{}/{}", frame.robot_index, frame.camera),
         width: frame.width,
         height: frame.height,
         encoding: frame.format.clone(),
-        step: frame.width * bytes_per_pixel,
+        step,
         data: frame.data.clone().into(),
     };
     derive(
@@ -218,6 +227,27 @@ pub fn image(frame: &v1::CameraFrame, sim_nanos: u64) -> Option<Derived> {
 mod tests {
     use super::*;
     use mate_proto::domain::pose;
+
+    #[test]
+    fn a_raw_image_claiming_a_huge_width_is_refused_not_an_overflow() {
+        // A put on `robot/0/cmd` tagged as a camera frame used to reach here and panic the
+        // writer thread on `width * 3`.
+        for (format, width, height, data) in [
+            ("rgb8", u32::MAX, 1, vec![0u8; 3]),
+            ("rgb8", 1 << 31, 2, vec![]),
+            ("mono8", 65_536, 65_536, vec![0u8; 16]),
+            ("rgb8", 4, 4, vec![0u8; 47]),
+        ] {
+            let frame = v1::CameraFrame {
+                format: format.into(),
+                width,
+                height,
+                data,
+                ..Default::default()
+            };
+            assert!(image(&frame, 0).is_none(), "{format} {width}x{height}");
+        }
+    }
 
     #[test]
     fn every_body_gets_a_transform_and_a_marker() {

@@ -18,6 +18,8 @@ mod file;
 mod foxglove_view;
 pub mod inspect;
 mod manifest;
+pub mod mcap_guard;
+pub mod sample;
 pub mod verify;
 mod writer;
 
@@ -81,6 +83,11 @@ pub enum RecorderError {
     /// The writer thread could not start.
     #[error("recorder writer thread failed")]
     Thread(#[source] std::io::Error),
+    /// The writer thread panicked: `run` ends (and with it the session and the liveliness
+    /// token) so that the process exits non-zero and its supervisor starts a clean recorder,
+    /// which resumes the episode in a new file.
+    #[error("recorder writer stopped")]
+    WriterPanicked(#[source] mate_mesh::panic::Panicked),
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Config(String),
@@ -112,12 +119,59 @@ pub async fn run(
     let handle = tokio::runtime::Handle::current();
     let writer = writer::Writer::new(config, keys, session.clone(), stats, status, handle);
     let thread_shutdown = shutdown.clone();
-    let thread = std::thread::Builder::new()
-        .name("recorder-writer".into())
-        .spawn(move || writer.run(rx, thread_shutdown))
-        .map_err(RecorderError::Thread)?;
-    shutdown.wait().await;
+    let thread =
+        mate_mesh::panic::spawn_watched("recorder-writer", move || writer.run(rx, thread_shutdown))
+            .map_err(RecorderError::Thread)?;
+    supervise(thread, guard, shutdown).await
+}
+
+/// Waits for `shutdown` or the end of the writer thread, whichever comes first; a panic of the
+/// writer is the recorder's error, returned at once rather than left behind a live token.
+async fn supervise(
+    mut thread: mate_mesh::panic::Watched<()>,
+    guard: impl Send + 'static,
+    shutdown: Shutdown,
+) -> Result<(), RecorderError> {
+    let outcome = tokio::select! {
+        _ = shutdown.wait() => None,
+        outcome = thread.finished() => Some(outcome),
+    };
     drop(guard);
-    let _ = tokio::task::spawn_blocking(move || thread.join()).await;
-    Ok(())
+    let outcome = match outcome {
+        Some(outcome) => outcome,
+        None => thread.finished().await,
+    };
+    let _ = tokio::task::spawn_blocking(move || thread.join_blocking()).await;
+    outcome.map_err(|panic| {
+        tracing::error!(error = %panic, "recorder writer panicked; stopping the recorder");
+        RecorderError::WriterPanicked(panic)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_writer_panic_ends_the_recorder_with_an_error() {
+        let thread = mate_mesh::panic::spawn_watched("recorder-writer", || {
+            panic!("attempt to multiply with overflow")
+        })
+        .expect("spawn");
+        // No shutdown is ever triggered: only the writer's end can return.
+        let shutdown = Shutdown::new();
+        let result = tokio::time::timeout(
+            std::time::Duration::from_secs(10),
+            supervise(thread, (), shutdown),
+        )
+        .await
+        .expect("run returns when its writer panics");
+        match result {
+            Err(RecorderError::WriterPanicked(panic)) => {
+                assert_eq!(panic.thread, "recorder-writer");
+                assert!(panic.message.contains("overflow"), "{panic}");
+            }
+            other => panic!("expected WriterPanicked, got {other:?}"),
+        }
+    }
 }

@@ -2,9 +2,15 @@
 //! by a crash into a complete one (`mate recover`). The recorder reads the same coverage when a
 //! restarted recorder closes the file it resumed: the ticks the authority's history no longer
 //! held are looked up in the episode's earlier files.
+//!
+//! Files are hostile input: a message counts only if it decodes as the schema of its channel's
+//! key (`mate_keyspace::parse_topic`), whatever schema the channel claims, and every tick count a
+//! file claims is bounded by [`MAX_EPISODE_TICKS`] before anything is sized by it.
 
+use crate::sample::MAX_EPISODE_TICKS;
 use mate_proto::v1;
 use std::collections::{BTreeMap, BTreeSet};
+use std::io::{Seek, Write};
 use std::path::{Path, PathBuf};
 
 /// Why an episode file could not be read or rewritten.
@@ -30,6 +36,23 @@ pub enum VerifyError {
         #[source]
         source: mcap::McapError,
     },
+    /// The MCAP reader failed on the file (a bug of the `mcap` crate on crafted bytes, caught).
+    #[error("{path}: the MCAP reader failed: {reason}")]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// The reader's panic message.
+        reason: String,
+    },
+    /// The rewritten file cannot be synced to the device.
+    #[error("cannot sync {path}")]
+    Sync {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 pub(crate) fn read(path: &Path) -> Result<Vec<u8>, VerifyError> {
@@ -46,6 +69,9 @@ fn mcap_err(path: &Path) -> impl FnOnce(mcap::McapError) -> VerifyError + '_ {
         source,
     }
 }
+
+/// The most missing ticks a [`Verification`] lists (a crafted file can claim millions).
+pub const MAX_LISTED_MISSING: usize = 10_000;
 
 /// What one file holds.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -77,7 +103,8 @@ pub struct Verification {
     pub ticks_expected: u64,
     /// Ticks complete in at least one of the files.
     pub ticks_covered: u64,
-    /// Ticks complete in none of them.
+    /// Ticks complete in none of them, the first [`MAX_LISTED_MISSING`] of them; how many there
+    /// are is `ticks_expected - ticks_covered`.
     pub missing_ticks: Vec<u64>,
     /// Everything there and decodable.
     pub ok: bool,
@@ -98,6 +125,21 @@ impl Coverage {
     }
 }
 
+/// The number of ticks `last_tick` claims (`last_tick + 1`), bounded.
+fn ticks_through(last_tick: u64) -> u64 {
+    last_tick.min(MAX_EPISODE_TICKS).saturating_add(1)
+}
+
+/// The schema a message of `topic` is read as: its key's for a mesh key (a channel claiming
+/// another is refused by `decodes`), else what its channel claims (derived Foxglove views).
+fn schema_for<'a>(topic: &str, claimed: &'a str) -> Result<&'a str, ()> {
+    match mate_keyspace::parse_topic(topic).and_then(|key| key.schema()) {
+        Some(schema) if schema == claimed => Ok(claimed),
+        Some(_) => Err(()),
+        None => Ok(claimed),
+    }
+}
+
 fn decodes(schema: &str, data: &[u8]) -> bool {
     use mate_codec::decode_untagged as d;
     match schema {
@@ -107,6 +149,7 @@ fn decodes(schema: &str, data: &[u8]) -> bool {
         "mate.v1.Command" => d::<v1::Command>(data).is_ok(),
         "mate.v1.Event" => d::<v1::Event>(data).is_ok(),
         "mate.v1.CameraFrame" => d::<v1::CameraFrame>(data).is_ok(),
+        "mate.v1.CameraCalibration" => d::<v1::CameraCalibration>(data).is_ok(),
         _ => true,
     }
 }
@@ -123,8 +166,35 @@ fn check_file(
     episode: &mut String,
 ) -> Result<(FileCheck, BTreeSet<u64>), VerifyError> {
     let bytes = read(path)?;
+    check_bytes(path, &bytes, expected, episode)
+}
+
+fn check_bytes(
+    path: &Path,
+    bytes: &[u8],
+    expected: &mut u64,
+    episode: &mut String,
+) -> Result<(FileCheck, BTreeSet<u64>), VerifyError> {
+    crate::mcap_guard::guarded(bytes, |checked| {
+        check_prefix(path, checked, expected, episode)
+    })
+    .map_err(|reason| VerifyError::Unreadable {
+        path: path.to_owned(),
+        reason,
+    })?
+}
+
+/// [`check_bytes`] of the part of a file that is safe to read; `cut`: why the rest is not.
+fn check_prefix(
+    path: &Path,
+    checked: &crate::mcap_guard::Checked<'_>,
+    expected: &mut u64,
+    episode: &mut String,
+) -> Result<(FileCheck, BTreeSet<u64>), VerifyError> {
+    let bytes = checked.prefix;
+    let cut = checked.cut.as_ref().map(|c| c.why.as_str());
     let stream = mcap::MessageStream::new_with_options(
-        &bytes,
+        bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
     )
     .map_err(mcap_err(path))?;
@@ -147,17 +217,25 @@ fn check_file(
             }
         };
         check.messages += 1;
-        let schema = message
+        let claimed = message
             .channel
             .schema
             .as_ref()
             .map(|s| s.name.as_str())
             .unwrap_or_default();
+        let Ok(schema) = schema_for(&message.channel.topic, claimed) else {
+            check.decode_errors += 1;
+            continue;
+        };
         if !decodes(schema, &message.data) {
             check.decode_errors += 1;
             continue;
         }
         let tick = mate_codec::tick_of(schema, &message.data).unwrap_or(0);
+        if tick > MAX_EPISODE_TICKS {
+            check.decode_errors += 1;
+            continue;
+        }
         let slot = cov.per_tick.entry(tick).or_default();
         match schema {
             "mate.v1.Tick" => slot.0 = true,
@@ -170,7 +248,7 @@ fn check_file(
                 }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
                 {
                     cov.robots = s.robots.len() as u32;
-                    *expected = (*expected).max(s.planned_ticks + 1);
+                    *expected = (*expected).max(ticks_through(s.planned_ticks));
                     *episode = s.episode_id;
                 }
                 if let Ok(v1::Event {
@@ -178,16 +256,19 @@ fn check_file(
                     ..
                 }) = mate_codec::decode_untagged::<v1::Event>(&message.data)
                 {
-                    *expected = e.last_tick + 1;
+                    *expected = ticks_through(e.last_tick);
                 }
             }
             _ => {}
         }
     }
-    if let Ok(Some(summary)) = mcap::Summary::read(&bytes) {
+    if checked.summary_readable()
+        && let Ok(Some(summary)) = mcap::Summary::read(bytes)
+    {
         check.finalized = true;
         for index in &summary.metadata_indexes {
-            if let Ok(m) = mcap::read::metadata(&bytes, index)
+            if checked.is_record(index.offset, mcap::records::op::METADATA)
+                && let Ok(m) = mcap::read::metadata(bytes, index)
                 && m.name == "mate.episode"
             {
                 check.manifest_complete = m.metadata.get("complete").map(|v| v == "true");
@@ -196,7 +277,7 @@ fn check_file(
                     .get("ticks_expected")
                     .and_then(|v| v.parse::<u64>().ok())
                 {
-                    *expected = n;
+                    *expected = n.min(ticks_through(MAX_EPISODE_TICKS));
                 }
                 if cov.robots == 0 {
                     cov.robots = m
@@ -207,6 +288,9 @@ fn check_file(
                 }
             }
         }
+    }
+    if let Some(why) = cut {
+        check.damaged = Some(why.to_owned());
     }
     let complete: BTreeSet<u64> = cov.complete().collect();
     check.complete_ticks = complete.len() as u64;
@@ -224,20 +308,46 @@ pub fn verify(paths: &[PathBuf]) -> Result<Verification, VerifyError> {
         files.push(check);
         union.extend(complete);
     }
-    let missing_ticks: Vec<u64> = (0..expected).filter(|t| !union.contains(t)).collect();
-    let ticks_covered = expected - missing_ticks.len() as u64;
+    Ok(verdict(episode_id, files, expected, &union))
+}
+
+/// [`verify`] of files already in memory, each with the path that names it.
+pub fn verify_bytes(files: &[(&Path, &[u8])]) -> Result<Verification, VerifyError> {
+    let mut union = BTreeSet::new();
+    let mut expected = 0;
+    let mut episode_id = String::new();
+    let mut checks = Vec::new();
+    for (path, bytes) in files {
+        let (check, complete) = check_bytes(path, bytes, &mut expected, &mut episode_id)?;
+        checks.push(check);
+        union.extend(complete);
+    }
+    Ok(verdict(episode_id, checks, expected, &union))
+}
+
+fn verdict(
+    episode_id: String,
+    files: Vec<FileCheck>,
+    expected: u64,
+    union: &BTreeSet<u64>,
+) -> Verification {
+    let ticks_covered = union.range(..expected).count() as u64;
+    let missing_ticks: Vec<u64> = (0..expected)
+        .filter(|t| !union.contains(t))
+        .take(MAX_LISTED_MISSING)
+        .collect();
     let ok = expected > 0
         && missing_ticks.is_empty()
         && files.iter().all(|f| f.decode_errors == 0)
         && files.iter().any(|f| f.finalized);
-    Ok(Verification {
+    Verification {
         episode_id,
         files,
         ticks_expected: expected,
         ticks_covered,
         missing_ticks,
         ok,
-    })
+    }
 }
 
 impl std::fmt::Display for Verification {
@@ -253,7 +363,7 @@ impl std::fmt::Display for Verification {
             "  ticks {}/{} covered, {} missing",
             self.ticks_covered,
             self.ticks_expected,
-            self.missing_ticks.len()
+            self.ticks_expected - self.ticks_covered
         )?;
         for c in &self.files {
             let state = match (&c.damaged, c.finalized) {
@@ -272,7 +382,8 @@ impl std::fmt::Display for Verification {
 }
 
 /// Rewrites a file cut short by a crash into a complete file at `out`: every message of its
-/// finished chunks, then a `mate.episode` manifest marked `recovered`.
+/// finished chunks, then a `mate.episode` manifest marked `recovered`. The new file is fsynced
+/// (and its folder) before it is verified.
 pub fn recover(path: &Path, out: &Path) -> Result<Verification, VerifyError> {
     let bytes = read(path)?;
     let file = std::fs::File::options()
@@ -284,14 +395,52 @@ pub fn recover(path: &Path, out: &Path) -> Result<Verification, VerifyError> {
             path: out.to_owned(),
             source,
         })?;
+    let sync_err = |source| VerifyError::Sync {
+        path: out.to_owned(),
+        source,
+    };
+    let written = recover_into(path, &bytes, out, std::io::BufWriter::new(file))?;
+    let file = written
+        .into_inner()
+        .map_err(|err| sync_err(err.into_error()))?;
+    file.sync_all().map_err(sync_err)?;
+    crate::file::sync_folder_of(out).map_err(sync_err)?;
+    verify(&[out.to_owned()])
+}
+
+/// The rewrite of [`recover`] from the bytes of `path` into `writer` (named `out` in errors);
+/// returns the writer, finished.
+pub fn recover_into<W: Write + Seek>(
+    path: &Path,
+    bytes: &[u8],
+    out: &Path,
+    writer: W,
+) -> Result<W, VerifyError> {
+    crate::mcap_guard::guarded(bytes, |checked| {
+        let cut = checked.cut.as_ref().map(|c| c.why.as_str());
+        rewrite(path, checked.prefix, cut, out, writer)
+    })
+    .map_err(|reason| VerifyError::Unreadable {
+        path: path.to_owned(),
+        reason,
+    })?
+}
+
+fn rewrite<W: Write + Seek>(
+    path: &Path,
+    bytes: &[u8],
+    cut: Option<&str>,
+    out: &Path,
+    writer: W,
+) -> Result<W, VerifyError> {
     let mut writer = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .compression_threads(0)
         .profile("mate")
-        .create(std::io::BufWriter::new(file))
+        .create(writer)
         .map_err(mcap_err(out))?;
     let stream = mcap::MessageStream::new_with_options(
-        &bytes,
+        bytes,
         enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
     )
     .map_err(mcap_err(path))?;
@@ -322,6 +471,9 @@ pub fn recover(path: &Path, out: &Path) -> Result<Verification, VerifyError> {
         writer.write(&message).map_err(mcap_err(out))?;
         kept += 1;
     }
+    if let Some(why) = cut {
+        stopped = why.to_owned();
+    }
     let mut manifest = BTreeMap::from([
         ("recovered_from".to_owned(), path.display().to_string()),
         ("recovered_messages".to_owned(), kept.to_string()),
@@ -343,6 +495,5 @@ pub fn recover(path: &Path, out: &Path) -> Result<Verification, VerifyError> {
         })
         .map_err(mcap_err(out))?;
     writer.finish().map_err(mcap_err(out))?;
-    drop(writer);
-    verify(&[out.to_owned()])
+    Ok(writer.into_inner())
 }

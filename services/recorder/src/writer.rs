@@ -4,13 +4,14 @@ use crate::RecorderConfig;
 use crate::file::EpisodeFile;
 use crate::foxglove_view;
 use crate::manifest::{EpisodeFacts, scene_metadata};
+use crate::sample::{Admitted, MAX_EPISODE_TICKS, Message, Refusal, admit};
 use mate_keyspace::{Key, Keys};
 use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, error_chain, query, wall_nanos};
 use mate_proto::v1;
 use mcap::Attachment;
 use mcap::records::Metadata;
 use std::borrow::Cow;
-use std::collections::{BTreeSet, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashSet};
 use std::hash::{Hash, Hasher};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -19,6 +20,16 @@ use tokio::sync::mpsc::Receiver;
 
 /// Most ticks asked of the history in one query (keeps replies to a few MB).
 const HISTORY_CHUNK_TICKS: u64 = 100;
+
+/// Coverage entries reserved when an episode opens (10 minutes at 50 Hz); the table grows with
+/// the ticks seen, up to [`MAX_EPISODE_TICKS`], never with the ticks the start event claims.
+const PREALLOCATED_TICKS: u64 = 30_000;
+
+/// Rows of the refusal table (key, reason) before further keys count under `(other)`.
+const MAX_REFUSAL_ROWS: usize = 64;
+
+/// The refusal table's key for keys beyond [`MAX_REFUSAL_ROWS`] and keys that are not the mesh's.
+const OTHER_KEY: &str = "(other)";
 
 struct OpenEpisode {
     file: EpisodeFile,
@@ -82,6 +93,9 @@ pub(crate) struct Writer {
     loss_state: u64,
     injected_losses: u64,
     prefix: String,
+    /// Samples refused since start, per (key without the session prefix, reason).
+    refusals: BTreeMap<(String, Refusal), u64>,
+    refused: u64,
 }
 
 fn fingerprint(topic: &str, tick: u64, payload: &[u8]) -> u64 {
@@ -113,6 +127,47 @@ impl Writer {
             loss_state: 0x5EED,
             injected_losses: 0,
             prefix,
+            refusals: BTreeMap::new(),
+            refused: 0,
+        }
+    }
+
+    /// Counts a refused sample under its key (session prefix stripped) and reason; the table is
+    /// bounded, so a flood of distinct keys cannot grow it.
+    fn refuse(&mut self, key: Option<&str>, why: Refusal) {
+        self.refused += 1;
+        let topic = key
+            .map(|k| k.strip_prefix(&self.prefix).unwrap_or(k))
+            .unwrap_or(OTHER_KEY);
+        let row = (topic.to_owned(), why);
+        let row = if self.refusals.contains_key(&row) || self.refusals.len() < MAX_REFUSAL_ROWS {
+            row
+        } else {
+            (OTHER_KEY.to_owned(), why)
+        };
+        if self.refused.is_power_of_two() {
+            tracing::warn!(key = %row.0, reason = why.name(), refused = self.refused, "sample refused");
+        }
+        *self.refusals.entry(row).or_default() += 1;
+    }
+
+    /// Decodes a sample by its key's schema, or counts its refusal.
+    fn admit(
+        &mut self,
+        key: &str,
+        tagged: Option<&str>,
+        payload: &[u8],
+    ) -> Option<(Key, Admitted)> {
+        let Ok(parsed) = mate_keyspace::parse(key) else {
+            self.refuse(None, Refusal::NoSchema);
+            return None;
+        };
+        match admit(&parsed.key, tagged, payload) {
+            Ok(admitted) => Some((parsed.key, admitted)),
+            Err(why) => {
+                self.refuse(Some(key), why);
+                None
+            }
         }
     }
 
@@ -167,16 +222,17 @@ impl Writer {
     }
 
     fn on_sample(&mut self, sample: Received) {
-        let Ok(parsed) = mate_keyspace::parse(&sample.key) else {
-            return;
-        };
-        if matches!(
-            parsed.key,
-            Key::RecordingClosed(_) | Key::EaisManifest | Key::RecordingStatus
-        ) {
+        if let Ok(parsed) = mate_keyspace::parse(&sample.key)
+            && matches!(
+                parsed.key,
+                Key::RecordingClosed(_) | Key::EaisManifest | Key::RecordingStatus
+            )
+        {
             return;
         }
-        let Some(schema) = mate_codec::schema_of(&sample.encoding) else {
+        let tagged = mate_codec::schema_of(&sample.encoding);
+        let Some((key, admitted)) = self.admit(&sample.key, tagged.as_deref(), &sample.payload)
+        else {
             return;
         };
         if self.inject_loss() {
@@ -184,39 +240,34 @@ impl Writer {
             return;
         }
         let mut ended = None;
-        match parsed.key {
-            Key::WorldEvents => {
-                if let Ok(event) = sample.decode::<v1::Event>() {
-                    match event.kind {
-                        Some(v1::event::Kind::EpisodeStarted(started))
-                            if self
-                                .open
-                                .as_ref()
-                                .is_none_or(|o| o.started.episode_id != started.episode_id) =>
-                        {
-                            self.open_episode(started, None);
-                        }
-                        Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end),
-                        _ => {}
-                    }
-                }
-            }
-            Key::Tick => {
-                // A tick of an episode we have no file for: its start event was lost (or we
-                // restarted). The history knows the episode.
-                if let Ok(tick) = sample.decode::<v1::Tick>()
-                    && self
+        match &admitted.message {
+            Message::Event(event) => match &event.kind {
+                Some(v1::event::Kind::EpisodeStarted(started))
+                    if self
                         .open
                         .as_ref()
-                        .is_none_or(|o| o.started.episode_id != tick.episode_id)
-                    && !tick.episode_id.is_empty()
+                        .is_none_or(|o| o.started.episode_id != started.episode_id) =>
                 {
-                    self.adopt_from_history(&tick.episode_id);
+                    self.open_episode(started.clone(), None);
                 }
+                Some(v1::event::Kind::EpisodeEnded(end)) => ended = Some(end.clone()),
+                _ => {}
+            },
+            // A tick of an episode we have no file for: its start event was lost (or we
+            // restarted). The history knows the episode.
+            Message::Tick(tick)
+                if self
+                    .open
+                    .as_ref()
+                    .is_none_or(|o| o.started.episode_id != tick.episode_id)
+                    && !tick.episode_id.is_empty() =>
+            {
+                let id = tick.episode_id.clone();
+                self.adopt_from_history(&id);
             }
             _ => {}
         }
-        self.write(&sample.key, &schema, &sample.payload, false);
+        self.write(&sample.key, &key, &admitted, &sample.payload, false);
         if let Some(open) = &mut self.open {
             open.last_sample = Instant::now();
         }
@@ -226,12 +277,31 @@ impl Writer {
         }
     }
 
+    /// Writes a sample of the authority's history: admitted like a live one.
+    fn write_from_history(&mut self, sample: &v1::HistorySample) {
+        if let Some((key, admitted)) =
+            self.admit(&sample.key, Some(&sample.schema), &sample.payload)
+        {
+            self.write(&sample.key, &key, &admitted, &sample.payload, true);
+        }
+    }
+
     /// Writes one sample into the open file unless it is already there; updates coverage.
-    fn write(&mut self, key: &str, schema: &str, payload: &[u8], repaired: bool) {
+    fn write(
+        &mut self,
+        key: &str,
+        parsed: &Key,
+        admitted: &Admitted,
+        payload: &[u8],
+        repaired: bool,
+    ) {
+        if matches!(admitted.message, Message::NotRecorded) {
+            return;
+        }
         let Some(open) = self.open.as_mut() else {
             return;
         };
-        let tick = mate_codec::tick_of(schema, payload).unwrap_or(0);
+        let (schema, tick) = (admitted.schema, admitted.tick);
         // A command aimed past the episode's last tick can never apply: it is not part of it.
         if schema == "mate.v1.Command" && tick >= open.started.planned_ticks {
             return;
@@ -240,35 +310,32 @@ impl Writer {
         if !open.written.insert(fingerprint(topic, tick, payload)) {
             return;
         }
-        if let Ok(parsed) = mate_keyspace::parse(key) {
-            let slot = tick as usize;
-            if open.ticks.len() <= slot
-                && matches!(parsed.key, Key::Tick | Key::WorldState | Key::RobotState(_))
-            {
-                open.ticks.resize(slot + 1, (false, false, 0));
+        // `admit` bounded the tick (at most MAX_EPISODE_TICKS): the table grows by what was seen.
+        let slot = tick as usize;
+        if open.ticks.len() <= slot
+            && matches!(parsed, Key::Tick | Key::WorldState | Key::RobotState(_))
+        {
+            open.ticks.resize(slot + 1, (false, false, 0));
+        }
+        match (parsed, &admitted.message) {
+            (Key::Tick, _) => {
+                open.ticks[slot].0 = true;
+                open.newest_tick = open.newest_tick.max(tick);
+                open.ticks_since_repair += 1;
             }
-            match parsed.key {
-                Key::Tick => {
-                    open.ticks[slot].0 = true;
-                    open.newest_tick = open.newest_tick.max(tick);
-                    open.ticks_since_repair += 1;
+            (Key::WorldState, Message::WorldState(world)) => {
+                open.ticks[slot].1 = true;
+                let last_stage = open.stages.last().map_or(0, |s| s.1);
+                if world.stage != last_stage && world.stage != 0 {
+                    open.stages.push((tick, world.stage, String::new()));
                 }
-                Key::WorldState => {
-                    open.ticks[slot].1 = true;
-                    if let Ok(world) = mate_codec::decode_untagged::<v1::WorldState>(payload) {
-                        let last_stage = open.stages.last().map_or(0, |s| s.1);
-                        if world.stage != last_stage && world.stage != 0 {
-                            open.stages.push((tick, world.stage, String::new()));
-                        }
-                    }
-                }
-                Key::RobotState(_) => {
-                    open.ticks[slot].2 += 1;
-                    open.robot_states += 1;
-                }
-                Key::RobotCmd(_) => open.commands += 1,
-                _ => {}
             }
+            (Key::RobotState(_), _) => {
+                open.ticks[slot].2 += 1;
+                open.robot_states += 1;
+            }
+            (Key::RobotCmd(_), _) => open.commands += 1,
+            _ => {}
         }
         if repaired {
             open.repaired += 1;
@@ -281,26 +348,20 @@ impl Writer {
         let mut result = open.file.write(topic, key, schema, payload, log_time, now);
         // Foxglove's view of the same tick, derived once per source message.
         let mut derived = Vec::new();
-        match schema {
-            "mate.v1.WorldState" => {
-                if let Ok(world) = mate_codec::decode_untagged::<v1::WorldState>(payload) {
-                    if !open.foxglove_scene_written {
-                        let statics = open
-                            .scene
-                            .as_ref()
-                            .map(|s| s.static_boxes.clone())
-                            .unwrap_or_default();
-                        derived.extend(foxglove_view::scene(&world, &statics));
-                        open.foxglove_scene_written = true;
-                    }
-                    derived.extend(foxglove_view::transforms(&world));
+        match &admitted.message {
+            Message::WorldState(world) => {
+                if !open.foxglove_scene_written {
+                    let statics = open
+                        .scene
+                        .as_ref()
+                        .map(|s| s.static_boxes.clone())
+                        .unwrap_or_default();
+                    derived.extend(foxglove_view::scene(world, &statics));
+                    open.foxglove_scene_written = true;
                 }
+                derived.extend(foxglove_view::transforms(world));
             }
-            "mate.v1.CameraFrame" => {
-                if let Ok(frame) = mate_codec::decode_untagged::<v1::CameraFrame>(payload) {
-                    derived.extend(foxglove_view::image(&frame, log_time));
-                }
-            }
+            Message::CameraFrame(frame) => derived.extend(foxglove_view::image(frame, log_time)),
             _ => {}
         }
         for d in derived {
@@ -373,8 +434,8 @@ impl Writer {
             if reply.episode_id != id {
                 return;
             }
-            for s in reply.samples {
-                self.write(&s.key, &s.schema, &s.payload, true);
+            for s in &reply.samples {
+                self.write_from_history(s);
             }
         }
     }
@@ -416,8 +477,8 @@ impl Writer {
             let Some(reply) = self.history(&id, lo, hi) else {
                 return;
             };
-            for s in reply.samples {
-                self.write(&s.key, &s.schema, &s.payload, true);
+            for s in &reply.samples {
+                self.write_from_history(s);
             }
             lo = hi + 1;
         }
@@ -483,7 +544,8 @@ impl Writer {
         match EpisodeFile::create(&path, self.config.chunk_size_bytes) {
             Ok(file) => {
                 tracing::info!(episode = %started.episode_id, path = %path.display(), "recording");
-                let planned = started.planned_ticks as usize + 1;
+                // Reserved by a bounded hint only: `planned_ticks` is whatever the start claims.
+                let planned = started.planned_ticks.min(PREALLOCATED_TICKS) as usize + 1;
                 self.open = Some(OpenEpisode {
                     file,
                     started,
@@ -550,6 +612,16 @@ impl Writer {
             repaired_samples: repaired,
             queue_depth,
             injected_losses: self.injected_losses,
+            refused_samples: self.refused,
+            refusals: self
+                .refusals
+                .iter()
+                .map(|((key, why), count)| v1::recorder_status::Refusals {
+                    key: key.clone(),
+                    reason: why.name().to_owned(),
+                    count: *count,
+                })
+                .collect(),
         };
         if let Err(err) = self.handle.block_on(self.status.put(&status)) {
             tracing::debug!(error = %error_chain(&err), "status not published");
@@ -558,7 +630,9 @@ impl Writer {
 
     fn close(&mut self, ended: Option<v1::EpisodeEnded>, why_incomplete: &str) {
         let Some(open) = self.open.take() else { return };
-        let last_tick = ended.as_ref().map_or(open.newest_tick, |e| e.last_tick);
+        let claimed_last_tick = ended.as_ref().map_or(open.newest_tick, |e| e.last_tick);
+        // Coverage is followed up to MAX_EPISODE_TICKS; an end claiming more is not complete.
+        let last_tick = claimed_last_tick.min(MAX_EPISODE_TICKS);
         let first = open.resumed_from.unwrap_or(0);
         let missing: Vec<u64> = open.incomplete_up_to(last_tick);
         let recorded = last_tick + 1 - missing.len() as u64;
@@ -572,6 +646,11 @@ impl Writer {
         };
         if !why_incomplete.is_empty() {
             problems.push(why_incomplete.to_owned());
+        }
+        if claimed_last_tick > last_tick {
+            problems.push(format!(
+                "the episode claims {claimed_last_tick} as its last tick; the recorder follows ticks up to {MAX_EPISODE_TICKS}"
+            ));
         }
         if let Some(err) = &open.write_error {
             problems.push(err.clone());
