@@ -69,7 +69,7 @@ impl Shared {
         lock(&self.claims)
     }
 
-    pub fn set_scene(&self, scene: &mate_world::Scene) {
+    pub fn set_scene(&self, scene: &mate_scene::Scene) {
         *lock(&self.scene) = scene_description(scene);
     }
 
@@ -87,11 +87,11 @@ impl Shared {
 }
 
 /// The scene as published on `control/scene`.
-pub(crate) fn scene_description(scene: &mate_world::Scene) -> v1::SceneDescription {
+pub(crate) fn scene_description(scene: &mate_scene::Scene) -> v1::SceneDescription {
     v1::SceneDescription {
         task: scene.scene.name.clone(),
         scene_toml: scene.source_toml.clone(),
-        scene_sha256: mate_world::scene_sha256(scene),
+        scene_sha256: mate_scene::scene_sha256(scene),
         robot_count: scene.robots.len() as u32,
         roles: scene.roles(),
         static_boxes: scene
@@ -113,7 +113,7 @@ pub(crate) fn scene_description(scene: &mate_world::Scene) -> v1::SceneDescripti
 
 /// The robot description files under `sim-scenes/robots/`, recorded with every episode.
 fn robot_files() -> Vec<v1::NamedFile> {
-    let dir = mate_world::scene_dir().join("robots");
+    let dir = mate_scene::scene_dir().join("robots");
     let Ok(entries) = std::fs::read_dir(&dir) else {
         return Vec::new();
     };

@@ -359,7 +359,7 @@ impl Ticker {
             period_nanos: self.shared.period_nanos,
             planned_ticks,
             robots,
-            scene_sha256: mate_world::scene_sha256(self.world.scene()),
+            scene_sha256: mate_scene::scene_sha256(self.world.scene()),
             start_wall_nanos: wall_nanos(),
         };
         self.episode = Some(Running {

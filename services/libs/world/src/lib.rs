@@ -24,9 +24,7 @@ pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
 pub use humanoid::ArticulatedWorld;
 pub use servo::ServoWorld;
 
-// Re-exported until every caller imports mate_scene.
-pub use mate_scene::{Scene, SceneError, load_scene, scene_dir, scene_names, scene_sha256};
-
+use mate_scene::{Scene, SceneError, load_scene};
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
 
