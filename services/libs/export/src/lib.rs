@@ -707,14 +707,23 @@ pub fn export(
             let uniform = manifest
                 .as_ref()
                 .and_then(|(_, u)| eais::entry(u, &t.episode_id, position));
-            let columns = manifest.as_ref().map(|_| eais::columns(entry, t.len()));
+            let horizon = manifest.as_ref().map_or(0, |(m, _)| m.params.horizon);
+            let columns = manifest
+                .as_ref()
+                .map(|_| eais::columns(entry, t.len(), horizon));
             let episode_index = writer.metas.len();
             let from = writer.frames;
             writer.write_trajectory(t, task_index, &task, columns.as_ref(), rendered.as_ref())?;
             if manifest.is_some() {
-                let mut j = eais::trajectory_json(entry, episode_index, from, t.len());
-                j["uniform_windows"] =
-                    eais::trajectory_json(uniform, episode_index, from, t.len())["windows"].clone();
+                let mut j = eais::trajectory_json(entry, episode_index, from, t.len(), horizon);
+                j["uniform_windows"] = eais::trajectory_json(
+                    uniform,
+                    episode_index,
+                    from,
+                    t.len(),
+                    horizon,
+                )["windows"]
+                    .clone();
                 j["episode_id"] = serde_json::json!(t.episode_id);
                 j["robot"] = serde_json::json!(t.robot);
                 eais_json.push(j);
