@@ -214,7 +214,7 @@ def test_sampler_draws_by_eais_multiplicities(work):
     assert all(0 <= i < total for i in drawn)
     for e in plan["episodes"]:
         for index, _m, _w in e["windows"]:
-            assert e["dataset_from_index"] <= index < e["dataset_from_index"] + e["length"]
+            assert e["dataset_from_index"] <= index <= e["dataset_from_index"] + e["length"] - plan["params"]["H"]
     assert list(mate_sampler.EaisWindowSampler(root, seed=1)) == drawn
     uniform = mate_sampler.EaisWindowSampler(root, mode="uniform")
     assert len(uniform) == sum(m for e in plan["episodes"] for _i, m, _w in e["uniform_windows"])
