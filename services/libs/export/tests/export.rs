@@ -121,8 +121,8 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         )]),
         ..ExportOptions::default()
     };
-    let summary =
-        mate_export::export(&[dir.clone()], &out, &options, &mut |_| {}).expect("export test");
+    let summary = mate_export::export(std::slice::from_ref(&dir), &out, &options, &mut |_| {})
+        .expect("export test");
     // Two joint episodes with two robots each; ep-gap is listed, not written.
     assert_eq!(summary.episodes.len(), 4, "{summary:?}");
     assert_eq!(summary.skipped.len(), 1);
@@ -219,7 +219,7 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         assert!(done.value(e.frames - 1) && !done.value(0));
     }
     // An existing dataset is refused, and replaced only when asked.
-    let again = mate_export::export(&[dir.clone()], &out, &options, &mut |_| {});
+    let again = mate_export::export(std::slice::from_ref(&dir), &out, &options, &mut |_| {});
     assert!(matches!(
         again,
         Err(mate_export::ExportError::Exists { .. })
@@ -229,8 +229,8 @@ fn v21_export_equals_the_recording_and_skips_the_incomplete_episode() {
         robots: Robots::Focal,
         ..options
     };
-    let s =
-        mate_export::export(&[dir.clone()], &out, &overwrite, &mut |_| {}).expect("export test");
+    let s = mate_export::export(std::slice::from_ref(&dir), &out, &overwrite, &mut |_| {})
+        .expect("export test");
     assert_eq!(s.episodes.len(), 2);
     assert!(s.episodes.iter().all(|e| e.role == "focal"));
     assert_eq!(json(&out.join("meta/info.json"))["total_episodes"], 2);
