@@ -268,6 +268,26 @@ mod tests {
     }
 }
 
+/// The copy of a command that may be kept (the authority's history) or recorded (the
+/// recorder's files): re-encoded from the validated domain value, so unknown-field padding is
+/// dropped and the claim token is never stored. The authority and the recorder both keep this
+/// copy, so a command heard live and the same command repaired from the history are the same
+/// bytes. `None` when `wire` does not validate.
+pub fn recorded_command(wire: &v1::Command) -> Option<v1::Command> {
+    let valid = RobotCommand::try_from(wire).ok()?;
+    Some(v1::Command {
+        robot_index: valid.robot_index,
+        device_id: valid.device_id,
+        seq: valid.seq,
+        target_tick: valid.target_tick,
+        sent_wall_nanos: wire.sent_wall_nanos,
+        clock_offset_nanos: wire.clock_offset_nanos,
+        enable: valid.enable,
+        body: Some(v1::WholeBodyCommand::from(&valid.body)),
+        claim_token: 0,
+    })
+}
+
 /// How the authority paces its ticks: the one set of pacing names of the mesh (CLI values,
 /// manifests, reports, the console). The wire's `TICK_MODE_UNSPECIFIED` (and any value this
 /// build does not know) is [`Pacing::Lockstep`], the reproducible mode, everywhere.

@@ -97,18 +97,7 @@ pub struct Selection {
 /// into repaired files): re-encoded from the validated domain value, so that unknown-field
 /// padding and the claim token are not kept. `None` when `wire` does not validate.
 pub fn history_copy(wire: &v1::Command) -> Option<v1::Command> {
-    let valid = RobotCommand::try_from(wire).ok()?;
-    Some(v1::Command {
-        robot_index: valid.robot_index,
-        device_id: valid.device_id,
-        seq: valid.seq,
-        target_tick: valid.target_tick,
-        sent_wall_nanos: wire.sent_wall_nanos,
-        clock_offset_nanos: wire.clock_offset_nanos,
-        enable: valid.enable,
-        body: Some(v1::WholeBodyCommand::from(&valid.body)),
-        claim_token: 0,
-    })
+    mate_proto::domain::recorded_command(wire)
 }
 
 /// How far below the highest accepted sequence number a command may still arrive (commands).

@@ -84,6 +84,10 @@ pub struct Admitted {
     pub tick: u64,
     /// The decoded message.
     pub message: Message,
+    /// The bytes to record instead of the sample's: a command is recorded as
+    /// [`mate_proto::domain::recorded_command`] (no padding, no claim token), the same bytes
+    /// as its copy in the authority's history.
+    pub recorded: Option<Vec<u8>>,
 }
 
 fn decode<M: mate_codec::Wire>(payload: &[u8]) -> Result<M, Refusal> {
@@ -129,6 +133,7 @@ pub fn admit(key: &Key, tagged: Option<&str>, payload: &[u8]) -> Result<Admitted
     if tagged != Some(schema) {
         return Err(Refusal::WrongSchema);
     }
+    let mut recorded = None;
     let (tick, message) = match key {
         Key::Tick => {
             let tick: v1::Tick = decode(payload)?;
@@ -142,6 +147,9 @@ pub fn admit(key: &Key, tagged: Option<&str>, payload: &[u8]) -> Result<Admitted
             }
             // Logged at the tick it was computed from (`mate_codec::tick_of`).
             let tick = tick_within(command.target_tick.saturating_sub(1))?;
+            let command =
+                mate_proto::domain::recorded_command(&command).ok_or(Refusal::Malformed)?;
+            recorded = Some(mate_codec::encode(&command));
             (tick, Message::Command(command))
         }
         Key::RobotState(robot) => {
@@ -199,6 +207,7 @@ pub fn admit(key: &Key, tagged: Option<&str>, payload: &[u8]) -> Result<Admitted
         schema,
         tick,
         message,
+        recorded,
     })
 }
 
@@ -260,11 +269,53 @@ mod tests {
     }
 
     #[test]
+    fn a_command_is_recorded_without_its_claim_token_as_the_history_keeps_it() {
+        let keys = Keys::new("s").unwrap();
+        let cmd = v1::Command {
+            robot_index: 1,
+            target_tick: 5,
+            device_id: "quest-1".into(),
+            seq: 7,
+            enable: true,
+            claim_token: 0xDEAD_BEEF,
+            body: Some(v1::WholeBodyCommand::from(
+                &mate_proto::domain::BodyCommand::default(),
+            )),
+            ..Default::default()
+        };
+        let admitted = admit(
+            &key(&keys.robot_cmd(1)),
+            Some("mate.v1.Command"),
+            &mate_codec::encode(&cmd),
+        )
+        .unwrap();
+        let kept = mate_proto::domain::recorded_command(&cmd).unwrap();
+        assert_eq!(kept.claim_token, 0);
+        assert_eq!(admitted.recorded, Some(mate_codec::encode(&kept)));
+        // A command that does not validate (no body) never reaches a file.
+        let bodiless = v1::Command { body: None, ..cmd };
+        assert_eq!(
+            admit(
+                &key(&keys.robot_cmd(1)),
+                Some("mate.v1.Command"),
+                &mate_codec::encode(&bodiless),
+            ),
+            Err(Refusal::Malformed)
+        );
+    }
+
+    #[test]
     fn a_well_formed_sample_is_admitted_with_the_codecs_tick() {
         let keys = Keys::new("s").unwrap();
         let cmd = v1::Command {
             robot_index: 2,
             target_tick: 10,
+            device_id: "quest-2".into(),
+            seq: 1,
+            enable: true,
+            body: Some(v1::WholeBodyCommand::from(
+                &mate_proto::domain::BodyCommand::default(),
+            )),
             ..Default::default()
         };
         let bytes = mate_codec::encode(&cmd);

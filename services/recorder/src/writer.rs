@@ -295,6 +295,7 @@ impl Writer {
         payload: &[u8],
         repaired: bool,
     ) {
+        let payload = admitted.recorded.as_deref().unwrap_or(payload);
         if matches!(admitted.message, Message::NotRecorded) {
             return;
         }

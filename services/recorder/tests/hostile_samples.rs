@@ -94,6 +94,9 @@ async fn tick(session: &Session, keys: &Keys, episode: &str, t: u64, command: bo
             seq: t + 1,
             target_tick: t + 1,
             enable: true,
+            body: Some(v1::WholeBodyCommand::from(
+                &mate_proto::domain::BodyCommand::default(),
+            )),
             ..Default::default()
         };
         put(session, &keys.robot_cmd(0), &cmd).await;
