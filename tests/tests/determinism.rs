@@ -48,7 +48,8 @@ async fn replaying_a_recording_reproduces_every_world_state() {
         let result = within(120, mate_tests::task_episode(&task, &out, 3, 200, mode))
             .await
             .unwrap_or_else(|e| panic!("{task}: {e:#}"));
-        let report = mate_authority::replay::replay_check(result.closed.path.as_ref()).expect("replay");
+        let report =
+            mate_authority::replay::replay_check(result.closed.path.as_ref()).expect("replay");
         assert!(report.identical(), "{task} {mode:?}: {report}");
         assert_eq!(
             report.ticks_compared, result.closed.ticks_expected,

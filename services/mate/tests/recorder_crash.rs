@@ -174,7 +174,9 @@ fn a_restart_after_the_history_moved_on_is_completed_by_the_earlier_file() {
         .iter()
         .find(|p| p.to_string_lossy().contains(".r1."))
         .expect("resumed");
-    let manifest = &mate_recorder::inspect::inspect(resumed).expect("inspect").metadata["mate.episode"];
+    let manifest = &mate_recorder::inspect::inspect(resumed)
+        .expect("inspect")
+        .metadata["mate.episode"];
     assert_eq!(manifest["complete"], "true", "{manifest:?}");
     let in_file: u64 = manifest["ticks_in_this_file"].parse().expect("count");
     let from_earlier: u64 = manifest["ticks_from_earlier_files"].parse().expect("count");

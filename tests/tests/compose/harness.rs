@@ -589,7 +589,9 @@ pub(crate) fn percentile(sorted: &[i64], p: f64) -> f64 {
 }
 
 /// The single episode recorded in `dir`, checked: verified with 0 ticks missing.
-pub(crate) fn the_verified_episode(dir: &Path) -> (Vec<PathBuf>, mate_recorder::verify::Verification) {
+pub(crate) fn the_verified_episode(
+    dir: &Path,
+) -> (Vec<PathBuf>, mate_recorder::verify::Verification) {
     let episodes = episode_files(dir);
     assert_eq!(episodes.len(), 1, "one episode expected: {episodes:?}");
     let files = episodes.into_values().next().expect("episode");

@@ -164,6 +164,10 @@ pub struct SceneRobot {
     /// Spawn heading (rad).
     #[serde(default)]
     pub spawn_yaw_rad: f64,
+    /// The natural-language instruction of this robot's role, as a policy is given it (the
+    /// task column of a training export); empty when the scene gives none.
+    #[serde(default)]
+    pub instruction: String,
 }
 
 /// A validated scene.

@@ -24,9 +24,9 @@ pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
 pub use humanoid::ArticulatedWorld;
 pub use servo::ServoWorld;
 
-use mate_scene::{Scene, SceneError, load_scene};
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
+use mate_scene::{Scene, SceneError, load_scene};
 
 /// Why a world cannot be built or used.
 #[derive(Debug, thiserror::Error)]

@@ -1,11 +1,12 @@
 //! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
-//! (`episode`), recorded files (`files`), offline re-rendering (`render`), deployment
+//! (`episode`), recorded files (`files`), training export (`export`), offline re-rendering (`render`), deployment
 //! (`deploy`) and benchmarks (`bench`).
 
 mod args;
 mod bench;
 mod deploy;
 mod episode;
+mod export;
 mod files;
 mod render;
 mod serve;
@@ -53,6 +54,8 @@ pub enum Command {
     Recover(files::Recover),
     /// Compute the EAIS sampling manifest of recorded episodes.
     Eais(files::Eais),
+    /// Export recorded episodes as a training dataset (LeRobot v2.1 / v3.0, GR00T modality).
+    Export(export::Export),
     /// Benchmarks of the mesh against raw baselines measured in the same run.
     Bench(bench::Bench),
 }
@@ -78,6 +81,7 @@ impl Command {
             Command::Replay(c) => c.run(),
             Command::Recover(c) => c.run(),
             Command::Eais(c) => c.run(),
+            Command::Export(c) => c.run(),
             Command::Bench(c) => c.run().await,
         }
     }
