@@ -98,21 +98,6 @@ pub fn init_tracing(default: &str) {
         .try_init();
 }
 
-/// Makes any panic end the process (exit status 70, EX_SOFTWARE) after the usual report.
-///
-/// A panic inside one of Zenoh's tasks kills that task only: the router stays up with its
-/// routing tables' locks poisoned and routes nothing, so its clients never reconnect elsewhere.
-/// A router keeps no state worth saving, so it exits and its supervisor (Compose
-/// `restart: on-failure`, a Kubernetes Deployment) starts a fresh one.
-pub fn exit_on_panic(what: &'static str) {
-    let report = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        report(info);
-        eprintln!("{what}: a task panicked; exiting so that the supervisor restarts it clean");
-        std::process::exit(70);
-    }));
-}
-
 /// First Ctrl-C or SIGTERM drains; a second Ctrl-C aborts.
 pub fn drain_on_signals(shutdown: Shutdown) {
     tokio::spawn(async move {
@@ -139,9 +124,12 @@ pub fn drain_on_signals(shutdown: Shutdown) {
     });
 }
 
-/// The one start-up sequence of a service: logs, the mesh, signal handling, then `run` until
-/// it returns (on its own or once a signal has triggered the shutdown).
+/// The one start-up sequence of service `what`: any panic ends the process (exit status 70,
+/// [`mate_mesh::panic::exit_on_panic`]: a panicked task would otherwise leave a service that
+/// still looks alive, so its supervisor restarts it clean), logs, the mesh, signal handling,
+/// then `run` until it returns (on its own or once a signal has triggered the shutdown).
 pub async fn serve<Fut, E>(
+    what: &'static str,
     mesh: &MeshConfig,
     run: impl FnOnce(Session, Shutdown) -> Fut,
 ) -> anyhow::Result<()>
@@ -149,6 +137,7 @@ where
     Fut: Future<Output = Result<(), E>>,
     E: Into<anyhow::Error>,
 {
+    mate_mesh::panic::exit_on_panic(what);
     init_tracing("info");
     let session = open(mesh).await?;
     let shutdown = Shutdown::new();

@@ -29,7 +29,7 @@ impl Authority {
             cfg.task = task;
         }
         let mesh = cfg.mesh.clone();
-        args::serve(&mesh, |session, shutdown| {
+        args::serve("authority", &mesh, |session, shutdown| {
             mate_authority::run(cfg, session, shutdown)
         })
         .await
@@ -96,7 +96,7 @@ impl Gateway {
             .device
             .unwrap_or_else(|| format!("{}-{}", operator.kind(), cfg.robot));
         let mesh = cfg.mesh.clone();
-        args::serve(&mesh, |session, shutdown| async move {
+        args::serve("gateway", &mesh, |session, shutdown| async move {
             let report = mate_gateway::run(cfg, operator, session, shutdown).await?;
             tracing::info!(?report, "gateway stopped");
             Ok::<_, mate_gateway::GatewayError>(())
@@ -127,7 +127,7 @@ impl Recorder {
             cfg.out_dir = out;
         }
         let mesh = cfg.mesh.clone();
-        args::serve(&mesh, |session, shutdown| {
+        args::serve("recorder", &mesh, |session, shutdown| {
             mate_recorder::run(cfg, session, shutdown)
         })
         .await
@@ -157,7 +157,7 @@ impl Renderer {
             cfg.id = id;
         }
         let mesh = cfg.mesh.clone();
-        args::serve(&mesh, |session, shutdown| {
+        args::serve("renderer", &mesh, |session, shutdown| {
             mate_renderer::run(cfg, session, shutdown)
         })
         .await
@@ -181,7 +181,7 @@ impl EaisWorker {
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);
         let mesh = cfg.mesh.clone();
-        args::serve(&mesh, |session, shutdown| {
+        args::serve("eais-worker", &mesh, |session, shutdown| {
             mate_eais_worker::run(cfg, session, shutdown)
         })
         .await
@@ -197,11 +197,10 @@ pub struct Router {
 
 impl Router {
     pub async fn run(self) -> anyhow::Result<()> {
-        args::exit_on_panic("router");
         let mut mesh = self.mesh.config();
         mesh.mode = Mode::Router;
         let listen = mesh.listen.clone();
-        args::serve(&mesh, |session, shutdown| async move {
+        args::serve("router", &mesh, |session, shutdown| async move {
             tracing::info!(?listen, "router up");
             shutdown.wait().await;
             session.close().await.map_err(|e| anyhow::anyhow!("{e}"))
