@@ -18,7 +18,7 @@ async fn eais_on_recorded_episodes_matches_the_python_reference() {
         // Task scenes run whole episodes (to success or failure); the others 400 ticks.
         let scene = mate_scene::load_scene(task).expect("scene");
         let ticks = if scene.success.is_some() {
-            (scene.scene.duration_secs * 50.0) as u64
+            (scene.scene.duration_secs * mate_proto::DEFAULT_TICK_HZ) as u64
         } else {
             400
         };

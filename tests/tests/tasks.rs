@@ -52,7 +52,7 @@ async fn every_task_succeeds_with_its_scripted_operators_and_replays_exactly() {
         let scene = mate_scene::load_scene(task).expect("scene");
         assert_eq!(scene.robots[0].role, "partner", "{task}");
         assert_eq!(scene.robots[1].role, "focal", "{task}");
-        let ticks = (scene.scene.duration_secs * 50.0) as u64;
+        let ticks = (scene.scene.duration_secs * mate_proto::DEFAULT_TICK_HZ) as u64;
         let out = temp_dir(&format!("task-{task}"));
         let result = within(
             300,

@@ -158,7 +158,7 @@ pub fn ingest(
             EpisodeFile::create(&path, crate::CHUNK_SIZE_BYTES).map_err(std::io::Error::other)?;
         for s in 0..seconds {
             for (topic, schema, payload, tick) in &second {
-                let t = (u64::from(s) * 50 + tick) * 20_000_000;
+                let t = (u64::from(s) * 50 + tick) * mate_proto::DEFAULT_PERIOD_NANOS;
                 file.write(topic, "", schema, payload, t, t)
                     .map_err(std::io::Error::other)?;
             }
@@ -200,7 +200,7 @@ pub fn ingest(
                         id
                     }
                 };
-                let t = (u64::from(s) * 50 + tick) * 20_000_000;
+                let t = (u64::from(s) * 50 + tick) * mate_proto::DEFAULT_PERIOD_NANOS;
                 writer
                     .write_to_known_channel(
                         &mcap::records::MessageHeader {

@@ -91,7 +91,7 @@ fn episode_file(compression: Option<mcap::Compression>, claims: &Claims) -> Vec<
         let header = MessageHeader {
             channel_id: channels[topic],
             sequence,
-            log_time: tick.saturating_mul(20_000_000),
+            log_time: tick.saturating_mul(mate_proto::DEFAULT_PERIOD_NANOS),
             publish_time: 0,
         };
         w.write_to_known_channel(&header, &data).expect("message");

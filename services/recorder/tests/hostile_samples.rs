@@ -11,7 +11,7 @@ use std::time::Duration;
 use zenoh::Session;
 use zenoh::bytes::Encoding;
 
-const PERIOD_NANOS: u64 = 20_000_000;
+const PERIOD_NANOS: u64 = mate_proto::DEFAULT_PERIOD_NANOS;
 
 async fn within<T>(secs: u64, f: impl Future<Output = T>) -> T {
     tokio::time::timeout(Duration::from_secs(secs), f)

@@ -117,7 +117,7 @@ fn faults_lose_no_recorded_tick() {
                     _ if undriven.is_empty() => "never undriven".into(),
                     Some(at) => format!(
                         "driven again {:.2} s after the fault ended ({stray} stray undriven ticks later)",
-                        at.saturating_sub(to) as f64 * 0.02
+                        at.saturating_sub(to) as f64 * mate_proto::DEFAULT_PERIOD_SECS
                     ),
                     None => "not driven steadily again before the next fault".into(),
                 }
@@ -161,7 +161,9 @@ fn camera_ticks(files: &[PathBuf]) -> BTreeMap<u64, u64> {
                 .as_ref()
                 .is_some_and(|s| s.name == "mate.v1.CameraFrame")
             {
-                *per_tick.entry(message.log_time / 20_000_000).or_insert(0) += 1;
+                *per_tick
+                    .entry(message.log_time / mate_proto::DEFAULT_PERIOD_NANOS)
+                    .or_insert(0) += 1;
             }
         }
     }
