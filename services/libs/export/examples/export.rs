@@ -76,19 +76,7 @@ fn run() -> Result<(), String> {
         );
     } else {
         eprintln!();
-        println!(
-            "{} episodes, {} frames in {:.2} s ({:.0} frames/s, {:.1}x real time; render {:.2} s), {} skipped",
-            summary.episodes.len(),
-            summary.frames,
-            summary.wall_secs,
-            summary.frames_per_sec,
-            summary.realtime_factor,
-            summary.render_secs,
-            summary.skipped.len()
-        );
-        for s in &summary.skipped {
-            println!("skipped {}: {}", s.episode, s.reason);
-        }
+        print!("{summary}");
     }
     Ok(())
 }

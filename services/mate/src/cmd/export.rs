@@ -111,20 +111,7 @@ impl Export {
             return Ok(());
         }
         eprintln!();
-        println!(
-            "{}: {} trajectories, {} frames in {:.2} s ({:.0} frames/s, {:.1}x real time; render {:.2} s), {} skipped",
-            self.out.display(),
-            summary.episodes.len(),
-            summary.frames,
-            summary.wall_secs,
-            summary.frames_per_sec,
-            summary.realtime_factor,
-            summary.render_secs,
-            summary.skipped.len()
-        );
-        for s in &summary.skipped {
-            println!("skipped {}: {}", s.episode, s.reason);
-        }
+        print!("{summary}");
         Ok(())
     }
 }
