@@ -12,9 +12,9 @@
 //! - `access_control_…`: a gateway holding robot 0's credentials (and a renderer's) tries to
 //!   claim and drive robot 1 and to read robot 1's and another session's streams.
 //!
-//! They skip, saying so, when there is no Docker engine or `MATE_SKIP_DOCKER=1`. They need the
-//! `mate` binary built (`cargo build -p mate`; `MATE_BIN` overrides its path). Scenarios run one
-//! at a time (a lock): the CI machine has 2 cores.
+//! They run only under `MATE_DOCKER=1` and skip, saying so, otherwise or when there is no Docker
+//! engine. They need the `mate` binary built (`cargo build -p mate`; `MATE_BIN` overrides its
+//! path). Scenarios run one at a time (a lock): the CI machine has 2 cores.
 
 // A test crate's root looks for modules beside it, where cargo would take each file for a test
 // of its own: the scenarios live in `compose/`.

@@ -30,8 +30,10 @@ pub(crate) fn mate_bin() -> PathBuf {
 
 /// `Some(reason)` when the container tests cannot run here.
 pub(crate) fn skip_reason() -> Option<String> {
-    if std::env::var("MATE_SKIP_DOCKER").is_ok_and(|v| v == "1") {
-        return Some("MATE_SKIP_DOCKER=1".into());
+    // Opt-in: `cargo test --workspace` must not start containers (root, debootstrap, minutes)
+    // because a Docker engine happens to be present. `.ci/run` asks for them in a block of its own.
+    if !std::env::var("MATE_DOCKER").is_ok_and(|v| v == "1") {
+        return Some("the container suite is opt-in: MATE_DOCKER=1 runs it".into());
     }
     match Command::new("docker").arg("info").output() {
         Ok(out) if out.status.success() => {}
