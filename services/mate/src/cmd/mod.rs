@@ -1,9 +1,10 @@
 //! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
 //! (`episode`), recorded files (`files`), training export (`export`), offline re-rendering (`render`), deployment
-//! (`deploy`) and benchmarks (`bench`).
+//! (`deploy`), benchmarks (`bench`) and the catalog of tasks and robots (`catalog`).
 
 mod args;
 mod bench;
+mod catalog;
 mod deploy;
 mod episode;
 mod export;
@@ -58,6 +59,10 @@ pub enum Command {
     Export(export::Export),
     /// Benchmarks of the mesh against raw baselines measured in the same run.
     Bench(bench::Bench),
+    /// List the tasks (scene files): roles, instructions, objects, stages, success condition.
+    Tasks(catalog::Tasks),
+    /// Robot files: `mate robot urdf <file>` writes one as URDF.
+    Robot(catalog::Robot),
 }
 
 impl Command {
@@ -83,6 +88,8 @@ impl Command {
             Command::Eais(c) => c.run(),
             Command::Export(c) => c.run(),
             Command::Bench(c) => c.run().await,
+            Command::Tasks(c) => c.run(),
+            Command::Robot(c) => c.run(),
         }
     }
 }
