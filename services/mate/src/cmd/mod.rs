@@ -9,6 +9,7 @@ mod deploy;
 mod episode;
 mod export;
 mod files;
+mod foxglove;
 mod render;
 mod serve;
 
@@ -23,6 +24,9 @@ pub enum Command {
     Up(episode::Up),
     /// Start one episode on a running mesh and wait until it is recorded.
     Episode(episode::Episode),
+    /// Show a running session in Foxglove, live: its keys and their Foxglove views served
+    /// through Foxglove's WebSocket server (the same channels as a recording).
+    Foxglove(foxglove::Foxglove),
     /// The physics authority.
     Authority(serve::Authority),
     /// An operator gateway driving one robot: scripted (default), from the operator console
@@ -72,6 +76,7 @@ impl Command {
             Command::Demo(c) => c.run().await,
             Command::Up(c) => c.run().await,
             Command::Episode(c) => c.run().await,
+            Command::Foxglove(c) => c.run().await,
             Command::Authority(c) => c.run().await,
             Command::Gateway(c) => c.run().await,
             Command::Recorder(c) => c.run().await,
