@@ -3,7 +3,7 @@ the expectations the Rust test passes in (tests: services/libs/urdf/tests/third_
 
 usage: check_urdf.py ROBOT.urdf EXPECT.json
 EXPECT.json: {"links": n, "revolute": [{"name", "lower", "upper", "effort", "velocity"}...],
-              "fixed": n, "mass_kg": total}
+              "fixed": n, "mass_kg": total, "root_mass_kg": the base link's}
 Prints one JSON line with what each reader saw; exits non-zero on any mismatch.
 """
 
@@ -53,9 +53,11 @@ def main() -> int:
         lo, hi = model.jnt_range[jid]
         if abs(lo - e["lower"]) > 1e-6 or abs(hi - e["upper"]) > 1e-6:
             errors.append(f"mujoco: {e['name']} range {lo, hi} != {e['lower'], e['upper']}")
+    # The root link, welded to the world and fused into it, leaves its mass out of body_mass.
     mj_mass = float(sum(model.body_mass))
-    if abs(mj_mass - expect["mass_kg"]) > 1e-6:
-        errors.append(f"mujoco: total mass {mj_mass} != {expect['mass_kg']}")
+    moving = expect["mass_kg"] - expect["root_mass_kg"]
+    if abs(mj_mass - moving) > 1e-6:
+        errors.append(f"mujoco: mass of the moving bodies {mj_mass} != {moving}")
 
     print(json.dumps({
         "urdf_parser_py": {"links": len(robot.links), "revolute": len(revolute), "fixed": len(fixed), "mass_kg": mass},

@@ -117,13 +117,14 @@ fn geometries(collision: &Collision) -> Vec<(Isometry3<f64>, String)> {
         Shape::Sphere { radius_m } => vec![(at, format!("<sphere radius=\"{}\"/>", num(radius_m)))],
         Shape::Box { half_extents_m: h } => vec![(
             at,
-            format!("<box size=\"{}\"/>", triple([2.0 * h.x, 2.0 * h.y, 2.0 * h.z])),
+            format!(
+                "<box size=\"{}\"/>",
+                triple([2.0 * h.x, 2.0 * h.y, 2.0 * h.z])
+            ),
         )],
         Shape::Cylinder { radius_m, length_m } => vec![(at, cylinder(radius_m, length_m))],
         Shape::Capsule { radius_m, length_m } => {
-            let cap = |sign: f64| {
-                at * nalgebra::Translation3::new(0.0, 0.0, sign * 0.5 * length_m)
-            };
+            let cap = |sign: f64| at * nalgebra::Translation3::new(0.0, 0.0, sign * 0.5 * length_m);
             let sphere = format!("<sphere radius=\"{}\"/>", num(radius_m));
             vec![
                 (at, cylinder(radius_m, length_m)),
@@ -216,9 +217,16 @@ mod tests {
         };
         let parts = geometries(&capsule);
         assert_eq!(parts.len(), 3);
-        assert!(parts[0].1.starts_with("<cylinder radius=\"0.05\" length=\"0.3\""));
+        assert!(
+            parts[0]
+                .1
+                .starts_with("<cylinder radius=\"0.05\" length=\"0.3\"")
+        );
         let z: Vec<f64> = parts.iter().map(|(p, _)| p.translation.z).collect();
-        assert!((z[1] - -0.05).abs() < 1e-12 && (z[2] - -0.35).abs() < 1e-12, "{z:?}");
+        assert!(
+            (z[1] - -0.05).abs() < 1e-12 && (z[2] - -0.35).abs() < 1e-12,
+            "{z:?}"
+        );
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The written URDF loads, unchanged, in two third-party readers: ROS's `urdf_parser_py` and
 //! MuJoCo's URDF compiler (`tests/python/check_urdf.py`, their packages in
 //! `tests/python/requirements.txt`). Link and joint counts, every joint's limits and the total
-//! mass must be what the robot file says.
+//! mass must be what the robot file says (MuJoCo welds the URDF root to the world and fuses it
+//! there, so it counts the mass of the moving bodies: all but the base link).
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -26,15 +27,17 @@ fn g1_urdf_loads_in_urdf_parser_py_and_mujoco() {
         })
         .collect();
     let expect = format!(
-        "{{\"links\":{},\"fixed\":{},\"mass_kg\":{:?},\"revolute\":[{}]}}",
+        "{{\"links\":{},\"fixed\":{},\"mass_kg\":{:?},\"root_mass_kg\":{:?},\"revolute\":[{}]}}",
         model.links().len() + model.frames().len(),
         model.frames().len(),
         model.total_mass_kg(),
+        model.links()[model.base_link()].mass_kg,
         revolute.join(",")
     );
     let expect_path = dir.join("expect.json");
     std::fs::write(&expect_path, expect).unwrap();
-    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/python/check_urdf.py");
+    let script =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../tests/python/check_urdf.py");
     let out = Command::new("python3")
         .arg(&script)
         .arg(&urdf)
