@@ -53,7 +53,8 @@ struct OpenEpisode {
     ticks_since_repair: u64,
     last_sample: Instant,
     write_error: Option<String>,
-    foxglove_scene_written: bool,
+    /// The derived Foxglove channels of this file.
+    foxglove: foxglove_view::EpisodeView,
 }
 
 impl OpenEpisode {
@@ -348,23 +349,7 @@ impl Writer {
         let now = wall_nanos();
         let mut result = open.file.write(topic, key, schema, payload, log_time, now);
         // Foxglove's view of the same tick, derived once per source message.
-        let mut derived = Vec::new();
-        match &admitted.message {
-            Message::WorldState(world) => {
-                if !open.foxglove_scene_written {
-                    let statics = open
-                        .scene
-                        .as_ref()
-                        .map(|s| s.static_boxes.clone())
-                        .unwrap_or_default();
-                    derived.extend(foxglove_view::scene(world, &statics));
-                    open.foxglove_scene_written = true;
-                }
-                derived.extend(foxglove_view::transforms(world));
-            }
-            Message::CameraFrame(frame) => derived.extend(foxglove_view::image(frame, log_time)),
-            _ => {}
-        }
+        let derived = open.foxglove.derive(&admitted.message, log_time);
         for d in derived {
             if result.is_ok() {
                 result = open.file.write_with_schema(
@@ -547,6 +532,7 @@ impl Writer {
                 tracing::info!(episode = %started.episode_id, path = %path.display(), "recording");
                 // Reserved by a bounded hint only: `planned_ticks` is whatever the start claims.
                 let planned = started.planned_ticks.min(PREALLOCATED_TICKS) as usize + 1;
+                let foxglove = foxglove_view::EpisodeView::new(scene.as_ref());
                 self.open = Some(OpenEpisode {
                     file,
                     started,
@@ -565,7 +551,7 @@ impl Writer {
                     ticks_since_repair: 0,
                     last_sample: Instant::now(),
                     write_error: None,
-                    foxglove_scene_written: false,
+                    foxglove,
                 });
             }
             Err(err) => tracing::error!(error = %error_chain(&err), "cannot record episode"),
