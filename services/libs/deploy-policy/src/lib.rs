@@ -21,10 +21,15 @@
 //! `@` chunks; the mesh declares no zenoh-ext advanced publishers (`…/@adv/…`), so none need a
 //! rule, and any such declaration is refused by the default deny.
 //!
+//! Every generated config also bounds message sizes per key and in the transport, and the site
+//! router limits how often each gateway queries the authority ([`limits`]).
+//!
 //! Modules: [`assignment`] reads and checks the assignment, `rules` writes the access-control
-//! rules of each identity, `zenoh_config` the routers' and clients' configs around them.
+//! rules of each identity, [`limits`] the size and rate limits, `zenoh_config` the routers' and
+//! clients' configs around them.
 
 pub mod assignment;
+pub mod limits;
 mod rules;
 mod zenoh_config;
 

@@ -1,6 +1,9 @@
 //! The generated Zenoh configs: the two routers (listeners, uplinks, access control) and one
-//! client per identity, all on mutual TLS with the same lease and reconnection timings.
+//! client per identity, all on mutual TLS with the same lease and reconnection timings, and all
+//! with the message size limits of [`crate::limits`] (the site router also limits how often each
+//! gateway queries the authority).
 
+use crate::limits::{self, Side};
 use crate::rules::{gateway_rules, ids, renderer_rules, subject, trusted_rules};
 use crate::{Assignment, AssignmentError, LinkTimings, RouterSpec};
 use mate_keyspace::Keys;
@@ -66,14 +69,16 @@ fn connect_section(endpoints: &[String], links: &LinkTimings) -> Value {
     })
 }
 
-/// The `transport/link` section: TLS for `cn`, the lease of `links`, deep data queues.
-fn link_section(tls_dir: &str, cn: &str, listen: bool, links: &LinkTimings) -> Value {
+/// The `transport/link` section: TLS for `cn`, the lease of `links`, deep data queues, and the
+/// largest message `side` reassembles (Zenoh's default is 1 GiB).
+fn link_section(tls_dir: &str, cn: &str, listen: bool, links: &LinkTimings, side: Side) -> Value {
     json!({
         "tx": {
             "queue": { "size": { "data": 16 } },
             "lease": links.lease_ms,
             "keep_alive": 4,
         },
+        "rx": { "max_message_size": side.max_message_size() },
         "tls": tls_section(tls_dir, cn, listen),
     })
 }
@@ -85,14 +90,22 @@ struct AccessControl {
     subjects: Vec<Value>,
 }
 
+/// Where a router stands and what its clients and peers are: its size limits, and whether it
+/// limits the gateways' queries.
+struct Placement<'a> {
+    side: Side,
+    keys: &'a Keys,
+}
+
 fn router_config(
     spec: &RouterSpec,
     connect: &[String],
     links: &LinkTimings,
     tls_dir: &str,
     acl: AccessControl,
+    at: &Placement<'_>,
 ) -> Value {
-    json!({
+    let mut config = json!({
         "mode": "router",
         "listen": { "endpoints": [spec.listen] },
         "connect": connect_section(connect, links),
@@ -104,7 +117,7 @@ fn router_config(
             // peer) and the access-control subjects are taken once, from that first link's
             // certificate, so a client cannot widen its rights by opening more links.
             "unicast": { "max_links": Lane::ALL.len() },
-            "link": link_section(tls_dir, &spec.cn, true, links),
+            "link": link_section(tls_dir, &spec.cn, true, links, at.side),
         },
         "access_control": {
             "enabled": true,
@@ -113,19 +126,34 @@ fn router_config(
             "subjects": acl.subjects,
             "policies": acl.policies,
         },
-    })
+        "low_pass_filter": limits::low_pass_filter(&limits::size_limits(at.keys)),
+    });
+    if at.side == Side::Site {
+        // Each gateway is a transport of its own here (on the core router they all arrive
+        // through the site router's one), so the interval applies per gateway.
+        config["downsampling"] = limits::downsampling(&limits::gateway_query_rates(at.keys));
+    }
+    config
 }
 
-/// A client of `router` with the certificate of `cn`.
-fn client_config(router: &RouterSpec, links: &LinkTimings, tls_dir: &str, cn: &str) -> Value {
+/// A client of `router` with the certificate of `cn`. Its own size limits drop an oversized
+/// message before it is sent, and bound what it accepts should its router be misconfigured.
+fn client_config(
+    router: &RouterSpec,
+    links: &LinkTimings,
+    tls_dir: &str,
+    cn: &str,
+    at: &Placement<'_>,
+) -> Value {
     json!({
         "mode": "client",
         "connect": connect_section(std::slice::from_ref(&router.endpoint), links),
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": {
             "unicast": { "max_links": 1 },
-            "link": link_section(tls_dir, cn, false, links),
+            "link": link_section(tls_dir, cn, false, links, at.side),
         },
+        "low_pass_filter": limits::low_pass_filter(&limits::size_limits(at.keys)),
     })
 }
 
@@ -183,12 +211,23 @@ fn site_access(a: &Assignment, keys: &Keys) -> Result<AccessControl, PolicyError
 pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, PolicyError> {
     a.check()?;
     let keys = Keys::new(&a.session)?;
+    let (core_side, site_side) = (
+        Placement {
+            side: Side::Core,
+            keys: &keys,
+        },
+        Placement {
+            side: Side::Site,
+            keys: &keys,
+        },
+    );
     let core = router_config(
         &a.core_router,
         &[],
         &a.links,
         tls_dir,
         core_access(a, &keys),
+        &core_side,
     );
     // The long-haul hop: one link per lane, so commands and ticks never queue behind a lost
     // segment of the camera streams, and a command's two copies cross on two links.
@@ -202,6 +241,7 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
         &a.links,
         tls_dir,
         site_access(a, &keys)?,
+        &site_side,
     );
 
     let mut files = vec![
@@ -211,13 +251,13 @@ pub fn generate(a: &Assignment, tls_dir: &str) -> Result<Vec<(String, String)>, 
     for cn in a.services.iter().chain([&a.renderer]) {
         files.push((
             format!("client-{cn}.json5"),
-            client_config(&a.core_router, &a.links, tls_dir, cn),
+            client_config(&a.core_router, &a.links, tls_dir, cn, &core_side),
         ));
     }
     for g in &a.gateway {
         files.push((
             format!("client-{}.json5", g.cn),
-            client_config(&a.site_router, &a.links, tls_dir, &g.cn),
+            client_config(&a.site_router, &a.links, tls_dir, &g.cn, &site_side),
         ));
     }
     let header = "// Generated by `mate acl` from the operator → robot assignment; do not edit.\n";
@@ -291,6 +331,72 @@ mod tests {
         );
         for router in [core, site] {
             assert_eq!(router["transport"]["unicast"]["max_links"], json!(4));
+        }
+    }
+
+    /// Reads `key` back from the config as Zenoh itself parsed it.
+    fn zenoh_json(text: &str, key: &str) -> Value {
+        let config = zenoh::Config::from_json5(text).unwrap_or_else(|e| panic!("{e}"));
+        serde_json::from_str(
+            &config
+                .get_json(key)
+                .unwrap_or_else(|e| panic!("{key}: {e}")),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn every_generated_config_bounds_message_sizes_as_zenoh_reads_it() {
+        let a = assignment();
+        let keys = Keys::new(&a.session).unwrap();
+        let expected = limits::low_pass_filter(&limits::size_limits(&keys));
+        for (name, text) in generate(&a, "/tls").unwrap() {
+            let site = name == "router-site.json5" || name.starts_with("client-gateway-");
+            let side = if site { Side::Site } else { Side::Core };
+            assert_eq!(
+                zenoh_json(&text, "transport/link/rx/max_message_size"),
+                json!(side.max_message_size()),
+                "{name}"
+            );
+            let filters = zenoh_json(&text, "low_pass_filter");
+            assert_eq!(filters.as_array().unwrap().len(), 14, "{name}");
+            let command = filters
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|f| f["id"] == "size-command")
+                .unwrap();
+            assert_eq!(
+                command["key_exprs"],
+                json!(["mate/v1/s/robot/*/cmd"]),
+                "{name}"
+            );
+            assert_eq!(command["size_limit"], json!(4096), "{name}");
+            // Zenoh fills in the optional fields; ours are all there.
+            for (got, want) in filters
+                .as_array()
+                .unwrap()
+                .iter()
+                .zip(expected.as_array().unwrap())
+            {
+                for field in ["id", "messages", "key_exprs", "size_limit"] {
+                    assert_eq!(got[field], want[field], "{name}: {field}");
+                }
+            }
+            let downsampling = zenoh_json(&text, "downsampling");
+            if name == "router-site.json5" {
+                let rules = &downsampling[0]["rules"];
+                assert_eq!(rules.as_array().unwrap().len(), 4);
+                assert_eq!(rules[0]["key_expr"], json!("mate/v1/s/control/claim/*"));
+                assert_eq!(rules[0]["freq"], json!(10.0));
+                assert_eq!(downsampling[0]["flows"], json!(["ingress"]));
+            } else {
+                assert_eq!(
+                    downsampling,
+                    json!([]),
+                    "{name}: only the site router limits rates"
+                );
+            }
         }
     }
 
