@@ -31,13 +31,18 @@ def load_plan(root: str | Path) -> dict:
 
 
 def split_episodes(root: str | Path, split: str) -> list[int]:
-    """Episode indices of `split` ("train", "val", "test") from `meta/info.json`'s `splits`."""
+    """Episode indices of `split` ("train", "val", "test") from `meta/info.json`'s `splits`:
+    `"a:b"` as LeRobot writes it, or `"a:b,c:d"` once `mate export --append` has added episodes
+    after others (an episode's split never changes, so a split may hold several ranges)."""
     info = json.loads((Path(root) / "meta" / "info.json").read_text())
     spec = info.get("splits", {}).get(split)
     if spec is None:
         return []
-    start, end = (int(x) for x in spec.split(":"))
-    return list(range(start, end))
+    out: list[int] = []
+    for part in spec.split(","):
+        start, end = (int(x) for x in part.split(":"))
+        out.extend(range(start, end))
+    return out
 
 
 def plan_starts(plan: dict, mode: str = "eais", episodes: Sequence[int] | None = None) -> list[int]:

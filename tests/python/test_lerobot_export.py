@@ -10,7 +10,8 @@ the recording decoded here with third-party readers (mcap + mcap-protobuf-suppor
 - slicing state/action by GR00T's `meta/modality.json` gives the named joint groups;
 - per episode and per video key the MP4 frames equal the parquet rows, and the first and last
   frame of every episode decode through `LeRobotDataset.__getitem__`;
-- `python/mate_sampler.py` draws starts by the EAIS multiplicities and uniformly.
+- `python/mate_sampler.py` draws starts by the EAIS multiplicities and uniformly;
+- a v3.0 dataset written in two runs (`--append`) loads and checks as one.
 
 Run: `MATE_EXPORT_EXAMPLES=<target>/debug/examples python -m pytest tests/python/test_lerobot_export.py`
 (the examples built by `cargo build -p mate-export --examples`).
@@ -180,6 +181,26 @@ def test_v3_export_loads_in_lerobot(work):
     root, summary = export(work, "lerobot-v3")
     assert [s["episode"] for s in summary["skipped"]] == ["ep-gap"]
     check_dataset(root, summary, work)
+
+
+def test_appended_v3_export_loads_in_lerobot(work):
+    out = work / "dataset-appended"
+    shutil.rmtree(out, ignore_errors=True)
+    episodes = work / "episodes"
+    common = ["--format", "lerobot-v3", "--robots", "all", "--cameras", work / "cameras.toml", "--json"]
+    first = json.loads(run(examples_dir() / "export", episodes / "ep-a.mcap", "-o", out, *common))
+    second = json.loads(
+        run(
+            examples_dir() / "export", episodes / "ep-b.mcap", episodes / "ep-b.r1.mcap",
+            episodes / "ep-gap.mcap", episodes / "ep-a.mcap", "-o", out, "--append", *common,
+        )
+    )
+    assert second["appended_to"] == 2
+    assert sorted(s["episode"] for s in second["skipped"]) == ["ep-a", "ep-gap"]
+    merged = {"episodes": first["episodes"] + second["episodes"], "frames": first["frames"] + second["frames"]}
+    check_dataset(out, merged, work)
+    train = mate_sampler.split_episodes(out, "train") + mate_sampler.split_episodes(out, "val") + mate_sampler.split_episodes(out, "test")
+    assert sorted(train) == list(range(4))
 
 
 def test_v21_export_converts_and_loads_in_lerobot(work):

@@ -6,6 +6,11 @@
 //! end is dropped. `meta/eais.json` lists per trajectory its windows as
 //! `[index, multiplicity, weight]`, for the EAIS plan and the uniform one, and the data files get
 //! `eais.weight` / `eais.multiplicity` columns of the EAIS plan.
+//!
+//! At a frame stride `k` > 1 (a dataset fps below the tick rate) the plan's window starts are
+//! ticks, of which only every `k`-th is a frame: a start at tick `t` is pooled into frame
+//! `t / k` (multiplicities and weights add up, so an epoch draws as many windows as the plan
+//! says) and a window of `H` ticks is `ceil(H / k)` frames.
 
 use crate::table::EaisColumns;
 use mate_eais::{EpisodeEntry, Manifest};
@@ -23,19 +28,39 @@ pub fn entry<'a>(
         .find(|e| e.episode == episode && e.robot == robot_position)
 }
 
-/// The per-frame columns of a trajectory of `frames` frames, windows of `horizon` frames.
-pub fn columns(entry: Option<&EpisodeEntry>, frames: usize, horizon: usize) -> EaisColumns {
-    let mut c = EaisColumns {
-        weight: vec![0.0; frames],
-        multiplicity: vec![0; frames],
-    };
+/// Per frame, (multiplicity, weight) of the starts pooled into it, for the windows that fit.
+fn pooled(
+    entry: Option<&EpisodeEntry>,
+    frames: usize,
+    horizon: usize,
+    stride: usize,
+) -> Vec<(u64, f64)> {
+    let stride = stride.max(1);
+    let horizon_frames = horizon.div_ceil(stride);
+    let mut out = vec![(0u64, 0.0f64); frames];
     for w in entry.map(|e| e.windows.as_slice()).unwrap_or_default() {
-        if w.t + horizon <= frames {
-            c.weight[w.t] = w.w as f32;
-            c.multiplicity[w.t] = i64::from(w.m);
+        let frame = w.t / stride;
+        if frame + horizon_frames <= frames {
+            out[frame].0 += u64::from(w.m);
+            out[frame].1 += w.w;
         }
     }
-    c
+    out
+}
+
+/// The per-frame columns of a trajectory of `frames` frames at one frame per `stride` ticks,
+/// windows of `horizon` ticks.
+pub fn columns(
+    entry: Option<&EpisodeEntry>,
+    frames: usize,
+    horizon: usize,
+    stride: usize,
+) -> EaisColumns {
+    let p = pooled(entry, frames, horizon, stride);
+    EaisColumns {
+        weight: p.iter().map(|(_, w)| *w as f32).collect(),
+        multiplicity: p.iter().map(|(m, _)| *m as i64).collect(),
+    }
 }
 
 /// One trajectory's part of `meta/eais.json`.
@@ -45,13 +70,13 @@ pub fn trajectory_json(
     from_index: usize,
     frames: usize,
     horizon: usize,
+    stride: usize,
 ) -> Value {
-    let windows: Vec<Value> = entry
-        .map(|e| e.windows.as_slice())
-        .unwrap_or_default()
-        .iter()
-        .filter(|w| w.t + horizon <= frames && w.m > 0)
-        .map(|w| json!([from_index + w.t, w.m, w.w]))
+    let windows: Vec<Value> = pooled(entry, frames, horizon, stride)
+        .into_iter()
+        .enumerate()
+        .filter(|(_, (m, _))| *m > 0)
+        .map(|(t, (m, w))| json!([from_index + t, m, w]))
         .collect();
     json!({
         "episode_index": episode_index,
@@ -68,9 +93,9 @@ mod tests {
 
     #[test]
     fn windows_past_the_exported_frames_are_dropped() {
-        let c = columns(None, 3, 2);
+        let c = columns(None, 3, 2, 1);
         assert_eq!(c.multiplicity, vec![0, 0, 0]);
-        let j = trajectory_json(None, 2, 10, 3, 2);
+        let j = trajectory_json(None, 2, 10, 3, 2, 1);
         assert_eq!(j["dataset_from_index"], 10);
         assert_eq!(j["windows"], json!([]));
     }

@@ -190,12 +190,16 @@ pub(crate) struct InfoInput<'a> {
     pub splits: &'a BTreeMap<String, String>,
 }
 
-pub(crate) fn info_json(input: &InfoInput<'_>) -> Value {
-    let features: serde_json::Map<String, Value> = input
-        .features
+/// The `features` object of `meta/info.json`.
+pub(crate) fn features_json(features: &[(String, Feature)]) -> serde_json::Map<String, Value> {
+    features
         .iter()
         .map(|(k, f)| (k.clone(), serde_json::to_value(f).unwrap_or(Value::Null)))
-        .collect();
+        .collect()
+}
+
+pub(crate) fn info_json(input: &InfoInput<'_>) -> Value {
+    let features = features_json(input.features);
     let has_video = input.video_keys > 0;
     if input.v3 {
         json!({

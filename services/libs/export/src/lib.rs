@@ -21,12 +21,17 @@
 //! start event) or rendered is skipped and listed in [`ExportSummary::skipped`] with its files
 //! and reason; nothing of it reaches the dataset. The dataset is written into
 //! `{out}.partial` and renamed into place only when complete, so an export that fails leaves
-//! no half-written dataset. An existing dataset is refused unless `overwrite` is asked.
+//! no half-written dataset. An existing dataset is refused unless `overwrite` or `append`
+//! ([`append`]) is asked.
+//!
+//! The dataset fps may be the tick rate or any rate that divides it (one frame every `k`
+//! ticks, [`trajectory`]).
 //!
 //! Layering: this library reads episodes through `mate-codec`, re-renders through
 //! `mate-renderer` and computes EAIS through `mate-eais-worker`; those are service crates, so
 //! this crate sits beside the services (it is used only by the `mate` composition root).
 
+pub mod append;
 pub mod eais;
 pub mod episode;
 pub mod fixture;
@@ -117,20 +122,21 @@ impl Writer<'_> {
             .map_err(|source| ExportError::Arrow { source })?;
         let data_file = if self.v3() {
             let limit = lerobot::DATA_FILE_SIZE_MB * 1024 * 1024;
-            if self.data.as_ref().is_some_and(|(_, w)| w.bytes() >= limit)
-                && let Some((_, w)) = self.data.take()
-            {
-                w.finish()?;
-            }
-            if self.data.is_none() {
-                let n = self.next_data_file;
-                self.next_data_file += 1;
-                let path = self.root.join(lerobot::v30_data_file(n));
-                self.data = Some((n, Parquet::create(&path, table::schema(&self.layout))?));
-            }
-            let (n, w) = self.data.as_mut().ok_or(ExportError::AppendUnsupported)?;
+            let (n, mut w) = match self.data.take() {
+                Some((n, w)) if w.bytes() < limit => (n, w),
+                full => {
+                    if let Some((_, w)) = full {
+                        w.finish()?;
+                    }
+                    let n = self.next_data_file;
+                    self.next_data_file += 1;
+                    let path = self.root.join(lerobot::v30_data_file(n));
+                    (n, Parquet::create(&path, table::schema(&self.layout))?)
+                }
+            };
             w.write(&batch)?;
-            *n
+            self.data = Some((n, w));
+            n
         } else {
             let path = self.root.join(lerobot::v21_data_file(index));
             let mut w = Parquet::create(&path, table::schema(&self.layout))?;
@@ -146,7 +152,8 @@ impl Writer<'_> {
                 spans.push(self.video_encoder(key)?);
             }
             let mut image_stats: Vec<Stats> = keys.iter().map(|_| Stats::new(3)).collect();
-            for tick in 0..t.len() as u64 {
+            let mut buffer = Vec::new();
+            for &tick in &t.ticks {
                 // Each camera's frame is decoded once; its eyes go to their own encoders.
                 let mut decoded: BTreeMap<&str, video::Decoded> = BTreeMap::new();
                 for (k, key) in keys.iter().enumerate() {
@@ -161,16 +168,20 @@ impl Writer<'_> {
                                     ),
                                 }
                             })?;
-                        let d = video::decode(frame).map_err(|reason| ExportError::Render {
-                            episode: t.episode_id.clone(),
-                            reason: format!("frame at tick {tick} does not decode: {reason}"),
-                        })?;
+                        let input = video::PixelInput::for_eye(key.width, key.height);
+                        let d =
+                            video::decode(frame, input).map_err(|reason| ExportError::Render {
+                                episode: t.episode_id.clone(),
+                                reason: format!("frame at tick {tick} does not decode: {reason}"),
+                            })?;
                         decoded.insert(key.camera.as_str(), d);
                     }
-                    let rgb = decoded[key.camera.as_str()].eye(key.right);
-                    video::add_image_stats(&mut image_stats[k], &rgb);
+                    let d = &decoded[key.camera.as_str()];
+                    d.add_eye_stats(key.right, &mut image_stats[k]);
+                    buffer.clear();
+                    d.eye_frame(key.right, &mut buffer);
                     if let Some((_, enc)) = self.videos.encoders.get_mut(&key.key) {
-                        enc.push(&rgb)?;
+                        enc.push(&buffer)?;
                     }
                 }
             }
@@ -239,7 +250,14 @@ impl Writer<'_> {
                 let n = self.metas.len();
                 (n, self.root.join(lerobot::v21_video_file(n, &key.key)))
             };
-            let enc = Encoder::start(&path, key.width, key.height, self.fps, self.options.codec)?;
+            let enc = Encoder::start(
+                &path,
+                key.width,
+                key.height,
+                self.fps,
+                self.options.codec,
+                video::PixelInput::for_eye(key.width, key.height),
+            )?;
             self.videos.encoders.insert(key.key.clone(), (n, enc));
         }
         let (n, enc) = &self.videos.encoders[&key.key];
@@ -286,18 +304,48 @@ pub fn export(
     progress: &mut dyn FnMut(Progress<'_>),
 ) -> Result<ExportSummary, ExportError> {
     let start = Instant::now();
-    if options.append {
-        return Err(ExportError::AppendUnsupported);
+    if options.append && options.overwrite {
+        return Err(ExportError::Append {
+            path: out_dir.to_owned(),
+            reason: "append and overwrite exclude each other".into(),
+        });
     }
     let exists = out_dir
         .read_dir()
         .map(|mut d| d.next().is_some())
         .unwrap_or(false);
-    if exists && !options.overwrite {
+    if exists && !options.overwrite && !options.append {
         return Err(ExportError::Exists {
             path: out_dir.to_owned(),
         });
     }
+    let existing = if exists && options.append {
+        let e = append::Existing::load(out_dir)?;
+        if e.format() != options.format {
+            return Err(ExportError::Append {
+                path: out_dir.to_owned(),
+                reason: format!(
+                    "it is {}, not {}",
+                    e.info["codebase_version"].as_str().unwrap_or("?"),
+                    match options.format {
+                        Format::LeRobotV21 => "v2.1",
+                        Format::LeRobotV3 => "v3.0",
+                    }
+                ),
+            });
+        }
+        if let Some(fps) = options.fps
+            && fps != e.fps
+        {
+            return Err(ExportError::Append {
+                path: out_dir.to_owned(),
+                reason: format!("it is at {} fps, not {fps}", e.fps),
+            });
+        }
+        Some(e)
+    } else {
+        None
+    };
     let files = mate_eais_worker::episode_files(inputs).map_err(ExportError::Inputs)?;
     let mut skipped = Vec::new();
     let mut episodes = Vec::new();
@@ -309,19 +357,14 @@ pub fn export(
         })
     }) {
         match result {
-            Ok(e) => {
-                let tick_rate = 1e9 / e.period_nanos as f64;
-                match options.fps {
-                    Some(fps) if (f64::from(fps) - tick_rate).abs() > 1e-6 => skipped.push(Skipped {
-                        episode: e.episode_id.clone(),
-                        files: e.files.clone(),
-                        reason: format!(
-                            "recorded at {tick_rate} ticks/s; only a dataset at the tick rate (one frame per tick) is supported, not {fps} fps"
-                        ),
-                    }),
-                    _ => episodes.push(e),
-                }
-            }
+            Ok(e) => match existing.as_ref().and_then(|x| x.ids.get(&e.episode_id)) {
+                Some(index) => skipped.push(Skipped {
+                    episode: e.episode_id.clone(),
+                    files: e.files.clone(),
+                    reason: format!("already in the dataset (episode_index {index})"),
+                }),
+                None => episodes.push(e),
+            },
             Err((files, err)) => skipped.push(Skipped {
                 episode: files
                     .first()
@@ -332,28 +375,43 @@ pub fn export(
             }),
         }
     }
-    // One dataset has one fps: episodes at another tick rate than the first are skipped.
-    let fps_of = |e: &Episode| (1e9 / e.period_nanos as f64).round() as u32;
+    // One dataset has one fps: asked, the existing dataset's, or the first episode's tick rate.
+    // Each episode takes every k-th tick, k its own tick rate over the fps.
     let fps = options
         .fps
-        .or_else(|| episodes.first().map(fps_of))
+        .or(existing.as_ref().map(|e| e.fps))
+        .or_else(|| {
+            episodes
+                .first()
+                .map(|e| (1e9 / e.period_nanos.max(1) as f64).round() as u32)
+        })
         .unwrap_or(50);
-    let (keep, other): (Vec<Episode>, Vec<Episode>) =
-        episodes.into_iter().partition(|e| fps_of(e) == fps);
-    for e in other {
-        skipped.push(Skipped {
-            episode: e.episode_id.clone(),
-            files: e.files.clone(),
-            reason: format!(
-                "recorded at {} ticks/s, the dataset is at {fps}",
-                fps_of(&e)
-            ),
-        });
+    let mut keep = Vec::new();
+    let mut strides = Vec::new();
+    let mut fps_error = None;
+    for e in episodes {
+        match trajectory::frame_stride(e.period_nanos, fps) {
+            Ok(k) => {
+                keep.push(e);
+                strides.push(k);
+            }
+            Err(err) => {
+                skipped.push(Skipped {
+                    episode: e.episode_id.clone(),
+                    files: e.files.clone(),
+                    reason: err.to_string(),
+                });
+                fps_error.get_or_insert(err);
+            }
+        }
     }
     let mut episodes = keep;
     if episodes.is_empty() {
-        return Err(ExportError::NoEpisodes {
-            skipped: skipped.len(),
+        return Err(match fps_error {
+            Some(e) => ExportError::Fps(e),
+            None => ExportError::NoEpisodes {
+                skipped: skipped.len(),
+            },
         });
     }
     let ids: Vec<String> = episodes.iter().map(|e| e.episode_id.clone()).collect();
@@ -375,19 +433,40 @@ pub fn export(
     };
 
     // Trajectories, tasks and scene widths before anything is written: the schema must be
-    // the dataset's widest.
+    // the dataset's widest (appending: the dataset's own, which the new ones must fit).
     let mut trajectories: Vec<Vec<Trajectory>> = Vec::with_capacity(episodes.len());
-    for e in &episodes {
+    for (e, stride) in episodes.iter().zip(&strides) {
         trajectories.push(
             focal_robots(e, options.robots)
                 .into_iter()
-                .filter_map(|r| trajectory::trajectory(e, r))
+                .filter_map(|r| trajectory::trajectory(e, r, *stride))
                 .collect(),
         );
     }
-    let layout = Layout {
-        scene: SceneWidths::of(trajectories.iter().flatten()),
-        eais: manifest.is_some(),
+    let widest = SceneWidths::of(trajectories.iter().flatten());
+    let layout = match &existing {
+        Some(x) => {
+            if widest.objects > x.scene.objects || widest.articulations > x.scene.articulations {
+                return Err(ExportError::Append {
+                    path: out_dir.to_owned(),
+                    reason: format!(
+                        "these episodes' scenes need {} object and {} articulation values per frame, the dataset has {} and {}",
+                        widest.objects,
+                        widest.articulations,
+                        x.scene.objects,
+                        x.scene.articulations
+                    ),
+                });
+            }
+            Layout {
+                scene: x.scene,
+                eais: manifest.is_some(),
+            }
+        }
+        None => Layout {
+            scene: widest,
+            eais: manifest.is_some(),
+        },
     };
     let mut cameras = options
         .cameras
@@ -395,6 +474,10 @@ pub fn export(
         .unwrap_or_else(|| video::default_cameras(f64::from(fps)));
     cameras.fps = f64::from(fps);
     let keys = video::video_keys(&cameras, options.eyes);
+    let features = dataset_features(&layout, &keys, options.codec, fps);
+    if let Some(x) = &existing {
+        x.check_features(out_dir, &lerobot::features_json(&features))?;
+    }
 
     let staging = staging_dir(out_dir);
     if staging.exists() {
@@ -409,48 +492,64 @@ pub fn export(
         fps,
         keys: keys.clone(),
         data: None,
-        next_data_file: 0,
+        next_data_file: existing.as_ref().map_or(0, |x| x.next_data_file),
         videos: VideoFiles {
             encoders: BTreeMap::new(),
-            next_file: BTreeMap::new(),
+            next_file: existing
+                .as_ref()
+                .map(|x| x.next_video_file.clone())
+                .unwrap_or_default(),
         },
-        metas: Vec::new(),
-        totals: BTreeMap::new(),
-        frames: 0,
+        metas: existing
+            .as_ref()
+            .map(|x| x.metas.clone())
+            .unwrap_or_default(),
+        totals: existing
+            .as_ref()
+            .map(|x| x.totals.clone())
+            .unwrap_or_default(),
+        frames: existing.as_ref().map_or(0, append::Existing::frames),
     };
-    let mut tasks: Vec<String> = Vec::new();
+    let first_new = writer.metas.len();
+    let mut tasks: Vec<String> = existing
+        .as_ref()
+        .map(|x| x.tasks.clone())
+        .unwrap_or_default();
+    let mut split_of: Vec<String> = existing
+        .as_ref()
+        .map(append::Existing::splits)
+        .unwrap_or_default();
     let mut missing_instructions = Vec::new();
     let mut exported = Vec::new();
-    let mut split_ranges: BTreeMap<Part, (usize, usize)> = BTreeMap::new();
     let mut eais_json = Vec::new();
     let mut render_secs = 0.0;
     let mut recorded_secs = 0.0;
     for (done, &i) in order.iter().enumerate() {
         let e = &mut episodes[i];
-        let rendered = if keys.is_empty() {
-            None
-        } else {
-            let t0 = Instant::now();
-            let frames = e.ticks() - 1;
-            let r = video::render_episode(
-                e,
-                frames,
-                &cameras,
-                options.render_workers,
-                &staging.join(".render"),
-            );
-            render_secs += t0.elapsed().as_secs_f64();
-            match r {
-                Ok(r) => Some(r),
-                Err(err) => {
-                    skipped.push(Skipped {
-                        episode: e.episode_id.clone(),
-                        files: e.files.clone(),
-                        reason: video::error_chain(&err),
-                    });
-                    continue;
+        let rendered = match trajectories[i].first() {
+            Some(t) if !keys.is_empty() => {
+                let t0 = Instant::now();
+                let r = video::render_episode(
+                    e,
+                    &t.ticks,
+                    &cameras,
+                    options.render_workers,
+                    &staging.join(".render"),
+                );
+                render_secs += t0.elapsed().as_secs_f64();
+                match r {
+                    Ok(r) => Some(r),
+                    Err(err) => {
+                        skipped.push(Skipped {
+                            episode: e.episode_id.clone(),
+                            files: e.files.clone(),
+                            reason: video::error_chain(&err),
+                        });
+                        continue;
+                    }
                 }
             }
+            _ => None,
         };
         let robot_ids: Vec<u32> = e.states.keys().copied().collect();
         for t in &trajectories[i] {
@@ -479,30 +578,24 @@ pub fn export(
                 .as_ref()
                 .and_then(|(_, u)| eais::entry(u, &t.episode_id, position));
             let horizon = manifest.as_ref().map_or(0, |(m, _)| m.params.horizon);
+            let stride = strides[i];
             let columns = manifest
                 .as_ref()
-                .map(|_| eais::columns(entry, t.len(), horizon));
+                .map(|_| eais::columns(entry, t.len(), horizon, stride));
             let episode_index = writer.metas.len();
             let from = writer.frames;
             writer.write_trajectory(t, task_index, &task, columns.as_ref(), rendered.as_ref())?;
             if manifest.is_some() {
-                let mut j = eais::trajectory_json(entry, episode_index, from, t.len(), horizon);
-                j["uniform_windows"] = eais::trajectory_json(
-                    uniform,
-                    episode_index,
-                    from,
-                    t.len(),
-                    horizon,
-                )["windows"]
-                    .clone();
+                let json =
+                    |e| eais::trajectory_json(e, episode_index, from, t.len(), horizon, stride);
+                let mut j = json(entry);
+                j["uniform_windows"] = json(uniform)["windows"].clone();
                 j["episode_id"] = serde_json::json!(t.episode_id);
                 j["robot"] = serde_json::json!(t.robot);
+                j["frame_stride"] = serde_json::json!(stride);
                 eais_json.push(j);
             }
-            let range = split_ranges
-                .entry(parts[i])
-                .or_insert((episode_index, episode_index));
-            range.1 = episode_index + 1;
+            split_of.push(parts[i].name().to_owned());
             recorded_secs += t.len() as f64 * t.period_nanos as f64 / 1e9;
             exported.push(ExportedEpisode {
                 episode_index,
@@ -525,38 +618,13 @@ pub fn export(
     }
     let _ = std::fs::remove_dir_all(staging.join(".render"));
     let (metas, totals) = writer.finish()?;
-    if metas.is_empty() {
+    if metas.len() == first_new {
         return Err(ExportError::NoEpisodes {
             skipped: skipped.len(),
         });
     }
-    let splits: BTreeMap<String, String> = split_ranges
-        .iter()
-        .map(|(p, (a, b))| (p.name().to_owned(), format!("{a}:{b}")))
-        .collect();
+    let splits = append::split_ranges(&split_of);
 
-    let mut features = table::features(&layout);
-    for k in &keys {
-        features.push((
-            k.key.clone(),
-            table::Feature {
-                dtype: "video",
-                shape: vec![k.height as usize, k.width as usize, 3],
-                names: Some(serde_json::json!(["height", "width", "channels"])),
-                info: Some(serde_json::json!({
-                    "video.height": k.height,
-                    "video.width": k.width,
-                    "video.codec": options.codec.name(),
-                    "video.pix_fmt": "yuv420p",
-                    "video.is_depth_map": false,
-                    "is_depth_map": false,
-                    "video.fps": fps,
-                    "video.channels": 3,
-                    "has_audio": false,
-                })),
-            },
-        ));
-    }
     let v3 = options.format == Format::LeRobotV3;
     let info = lerobot::info_json(&lerobot::InfoInput {
         v3,
@@ -595,33 +663,74 @@ pub fn export(
     } else {
         lerobot::write_v21_meta(&staging, &metas, &tasks)?;
     }
+    let mut mate_episodes: Vec<serde_json::Value> = existing
+        .as_ref()
+        .map(|x| x.episodes.clone())
+        .unwrap_or_default();
+    for e in &exported {
+        mate_episodes.push(serde_json::to_value(e).map_err(|e| ExportError::Write {
+            path: staging.join(append::MATE_EPISODES),
+            source: std::io::Error::other(e),
+        })?);
+    }
+    lerobot::write_jsonl(&staging.join(append::MATE_EPISODES), &mate_episodes)?;
     lerobot::write_json(&staging.join("meta/info.json"), &info)?;
     lerobot::write_json(
         &staging.join("meta/modality.json"),
         &modality::modality_json(&key_names),
     )?;
     if let Some((m, _)) = &manifest {
-        lerobot::write_json(
-            &staging.join("meta/eais.json"),
-            &serde_json::json!({
+        let batch = serde_json::json!({
+            "episodes": format!("{first_new}:{}", metas.len()),
+            "scales": m.scales,
+            "params": m.params,
+        });
+        let old = existing.as_ref().and_then(|x| x.eais.clone());
+        let plan = match old {
+            Some(mut old) => {
+                if !old["batches"].is_array() {
+                    old["batches"] = serde_json::json!([{
+                        "episodes": format!("0:{first_new}"),
+                        "scales": old["scales"].clone(),
+                        "params": old["params"].clone(),
+                    }]);
+                }
+                if let Some(b) = old["batches"].as_array_mut() {
+                    b.push(batch);
+                }
+                if let Some(list) = old["episodes"].as_array_mut() {
+                    list.extend(eais_json);
+                }
+                old
+            }
+            None => serde_json::json!({
                 "version": m.version,
                 "params": m.params,
                 "scales": m.scales,
+                "batches": [batch],
                 "episodes": eais_json,
             }),
-        )?;
+        };
+        lerobot::write_json(&staging.join("meta/eais.json"), &plan)?;
     }
-    if out_dir.exists() {
-        std::fs::remove_dir_all(out_dir).map_err(lerobot::io_err(out_dir))?;
+    if existing.is_some() {
+        append::publish(&staging, out_dir)?;
+        let _ = std::fs::remove_dir_all(&staging);
+    } else {
+        if out_dir.exists() {
+            std::fs::remove_dir_all(out_dir).map_err(lerobot::io_err(out_dir))?;
+        }
+        std::fs::rename(&staging, out_dir).map_err(lerobot::io_err(out_dir))?;
     }
-    std::fs::rename(&staging, out_dir).map_err(lerobot::io_err(out_dir))?;
     guard.0 = None;
-    let frames = writer_frames(&metas);
+    let frames: usize = exported.iter().map(|e| e.frames).sum();
     let wall_secs = start.elapsed().as_secs_f64();
     Ok(ExportSummary {
         out_dir: out_dir.to_owned(),
         format: options.format,
+        fps,
         episodes: exported,
+        appended_to: first_new,
         skipped,
         frames,
         tasks: tasks.len(),
@@ -633,6 +742,38 @@ pub fn export(
         frames_per_sec: frames as f64 / wall_secs.max(1e-9),
         realtime_factor: recorded_secs / wall_secs.max(1e-9),
     })
+}
+
+/// Every feature of the dataset in column order: the table's, then the video keys'.
+fn dataset_features(
+    layout: &Layout,
+    keys: &[VideoKey],
+    codec: Codec,
+    fps: u32,
+) -> Vec<(String, table::Feature)> {
+    let mut features = table::features(layout);
+    for k in keys {
+        features.push((
+            k.key.clone(),
+            table::Feature {
+                dtype: "video",
+                shape: vec![k.height as usize, k.width as usize, 3],
+                names: Some(serde_json::json!(["height", "width", "channels"])),
+                info: Some(serde_json::json!({
+                    "video.height": k.height,
+                    "video.width": k.width,
+                    "video.codec": codec.name(),
+                    "video.pix_fmt": "yuv420p",
+                    "video.is_depth_map": false,
+                    "is_depth_map": false,
+                    "video.fps": fps,
+                    "video.channels": 3,
+                    "has_audio": false,
+                })),
+            },
+        ));
+    }
+    features
 }
 
 fn writer_frames(metas: &[EpisodeMeta]) -> usize {

@@ -49,8 +49,10 @@ pub struct ExportOptions {
     pub robots: Robots,
     /// Split shares.
     pub split: Split,
-    /// Dataset frame rate; `None` is the tick rate. Only the tick rate is supported (one frame
-    /// per tick): an episode recorded at another rate is skipped with that reason.
+    /// Dataset frame rate; `None` is the tick rate (with `append`: the dataset's). It must
+    /// divide the tick rate (50 Hz: 50, 25, 10, 5, 2, 1): frame `j` is tick `j·k`, `k` the
+    /// ratio ([`crate::trajectory::frame_stride`]); an episode whose tick rate it does not
+    /// divide is skipped with the valid choices, and the export fails when none is left.
     pub fps: Option<u32>,
     /// Video codec.
     pub codec: Codec,
@@ -63,7 +65,9 @@ pub struct ExportOptions {
     pub instructions: BTreeMap<(String, String), String>,
     /// Replace an existing dataset.
     pub overwrite: bool,
-    /// Add to an existing dataset (not supported yet: refused with a reason).
+    /// Add the episodes to an existing dataset of the same format, fps and features (an
+    /// episode already in it is skipped and listed); see [`crate::append`]. With no dataset
+    /// there yet, a new one is written.
     pub append: bool,
     /// Compute the EAIS manifest and its columns.
     pub eais: bool,
@@ -99,9 +103,17 @@ pub enum ExportError {
         /// The dataset folder.
         path: PathBuf,
     },
-    /// Append was asked; it is not implemented.
-    #[error("--append is not supported yet: export into a new folder or --overwrite")]
-    AppendUnsupported,
+    /// The dataset to append to cannot take these episodes, or cannot be read back.
+    #[error("cannot append to {path}: {reason}")]
+    Append {
+        /// The dataset folder (or the file of it that is wrong).
+        path: PathBuf,
+        /// What differs or cannot be read.
+        reason: String,
+    },
+    /// The dataset fps does not divide the tick rate of any episode.
+    #[error("no episode can be exported at the asked fps")]
+    Fps(#[source] crate::trajectory::FpsError),
     /// The inputs cannot be listed.
     #[error("cannot list the inputs")]
     Inputs(#[source] mate_eais_worker::EaisWorkerError),

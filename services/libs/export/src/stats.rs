@@ -113,6 +113,54 @@ impl Stats {
         }
     }
 
+    /// Statistics back from LeRobot's JSON form ([`Stats::to_json`]), to merge an existing
+    /// dataset's with new rows (`--append`): the sums are recovered from the moments,
+    /// `sum = n·mean`, `sum_sq = n·(std² + mean²)`, so merging gives the combined mean and
+    /// population std of all rows (to rounding, ~1e-15 relative). `None` when a field is
+    /// missing or the widths disagree.
+    pub fn from_json(v: &Value) -> Option<Stats> {
+        Self::from_json_scaled(v, 1.0, |x| x.as_f64())
+    }
+
+    /// Statistics back from [`Stats::to_image_json`] (per channel, `[3, 1, 1]`, in 0..1).
+    pub fn from_image_json(v: &Value) -> Option<Stats> {
+        Self::from_json_scaled(v, 255.0, |x| {
+            x.as_array()?.first()?.as_array()?.first()?.as_f64()
+        })
+    }
+
+    fn from_json_scaled(v: &Value, by: f64, item: impl Fn(&Value) -> Option<f64>) -> Option<Stats> {
+        let list = |name: &str| -> Option<Vec<f64>> {
+            v.get(name)?
+                .as_array()?
+                .iter()
+                .map(&item)
+                .map(|x| x.map(|x| x * by))
+                .collect()
+        };
+        let (min, max, mean, std) = (list("min")?, list("max")?, list("mean")?, list("std")?);
+        let count = v.get("count")?.as_array()?.first()?.as_u64()?;
+        let width = mean.len();
+        if [min.len(), max.len(), std.len()]
+            .iter()
+            .any(|w| *w != width)
+        {
+            return None;
+        }
+        let n = count as f64;
+        Some(Stats {
+            count,
+            min,
+            max,
+            sum: mean.iter().map(|m| m * n).collect(),
+            sum_sq: mean
+                .iter()
+                .zip(&std)
+                .map(|(m, s)| n * (s * s + m * m))
+                .collect(),
+        })
+    }
+
     /// LeRobot's JSON form: `{min, max, mean, std, count}`, vectors of the feature's width.
     pub fn to_json(&self) -> Value {
         let finite = |v: &[f64]| -> Vec<f64> {
@@ -163,5 +211,39 @@ mod tests {
         assert_eq!(j["min"], json!([1.0, 10.0]));
         assert_eq!(j["max"], json!([5.0, 50.0]));
         assert_eq!(j["count"], json!([3]));
+    }
+
+    #[test]
+    fn stats_read_back_from_json_merge_as_if_seen_together() {
+        let rows_a = [1.0, 10.0, 3.0, 30.0, -2.0, 7.5];
+        let rows_b = [5.0, 50.0, 0.25, -4.0];
+        let mut whole = Stats::new(2);
+        whole.add_rows(&rows_a, 2);
+        whole.add_rows(&rows_b, 2);
+        let mut a = Stats::new(2);
+        a.add_rows(&rows_a, 2);
+        let mut b = Stats::new(2);
+        b.add_rows(&rows_b, 2);
+        let mut merged = Stats::from_json(&a.to_json()).expect("round trip");
+        merged.merge(&b);
+        assert_eq!(merged.count, whole.count);
+        for (x, y) in merged.mean().iter().zip(whole.mean()) {
+            assert!((x - y).abs() < 1e-12, "{x} {y}");
+        }
+        for (x, y) in merged.std().iter().zip(whole.std()) {
+            assert!((x - y).abs() < 1e-12, "{x} {y}");
+        }
+        assert_eq!(merged.to_json()["min"], whole.to_json()["min"]);
+        assert_eq!(merged.to_json()["max"], whole.to_json()["max"]);
+        let mut image = Stats::new(3);
+        image.add_summary(0, 10.0, 200.0, 90.0, 9000.0);
+        image.add_summary(1, 0.0, 255.0, 128.0, 20000.0);
+        image.add_summary(2, 5.0, 6.0, 5.5, 30.5);
+        image.count_rows(1);
+        let back = Stats::from_image_json(&image.to_image_json()).expect("round trip");
+        for (x, y) in back.mean().iter().zip(image.mean()) {
+            assert!((x - y).abs() < 1e-9, "{x} {y}");
+        }
+        assert!(Stats::from_json(&json!({"min": [1.0]})).is_none());
     }
 }

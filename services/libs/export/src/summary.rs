@@ -53,17 +53,22 @@ pub struct ExportSummary {
     pub out_dir: PathBuf,
     /// Layout written.
     pub format: Format,
-    /// Exported trajectories.
+    /// Dataset frames per second.
+    pub fps: u32,
+    /// Episodes the dataset held before (`--append`; 0 for a new dataset).
+    pub appended_to: usize,
+    /// Exported trajectories (this run's).
     pub episodes: Vec<ExportedEpisode>,
     /// Episodes skipped, with their reasons.
     pub skipped: Vec<Skipped>,
-    /// Frames written.
+    /// Frames written by this run.
     pub frames: usize,
     /// Distinct instructions.
     pub tasks: usize,
     /// Video keys.
     pub video_keys: Vec<String>,
-    /// LeRobot `splits` (`name → "from:to"` episode ranges).
+    /// LeRobot `splits` (`name → "from:to"` episode ranges, comma-separated when an append
+    /// made a split several ranges).
     pub splits: BTreeMap<String, String>,
     /// (task, role) pairs without an instruction: their task string is `"{task}: {role}"`.
     pub missing_instructions: Vec<(String, String)>,
@@ -82,10 +87,16 @@ impl std::fmt::Display for ExportSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "{}: {} trajectories, {} frames in {:.2} s ({:.0} frames/s, {:.1}x real time; render {:.2} s), {} skipped",
+            "{}: {} trajectories{}, {} frames at {} fps in {:.2} s ({:.0} frames/s, {:.1}x real time; render {:.2} s), {} skipped",
             self.out_dir.display(),
             self.episodes.len(),
+            if self.appended_to > 0 {
+                format!(" appended to {}", self.appended_to)
+            } else {
+                String::new()
+            },
             self.frames,
+            self.fps,
             self.wall_secs,
             self.frames_per_sec,
             self.realtime_factor,

@@ -7,6 +7,12 @@
 //! `t + 1`, after clamping), and its command status is that command's. An episode of ticks
 //! `0..=last` therefore has `last` frames: the last tick's state has no action after it and is
 //! not invented. Values are the recording's `f64`s cast to `f32` (LeRobot's and GR00T's dtype).
+//!
+//! **Dataset fps below the tick rate.** With a frame stride `k` (the tick rate divided by the
+//! dataset fps, an integer: [`frame_stride`]), frame `j` is tick `j·k`: that tick's state, the
+//! action applied at that tick (stepping to `j·k + 1`), its status and scene, and the image
+//! rendered at that tick. No value is averaged or interpolated; the ticks in between are left
+//! out. A trajectory of ticks `0..=last` has `ceil(last / k)` frames.
 
 use crate::episode::Episode;
 use mate_proto::{layout, v1};
@@ -29,8 +35,10 @@ pub struct Trajectory {
     pub role: String,
     /// The task (scene name).
     pub task: String,
-    /// Tick period (ns).
+    /// Frame period (ns): the tick period times the frame stride.
     pub period_nanos: u64,
+    /// The tick of each frame (`j·stride`).
+    pub ticks: Vec<u64>,
     /// 46-D state per frame.
     pub state: Vec<[f32; layout::STATE_DIM]>,
     /// 78-D action per frame.
@@ -137,21 +145,66 @@ fn pose_of(s: &v1::RobotState) -> [f32; PARTNER_POSE_DIM] {
     [p.x, p.y, p.z, q.w, q.x, q.y, q.z].map(|v| v as f32)
 }
 
-/// The trajectory of `robot` in `episode`; the partner is the lowest-indexed other robot.
-pub fn trajectory(episode: &Episode, robot: u32) -> Option<Trajectory> {
+/// Why a dataset fps is refused for a recording's tick period.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "a dataset at {fps} fps cannot take every k-th tick of a recording at {tick_rate} ticks/s; valid --fps: {valid:?}"
+)]
+pub struct FpsError {
+    /// The fps asked for.
+    pub fps: u32,
+    /// The recording's tick rate (ticks/s).
+    pub tick_rate: f64,
+    /// The rates that divide it.
+    pub valid: Vec<u32>,
+}
+
+/// The integer rates (frames/s) whose frame period is a whole number of ticks of `period_nanos`,
+/// highest first (50 Hz ticks: 50, 25, 10, 5, 2, 1).
+pub fn valid_fps(period_nanos: u64) -> Vec<u32> {
+    let period = u128::from(period_nanos.max(1));
+    let tick_rate = (1_000_000_000u128 / period).max(1);
+    (1..=tick_rate as u32)
+        .rev()
+        .filter(|f| {
+            let frame_nanos = 1_000_000_000u128 / u128::from(*f);
+            1_000_000_000u128 % u128::from(*f) == 0 && frame_nanos % period == 0
+        })
+        .collect()
+}
+
+/// Ticks per frame for a dataset at `fps` of a recording with `period_nanos` ticks, or why not.
+pub fn frame_stride(period_nanos: u64, fps: u32) -> Result<usize, FpsError> {
+    let valid = valid_fps(period_nanos);
+    if valid.contains(&fps) {
+        Ok((1_000_000_000u64 / u64::from(fps) / period_nanos.max(1)) as usize)
+    } else {
+        Err(FpsError {
+            fps,
+            tick_rate: 1e9 / period_nanos.max(1) as f64,
+            valid,
+        })
+    }
+}
+
+/// The trajectory of `robot` in `episode` at one frame per `stride` ticks (1: every tick); the
+/// partner is the lowest-indexed other robot.
+pub fn trajectory(episode: &Episode, robot: u32, stride: usize) -> Option<Trajectory> {
     let states = episode.states.get(&robot)?;
     let partner = episode
         .states
         .iter()
         .find(|(r, _)| **r != robot)
         .map(|(_, s)| s);
-    let frames = episode.ticks() - 1;
+    let stride = stride.max(1);
+    let frames = (episode.ticks() - 1).div_ceil(stride);
     let mut t = Trajectory {
         episode_id: episode.episode_id.clone(),
         robot,
         role: episode.roles.get(&robot).cloned().unwrap_or_default(),
         task: episode.task.clone(),
-        period_nanos: episode.period_nanos,
+        period_nanos: episode.period_nanos * stride as u64,
+        ticks: Vec::with_capacity(frames),
         state: Vec::with_capacity(frames),
         action: Vec::with_capacity(frames),
         stage: Vec::with_capacity(frames),
@@ -160,7 +213,8 @@ pub fn trajectory(episode: &Episode, robot: u32) -> Option<Trajectory> {
         articulations: Vec::with_capacity(frames),
         partner_pose: Vec::with_capacity(frames),
     };
-    for tick in 0..frames {
+    for tick in (0..frames).map(|j| j * stride) {
+        t.ticks.push(tick as u64);
         let (now, next) = (&states[tick], &states[tick + 1]);
         t.state.push(to_f32(state46_of(now)));
         t.action
@@ -229,6 +283,18 @@ pub fn action_names() -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn fps_must_divide_the_tick_rate() {
+        let p = mate_proto::DEFAULT_PERIOD_NANOS;
+        assert_eq!(valid_fps(p), vec![50, 25, 10, 5, 2, 1]);
+        assert_eq!(frame_stride(p, 50), Ok(1));
+        assert_eq!(frame_stride(p, 25), Ok(2));
+        assert_eq!(frame_stride(p, 10), Ok(5));
+        let e = frame_stride(p, 30).unwrap_err();
+        assert!(e.to_string().contains("[50, 25, 10, 5, 2, 1]"), "{e}");
+        assert!(frame_stride(p, 100).is_err());
+    }
 
     #[test]
     fn names_match_the_layout_dimensions() {

@@ -286,7 +286,7 @@ fn v3_export_packs_episodes_with_offsets_and_videos_have_one_frame_per_row() {
         .expect("ep-a reads");
     let rendered = mate_export::video::render_episode(
         &ep_a,
-        ep_a.ticks() - 1,
+        &(0..ep_a.ticks() as u64 - 1).collect::<Vec<_>>(),
         &mate_renderer::rerender::CamerasFile {
             fps: 50.0,
             ..options.cameras.clone().expect("cameras")
