@@ -41,6 +41,40 @@ fn articulation_span(path: &std::path::Path, name: &str) -> (f64, f64) {
     (at(first), at(last))
 }
 
+/// `StageReached` events in a recording: (tick, stage, name, role), in log-time order.
+fn stages(path: &std::path::Path) -> Vec<(u64, u32, String, String)> {
+    let period = mate_proto::DEFAULT_PERIOD_NANOS;
+    let mut out: Vec<(u64, u32, String, String)> = messages(path, "mate.v1.Event")
+        .into_iter()
+        .filter_map(
+            |(t, p)| match decode_untagged::<v1::Event>(&p).expect("event").kind {
+                Some(v1::event::Kind::Stage(s)) => Some((t / period, s.stage, s.name, s.role)),
+                _ => None,
+            },
+        )
+        .collect();
+    out.sort_by_key(|s| s.0);
+    out
+}
+
+/// The tick of the first grasp event attaching `body` to `robot`.
+fn first_grasp_tick(path: &std::path::Path, robot: u32, body: &str) -> Option<u64> {
+    let period = mate_proto::DEFAULT_PERIOD_NANOS;
+    messages(path, "mate.v1.Event")
+        .into_iter()
+        .filter_map(
+            |(t, p)| match decode_untagged::<v1::Event>(&p).expect("event").kind {
+                Some(v1::event::Kind::Grasp(g))
+                    if g.robot_index == robot && g.body == body && g.attached =>
+                {
+                    Some(t / period)
+                }
+                _ => None,
+            },
+        )
+        .min()
+}
+
 fn attached(g: &[(u32, String, bool)], robot: u32, body: &str) -> bool {
     g.iter().any(|(r, b, a)| *r == robot && b == body && *a)
 }
@@ -109,6 +143,33 @@ async fn every_task_succeeds_with_its_scripted_operators_and_replays_exactly() {
             }
             other => panic!("no expectations for task {other}"),
         }
+        // Stages per role (docs/decisions/0033): every stage of every role is reached, once,
+        // with its role, and a `grasped` stage at the very tick its robot's hand attached, not
+        // when another role's earlier stage was reached.
+        let reached = stages(path);
+        assert_eq!(reached.len(), scene.stages.len(), "{task}: {reached:?}");
+        for (i, stage) in scene.stages.iter().enumerate() {
+            let hit = reached
+                .iter()
+                .find(|s| s.2 == stage.name)
+                .unwrap_or_else(|| panic!("{task}: stage {} never reached", stage.name));
+            assert_eq!(hit.1 as usize, i + 1, "{task}: {hit:?}");
+            assert_eq!(Some(&hit.3), stage.role.as_ref(), "{task}: {hit:?}");
+            if stage.kind == mate_scene::ConditionKind::Grasped {
+                let robot = scene
+                    .robots
+                    .iter()
+                    .position(|r| Some(&r.role) == stage.role.as_ref())
+                    .expect("role") as u32;
+                assert_eq!(
+                    Some(hit.0),
+                    first_grasp_tick(path, robot, &stage.target),
+                    "{task}: stage {} vs the grasp",
+                    stage.name
+                );
+            }
+        }
+        println!("{task}: stages {reached:?}");
         let report = mate_authority::replay::replay_check(path).expect("replay");
         assert!(report.identical(), "{task}: {report:?}");
         let _ = std::fs::remove_dir_all(out);

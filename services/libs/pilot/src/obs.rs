@@ -105,11 +105,6 @@ impl<'a> View<'a> {
     pub fn base_yaw(&self) -> f64 {
         yaw_of(&self.world_from_base.rotation)
     }
-
-    /// Index of the task stage reached so far.
-    pub fn stage(&self) -> u32 {
-        self.world.stage
-    }
 }
 
 /// Yaw of a rotation (rad).

@@ -12,7 +12,8 @@ use std::fmt;
 ///   robots: 0 partner, 1 focal
 ///   objects: bottle
 ///   articulations: cart (planar)
-///   stages: grip-cart (grasped cart by partner), grasp (grasped bottle by focal)
+///   stages of partner: grip-cart (grasp: grasped cart), position-cart (push: in_region cart)
+///   stages of focal: grasp (grasp: grasped bottle), place (place: in_region bottle)
 ///   success: in_region bottle
 /// ```
 ///
@@ -65,13 +66,18 @@ impl fmt::Display for Description<'_> {
         if !articulations.is_empty() {
             write!(f, "\n  articulations: {}", articulations.join(", "))?;
         }
-        let stages: Vec<String> = s
-            .stages
-            .iter()
-            .map(|c| format!("{} ({})", c.name, condition(c)))
-            .collect();
-        if !stages.is_empty() {
-            write!(f, "\n  stages: {}", stages.join(", "))?;
+        for robot in &s.robots {
+            let stages: Vec<String> = robot
+                .stages
+                .iter()
+                .map(|c| {
+                    let phase = c.phase.map_or("", |p| p.name());
+                    format!("{} ({phase}: {} {})", c.name, c.kind.name(), c.target)
+                })
+                .collect();
+            if !stages.is_empty() {
+                write!(f, "\n  stages of {}: {}", robot.role, stages.join(", "))?;
+            }
         }
         if let Some(success) = &s.success {
             write!(f, "\n  success: {}", condition(success))?;
@@ -110,18 +116,19 @@ mass_kg = 20.0
 role = "partner"
 spawn_m = [0.0, 0.5]
 
+[[robot.stage]]
+name = "grip"
+phase = "grasp"
+kind = "grasped"
+target = "bottle"
+
 [[robot]]
 role = "focal"
 spawn_m = [0.0, -0.5]
 
-[[stage]]
-name = "grip"
-kind = "grasped"
-role = "partner"
-target = "bottle"
-
-[[stage]]
+[[robot.stage]]
 name = "roll"
+phase = "push"
 kind = "articulation_at_least"
 target = "cart/x"
 value = 0.5
@@ -134,8 +141,8 @@ target = "bottle"
         assert_eq!(
             scene.describe().to_string(),
             "t: Hand the bottle over (20 s)\n  robots: 0 partner, 1 focal\n  objects: bottle\n  \
-             articulations: cart (planar)\n  stages: grip (grasped bottle by partner), \
-             roll (articulation_at_least cart/x)\n  success: released bottle"
+             articulations: cart (planar)\n  stages of partner: grip (grasp: grasped bottle)\n  \
+             stages of focal: roll (push: articulation_at_least cart/x)\n  success: released bottle"
         );
     }
 

@@ -21,6 +21,6 @@ pub use scene::{
     scene_names, scene_sha256,
 };
 pub use task::{
-    ArticulationKind, Condition, ConditionKind, Failure, FailureKind, SceneArticulation, Stage,
-    Success,
+    ArticulationKind, Condition, ConditionKind, Failure, FailureKind, Phase, SceneArticulation,
+    Stage, Success,
 };

@@ -24,6 +24,13 @@
 //! role = "partner"             # "partner" / "focal" in the task scenes (paper's role table)
 //! spawn_m = [0.0, 0.5]
 //! spawn_yaw_rad = 0.0
+//!
+//! [[robot.stage]]              # this role's own stages (task scenes); see task::Condition
+//! name = "approach"
+//! phase = "approach"           # the paper's Table 2 column it marks
+//! kind = "near"                # tested on this robot
+//! target = "bottle"
+//! radius_m = 0.8
 //! ```
 //! Task scenes add articulated fixtures, stages, the success condition and failure conditions;
 //! their tables are documented in [`crate::task`]:
@@ -40,13 +47,6 @@
 //! closer_stiffness_n_m_per_rad = 4.0   # a door closer pulling back to 0
 //! closer_max_torque_n_m = 6.0
 //! latched = true               # held closed until a robot hand touches the leaf
-//!
-//! [[stage]]                    # stages are reached in order; see task::Condition
-//! name = "approach"
-//! kind = "near"
-//! role = "focal"
-//! target = "bottle"
-//! radius_m = 0.8
 //!
 //! [success]                    # after every stage: this condition held for hold_secs
 //! kind = "in_region"
@@ -168,6 +168,9 @@ pub struct SceneRobot {
     /// task column of a training export); empty when the scene gives none.
     #[serde(default)]
     pub instruction: String,
+    /// This role's own stage list (`[[robot.stage]]`), in file order; see [`crate::task`].
+    #[serde(default, rename = "stage")]
+    pub stages: Vec<Stage>,
 }
 
 /// A validated scene.
@@ -188,8 +191,11 @@ pub struct Scene {
     /// Articulated fixtures (hinged doors, bodies on casters).
     #[serde(default, rename = "articulation")]
     pub articulations: Vec<SceneArticulation>,
-    /// Task stages, reached in order.
-    #[serde(default, rename = "stage")]
+    /// Every role's stages, robot by robot in robot-index order, each role's in its file order,
+    /// each with `role` set to the role it belongs to: a stage's index (1-based, as in
+    /// `StageReached.stage`) is its position here plus one. Built from the robots'
+    /// `[[robot.stage]]` lists; a top-level `[[stage]]` is refused.
+    #[serde(skip)]
     pub stages: Vec<Stage>,
     /// The success condition (checked once every stage is reached).
     #[serde(default)]
@@ -210,8 +216,43 @@ impl Scene {
             source: Box::new(source),
         })?;
         scene.source_toml = text.to_owned();
+        scene.collect_stages(path)?;
         scene.validate(path)?;
         Ok(scene)
+    }
+
+    /// Fills [`Scene::stages`] from the robots' lists: each stage belongs to its robot's role
+    /// (a `role` written in `[[robot.stage]]` must be that role), and a role with stages is held
+    /// by one robot only.
+    fn collect_stages(&mut self, path: &Path) -> Result<(), SceneError> {
+        let invalid = |problem: String| SceneError::Invalid {
+            path: path.to_owned(),
+            problem,
+        };
+        self.stages.clear();
+        for (i, robot) in self.robots.iter().enumerate() {
+            if robot.stages.is_empty() {
+                continue;
+            }
+            if self.robots.iter().filter(|r| r.role == robot.role).count() > 1 {
+                return Err(invalid(format!(
+                    "robot {i}: role `{}` has stages but is held by more than one robot",
+                    robot.role
+                )));
+            }
+            for stage in &robot.stages {
+                if stage.role.as_ref().is_some_and(|r| r != &robot.role) {
+                    return Err(invalid(format!(
+                        "stage `{}` of role `{}` names another role",
+                        stage.name, robot.role
+                    )));
+                }
+                let mut stage = stage.clone();
+                stage.role = Some(robot.role.clone());
+                self.stages.push(stage);
+            }
+        }
+        Ok(())
     }
 
     fn validate(&self, path: &Path) -> Result<(), SceneError> {

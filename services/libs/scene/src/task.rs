@@ -13,7 +13,7 @@
 //!   `linear_damping_per_sec` (1.0, rolling resistance). Its state is published as three
 //!   articulation coordinates `{name}/x`, `{name}/y` (m) and `{name}/yaw` (rad).
 //!
-//! A condition (`[[stage]]`, `[success]`) has a `kind`:
+//! A condition (`[[robot.stage]]`, `[success]`) has a `kind`:
 //! - `near`: robot `role`'s base within `radius_m` (horizontal) of body `target`;
 //! - `touching`: a hand link of robot `role` touches body `target`;
 //! - `grasped`: robot `role` holds body `target` (grasp assist attached);
@@ -23,8 +23,15 @@
 //!   body's frame; `released = true` also asks that nobody holds it;
 //! - `articulation_at_least`: articulation coordinate `target` (`door`, `cart/x`) ≥ `value`.
 //!
-//! Stages have a unique `name` and are reached in file order (a stage counts only once the one
-//! before it is reached). `[success]` is checked once every stage is reached and must hold for
+//! Stages belong to roles: each `[[robot]]` declares its own list (`[[robot.stage]]`), and a
+//! stage's `near`, `touching` and `grasped` conditions test that robot. Each stage has a unique
+//! `name` and a `phase`, the paper's Table 2 column it marks (`approach`, `grasp`, `receive`,
+//! `transport`, `place`, `push`, and the partners' `open` and `hold`). A stage is reached at the
+//! first tick its condition holds, whatever other stages (its own role's included) have done:
+//! stages are not sequential. Only where a condition is also true before the step it marks
+//! (a bottle near the target table before it was picked) does the stage name the stages it
+//! needs first, `after = ["grasp"]`; it is then reached at the first tick its condition holds
+//! once those are reached. `[success]` is checked once every stage is reached and must hold for
 //! `hold_secs`. `[[failure]] kind = "contact_lost"` fails the episode when, after stage
 //! `after_stage`, robot `role` has touched or held `target` with no hand for `grace_secs`.
 
@@ -196,13 +203,57 @@ impl ConditionKind {
     }
 }
 
-/// A stage or success condition (`[[stage]]`, `[success]`).
+/// The paper's Table 2 column a stage marks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Walking up to the work site.
+    Approach,
+    /// Taking hold of an object or fixture.
+    Grasp,
+    /// Taking an object from the partner.
+    Receive,
+    /// Carrying an object to its target.
+    Transport,
+    /// Putting an object down where it belongs.
+    Place,
+    /// Pushing a body on casters to its place.
+    Push,
+    /// Opening a door (partner).
+    Open,
+    /// Keeping a door open (partner).
+    Hold,
+}
+
+impl Phase {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Approach => "approach",
+            Phase::Grasp => "grasp",
+            Phase::Receive => "receive",
+            Phase::Transport => "transport",
+            Phase::Place => "place",
+            Phase::Push => "push",
+            Phase::Open => "open",
+            Phase::Hold => "hold",
+        }
+    }
+}
+
+/// A stage or success condition (`[[robot.stage]]`, `[success]`).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Condition {
     /// Stage name (required for stages, unused for success).
     #[serde(default)]
     pub name: String,
+    /// The Table 2 column a stage marks (required for stages, unused for success).
+    #[serde(default)]
+    pub phase: Option<Phase>,
+    /// Stages that must be reached before this one counts (stages only; usually none).
+    #[serde(default)]
+    pub after: Vec<String>,
     /// What is tested.
     pub kind: ConditionKind,
     /// The robot role tested (near, touching, grasped).
@@ -348,9 +399,25 @@ pub(crate) fn validate_task(scene: &Scene, names: &BTreeSet<&str>) -> Result<(),
         if !stage_names.insert(s.name.as_str()) {
             return Err(format!("duplicate stage `{}`", s.name));
         }
+        if s.phase.is_none() {
+            return Err(format!("stage `{}` needs a phase", s.name));
+        }
         check_condition(s, &format!("stage `{}`", s.name), &roles, &all, scene)?;
     }
+    for s in &scene.stages {
+        for a in &s.after {
+            if a == &s.name || !stage_names.contains(a.as_str()) {
+                return Err(format!(
+                    "stage `{}`: after names unknown stage `{a}`",
+                    s.name
+                ));
+            }
+        }
+    }
     if let Some(s) = &scene.success {
+        if s.phase.is_some() || !s.after.is_empty() {
+            return Err("success: phase and after are for stages".into());
+        }
         check_condition(s, "success", &roles, &all, scene)?;
     }
     for f in &scene.failures {

@@ -14,7 +14,6 @@ use mate_proto::{BODY_JOINTS, DEFAULT_PERIOD_SECS, HAND_JOINTS, v1};
 use mate_rng::SplitMix64;
 use mate_scene::Scene;
 use rapier3d::prelude::*;
-use std::collections::BTreeSet;
 
 /// Physics substeps per control tick (5 ms at 50 Hz).
 const SUBSTEPS: usize = 4;
@@ -79,7 +78,11 @@ pub struct ServoWorld {
     robots: Vec<RobotSlot>,
     objects: Vec<RigidBodyHandle>,
     names: Vec<String>,
-    contacts: BTreeSet<(Entity, Entity)>,
+    contacts: crate::props::Touches<Entity>,
+    /// Normal impulses of the current tick's earlier substeps, per touching pair (N·s).
+    substep_impulses: std::collections::BTreeMap<(Entity, Entity), f64>,
+    /// The last tick's period (s): contact impulses over it are mean forces.
+    last_dt_secs: f64,
     events: Vec<WorldEvent>,
 }
 
@@ -106,7 +109,9 @@ impl ServoWorld {
             robots: Vec::new(),
             objects: Vec::new(),
             names: Vec::new(),
-            contacts: BTreeSet::new(),
+            contacts: crate::props::Touches::new(),
+            substep_impulses: std::collections::BTreeMap::new(),
+            last_dt_secs: mate_proto::DEFAULT_PERIOD_SECS,
             events: Vec::new(),
         };
         world.reset(seed);
@@ -186,6 +191,7 @@ impl ServoWorld {
             .collect();
         self.physics = physics;
         self.contacts.clear();
+        self.substep_impulses.clear();
         self.events.clear();
     }
 
@@ -234,7 +240,8 @@ impl ServoWorld {
     }
 
     fn detect_contacts(&mut self) {
-        let now = crate::props::touching(&self.physics, untag, Entity::Floor);
+        let last = crate::props::touching(&self.physics, untag, Entity::Floor, true);
+        let now = crate::props::tick_touches(last, &self.substep_impulses);
         let events = crate::props::contact_changes(&self.contacts, &now, |a, b, acquired| {
             self.contact_event(a, b, acquired)
         });
@@ -343,10 +350,16 @@ impl World for ServoWorld {
     fn step(&mut self, dt_secs: f64) {
         let sub_dt = (dt_secs / SUBSTEPS as f64) as f32;
         self.physics.integration_parameters.dt = sub_dt;
-        for _ in 0..SUBSTEPS {
+        self.substep_impulses.clear();
+        for k in 0..SUBSTEPS {
             self.drive_bases(sub_dt);
             self.physics.step();
+            if k + 1 < SUBSTEPS {
+                let substep = crate::props::touching(&self.physics, untag, Entity::Floor, false);
+                crate::props::add_impulses(&mut self.substep_impulses, &substep);
+            }
         }
+        self.last_dt_secs = dt_secs;
         self.servo_joints(dt_secs);
         self.detect_contacts();
     }
@@ -395,13 +408,8 @@ impl World for ServoWorld {
         let contacts = self
             .contacts
             .iter()
-            .map(|&(a, b)| {
-                let (body_a, body_b) = self.ordered_names(a, b);
-                v1::Contact {
-                    body_a,
-                    body_b,
-                    ..Default::default()
-                }
+            .map(|(&(a, b), touch)| {
+                crate::props::contact_message(self.ordered_names(a, b), touch, self.last_dt_secs)
             })
             .collect();
         v1::WorldState {

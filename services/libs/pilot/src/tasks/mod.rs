@@ -164,11 +164,14 @@ pub(crate) fn script(
             let place = static_center("target-table");
             let top = static_top("target-table");
             let work_x = near_edge("target-table", true);
+            let relay = stage_region(scene, "place-relay")
+                .ok_or_else(|| missing("no `place-relay` stage with a region".into()))?;
             Ok(relay_focal(
                 Vector3::new(set_down_x("target-table", true) + 0.05, place.y, top + 0.1),
                 work_x,
                 half("bottle"),
                 speed_mps,
+                relay,
             ))
         }
         ("bottle-into-cart", "partner") => {
@@ -185,7 +188,9 @@ pub(crate) fn script(
         ("bottle-into-cart", "focal") => {
             need(&["bottle", "cart", "table"])?;
             let mut s = walk_up(near_edge("table", true), 0.0, 0.3, Some("bottle"));
-            s.extend(cart_focal(half("bottle"), speed_mps));
+            let cart_at = stage_region(scene, "position-cart")
+                .ok_or_else(|| missing("no `position-cart` stage with a region".into()))?;
+            s.extend(cart_focal(half("bottle"), speed_mps, cart_at));
             Ok(s)
         }
         ("coke-in-refrigerator", "partner") | ("push-hospital-bed", "partner") => {
@@ -260,4 +265,27 @@ pub(crate) fn script(
 /// A world offset.
 fn v(x: f64, y: f64, z: f64) -> Vector3<f64> {
     Vector3::new(x, y, z)
+}
+
+/// The region (centre, half extents, world frame, m) of the scene's stage `name`, if it has one.
+fn stage_region(scene: &Scene, name: &str) -> Option<Region> {
+    let stage = scene.stages.iter().find(|s| s.name == name)?;
+    Some(Region {
+        center_m: stage.region_center_m?,
+        half_extents_m: stage.region_half_extents_m?,
+    })
+}
+
+/// An axis-aligned box of the world (m).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Region {
+    center_m: [f64; 3],
+    half_extents_m: [f64; 3],
+}
+
+impl Region {
+    /// Whether `p` lies in the box.
+    pub(super) fn contains(&self, p: &Vector3<f64>) -> bool {
+        (0..3).all(|k| (p[k] - self.center_m[k]).abs() <= self.half_extents_m[k])
+    }
 }

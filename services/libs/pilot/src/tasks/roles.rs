@@ -144,13 +144,16 @@ pub(super) fn relay_focal(
     work_x_m: f64,
     half_m: f64,
     speed_mps: f64,
+    relay: Region,
 ) -> Vec<Step> {
     let aisle = work_x_m - AISLE_BACK_M;
     let mut s = vec![
         ready("ready", READY_LIFT_M),
         wait_until("wait-placed", move |c, _| {
             let partner = c.view.pos(&format!("robot{}/pelvis", c.other));
-            c.view.stage() >= 2 && (partner.y - c.view.pos("bottle").y).abs() > 0.7
+            // The partner's place-relay stage: the bottle lies on the relay table, let go.
+            let bottle = c.view.pos("bottle");
+            relay.contains(&bottle) && !c.view.held("bottle") && (partner.y - bottle.y).abs() > 0.7
         }),
     ];
     s.push(step_out("step-out", aisle));
@@ -261,7 +264,7 @@ pub(super) fn cart_partner(delay_secs: f64, goal: Vector3<f64>, speed_mps: f64) 
 
 /// Bottle into cart, focal: pick the bottle from the table, wait for the cart, turn to it and put
 /// the bottle on its deck.
-pub(super) fn cart_focal(half_m: f64, speed_mps: f64) -> Vec<Step> {
+pub(super) fn cart_focal(half_m: f64, speed_mps: f64, cart_at: Region) -> Vec<Step> {
     let mut s = Vec::new();
     s.extend(pick(
         ["above", "beside", "approach", "grip"],
@@ -271,8 +274,9 @@ pub(super) fn cart_focal(half_m: f64, speed_mps: f64) -> Vec<Step> {
         -0.03,
     ));
     s.push(hold_arm_in_base("carry", RIGHT, 0.12));
-    s.push(wait_until("wait-cart", |c, _| {
-        c.view.stage() >= 2 && !c.view.held("cart")
+    // The partner's position-cart stage, and its hands off the cart.
+    s.push(wait_until("wait-cart", move |c, _| {
+        cart_at.contains(&c.view.pos("cart")) && !c.view.held("cart")
     }));
     s.push(walk(
         "face-cart",

@@ -26,7 +26,6 @@ use mate_scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rapier3d::prelude::*;
 use robot::Robot;
-use std::collections::BTreeSet;
 use std::sync::Arc;
 
 /// Physics substeps per control tick (10 ms at 50 Hz). Measured with `physics_bench`: 4 × 5 ms
@@ -118,7 +117,14 @@ pub struct ArticulatedWorld {
     base_from_torso: Vec<Pose>,
     objects: Vec<RigidBodyHandle>,
     artics: Vec<Artic>,
-    contacts: BTreeSet<(Entity, Entity)>,
+    /// The touching pairs of the last tick, grasps' contacts included.
+    contacts: crate::props::Touches<Entity>,
+    /// The pairs of [`Self::contacts`] that only a grasp publishes (the solver did not see them).
+    grasp_only: Vec<(Entity, Entity)>,
+    /// Normal impulses of the current tick's earlier substeps, per touching pair (N·s).
+    substep_impulses: std::collections::BTreeMap<(Entity, Entity), f64>,
+    /// The last tick's period (s): contact impulses over it are mean forces.
+    last_dt_secs: f64,
     events: Vec<WorldEvent>,
     task: task::TaskState,
     /// Time spent in the last step's physics and in its bookkeeping (s), for the benchmark.
@@ -138,7 +144,10 @@ impl ArticulatedWorld {
             base_from_torso: Vec::new(),
             objects: Vec::new(),
             artics: Vec::new(),
-            contacts: BTreeSet::new(),
+            contacts: crate::props::Touches::new(),
+            grasp_only: Vec::new(),
+            substep_impulses: std::collections::BTreeMap::new(),
+            last_dt_secs: DEFAULT_PERIOD_SECS,
             events: Vec::new(),
             task: task::TaskState::default(),
             last_step_profile: [0.0; 2],
@@ -157,6 +166,17 @@ impl ArticulatedWorld {
             source,
         })?;
         Ok(Self::new(scene, Arc::new(model), seed))
+    }
+
+    /// The contacts of the last step that the solver itself saw, as `(body_a, body_b)` names:
+    /// `WorldState.contacts` without those only a grasp publishes (which is what the world
+    /// published before docs/decisions/0032). For measurements; the recording has the whole set.
+    pub fn solver_contacts(&self) -> Vec<(String, String)> {
+        self.contacts
+            .keys()
+            .filter(|k| !self.grasp_only.contains(k))
+            .map(|&(a, b)| self.ordered_names(a, b))
+            .collect()
     }
 
     /// The physics diverged: the episode fails with `why`, the world stops stepping, and what it
@@ -248,6 +268,8 @@ impl ArticulatedWorld {
         }
         self.physics = physics;
         self.contacts.clear();
+        self.grasp_only.clear();
+        self.substep_impulses.clear();
         self.events.clear();
         self.task = task::TaskState::new(&self.scene);
         self.refresh_artic_coords(DEFAULT_PERIOD_SECS);
@@ -406,13 +428,20 @@ impl ArticulatedWorld {
         }
     }
 
+    /// The tick's contacts: what the solver saw (the pairs touching after the last substep,
+    /// with the impulses of every substep) and the contacts of the grasps; contact events for
+    /// every pair that started or stopped touching.
     fn detect_contacts(&mut self) {
-        let now = crate::props::touching(&self.physics, untag, Entity::Floor);
-        let events = crate::props::contact_changes(&self.contacts, &now, |a, b, acquired| {
+        let last = crate::props::touching(&self.physics, untag, Entity::Floor, true);
+        let before = std::mem::replace(
+            &mut self.contacts,
+            crate::props::tick_touches(last, &self.substep_impulses),
+        );
+        self.add_grasp_contacts();
+        let events = crate::props::contact_changes(&before, &self.contacts, |a, b, acquired| {
             self.contact_event(a, b, acquired)
         });
         self.events.extend(events);
-        self.contacts = now;
     }
 
     fn contact_event(&self, a: Entity, b: Entity, acquired: bool) -> WorldEvent {
@@ -449,7 +478,7 @@ impl ArticulatedWorld {
             if !a.latched {
                 continue;
             }
-            let touched = self.contacts.iter().any(|&(x, y)| {
+            let touched = self.contacts.keys().any(|&(x, y)| {
                 let hand_on = |e: Entity, other: Entity| {
                     other == Entity::Artic(i)
                         && matches!(e, Entity::Robot(r, l) if self.robots.get(r).is_some_and(|rb| rb.arms.iter().any(|arm| arm.hand_links.contains(&l))))
@@ -532,7 +561,10 @@ impl World for ArticulatedWorld {
         for robot in &mut self.robots {
             robot.set_arm_targets(&mut self.physics, dt_secs as f32);
         }
-        for _ in 0..SUBSTEPS {
+        self.substep_impulses.clear();
+        self.clear_grasp_impulses();
+        self.last_dt_secs = dt_secs;
+        for k in 0..SUBSTEPS {
             for (robot, torso) in self.robots.iter().zip(&self.base_from_torso) {
                 robot.drive_base(&mut self.physics, sub_dt);
                 robot.follow_mount(&mut self.physics, torso, sub_dt);
@@ -553,6 +585,11 @@ impl World for ArticulatedWorld {
             if !finite {
                 self.diverge("an arm's joint state stopped being finite");
                 return;
+            }
+            self.add_grasp_impulses();
+            if k + 1 < SUBSTEPS {
+                let substep = crate::props::touching(&self.physics, untag, Entity::Floor, false);
+                crate::props::add_impulses(&mut self.substep_impulses, &substep);
             }
         }
         let t1 = std::time::Instant::now();

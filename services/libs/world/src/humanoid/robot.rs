@@ -112,6 +112,30 @@ pub(crate) struct Arm {
     pub close_range_rad: f64,
 }
 
+/// One hand's grasp through the assist, and the contact it stands for.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hold {
+    /// The fixed joint from the palm to the held body.
+    pub joint: ImpulseJointHandle,
+    /// What the hand holds.
+    pub held: Entity,
+    /// The hand link whose real contact started the grasp: the held body's contact is published
+    /// as this link's for as long as the grasp lasts.
+    pub link: usize,
+    /// Where that contact was, in the palm's frame (m): it rides with the hand.
+    pub point_in_palm: nalgebra::Point3<f64>,
+    /// The magnitude of the fixed joint's linear constraint impulse, summed over the current
+    /// tick's substeps (N·s).
+    pub impulse_n_s: f64,
+}
+
+impl Hold {
+    /// Whether this grasp holds `e`.
+    pub fn holds(&self, e: Entity) -> bool {
+        self.held == e
+    }
+}
+
 /// A robot's physics handles and servo state.
 pub(crate) struct Robot {
     pub base: RigidBodyHandle,
@@ -124,8 +148,8 @@ pub(crate) struct Robot {
     pub q_body: [f64; BODY_JOINTS],
     pub qd_body: [f64; BODY_JOINTS],
     pub q_hands: [f64; HAND_JOINTS],
-    /// Active grasp of each hand: the fixed joint and the held entity.
-    pub grasps: [Option<(ImpulseJointHandle, Entity)>; 2],
+    /// Active grasp of each hand.
+    pub grasps: [Option<Hold>; 2],
     /// Objects this robot let go of recently and the ticks until its hands touch them again.
     pub released: Vec<(Entity, u32)>,
     /// Height at which the base is considered fallen (m).

@@ -174,23 +174,18 @@ impl ArticulatedWorld {
         let contacts = self
             .contacts
             .iter()
-            .map(|&(a, b)| {
-                let (body_a, body_b) = self.ordered_names(a, b);
-                v1::Contact {
-                    body_a,
-                    body_b,
-                    ..Default::default()
-                }
+            .map(|(&(a, b), touch)| {
+                crate::props::contact_message(self.ordered_names(a, b), touch, self.last_dt_secs)
             })
             .collect();
         let mut grasps = Vec::new();
         for (r, slot) in self.robots.iter().enumerate() {
             for (side, g) in slot.grasps.iter().enumerate() {
-                if let Some((_, e)) = g {
+                if let Some(hold) = g {
                     grasps.push(v1::Grasp {
                         robot_index: r as u32,
                         hand: hand_name(side).to_owned(),
-                        body: self.entity_name(*e),
+                        body: self.entity_name(hold.held),
                     });
                 }
             }

@@ -8,8 +8,11 @@ use mate_scene::{Condition, ConditionKind, FailureKind};
 /// Progress of the task in an episode.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct TaskState {
-    /// Stages reached so far (the index of the last one reached, 1-based; 0 = none).
+    /// How many stages are reached (`WorldState.stage`): stages are reached independently,
+    /// each role's at the tick its condition first holds, so this only counts them.
     pub stage: u32,
+    /// Whether each of the scene's stages ([`Scene::stages`], every role's) is reached.
+    reached: Vec<bool>,
     pub sim_secs: f64,
     success_held_secs: f64,
     missing_contact_secs: Vec<f64>,
@@ -24,6 +27,7 @@ impl TaskState {
             missing_contact_secs: vec![0.0; scene.failures.len()],
             dropped: vec![false; scene.objects.len()],
             fallen: vec![false; scene.robots.len()],
+            reached: vec![false; scene.stages.len()],
             ..Self::default()
         }
     }
@@ -83,8 +87,8 @@ impl ArticulatedWorld {
         let Some(robot) = self.robots.get(r) else {
             return false;
         };
-        let held = robot.grasps.iter().any(|g| g.is_some_and(|(_, h)| h == e));
-        held || self.contacts.iter().any(|&(a, b)| {
+        let held = robot.grasps.iter().any(|g| g.is_some_and(|h| h.holds(e)));
+        held || self.contacts.keys().any(|&(a, b)| {
             let on = |x: Entity, y: Entity| {
                 y == e && matches!(x, Entity::Robot(rr, l) if rr == r && robot.arms.iter().any(|arm| arm.hand_links.contains(&l)))
             };
@@ -115,7 +119,7 @@ impl ArticulatedWorld {
                 (Some(r), Some(t)) => self.robots[r]
                     .grasps
                     .iter()
-                    .any(|g| g.is_some_and(|(_, h)| h == t)),
+                    .any(|g| g.is_some_and(|h| h.holds(t))),
                 _ => false,
             },
             ConditionKind::Released => {
@@ -210,16 +214,37 @@ impl ArticulatedWorld {
                 }
             }
         }
-        // Stages, in order; several may be reached in one step.
-        while let Some(stage) = self.scene.stages.get(self.task.stage as usize) {
-            if !self.holds(stage) {
+        // Stages: each is reached at the first tick its condition holds (once the stages it
+        // names in `after` are), independently of the others; a pass repeats while stages that
+        // others wait for are reached, so a chain completes in one step.
+        loop {
+            let mut progressed = false;
+            for (i, stage) in self.scene.stages.iter().enumerate() {
+                if self.task.reached[i] {
+                    continue;
+                }
+                let ready = stage.after.iter().all(|name| {
+                    self.scene
+                        .stages
+                        .iter()
+                        .position(|s| &s.name == name)
+                        .is_some_and(|k| self.task.reached[k])
+                });
+                if !ready || !self.holds(stage) {
+                    continue;
+                }
+                self.task.reached[i] = true;
+                self.task.stage += 1;
+                progressed = true;
+                self.events.push(v1::event::Kind::Stage(v1::StageReached {
+                    stage: i as u32 + 1,
+                    name: stage.name.clone(),
+                    role: stage.role.clone().unwrap_or_default(),
+                }));
+            }
+            if !progressed {
                 break;
             }
-            self.task.stage += 1;
-            self.events.push(v1::event::Kind::Stage(v1::StageReached {
-                stage: self.task.stage,
-                name: stage.name.clone(),
-            }));
         }
         for (k, f) in self.scene.failures.iter().enumerate() {
             let FailureKind::ContactLost = f.kind;
@@ -228,7 +253,7 @@ impl ArticulatedWorld {
                 .stages
                 .iter()
                 .position(|s| s.name == f.after_stage);
-            if after.is_none_or(|a| (self.task.stage as usize) <= a) {
+            if !after.is_some_and(|a| self.task.reached[a]) {
                 continue;
             }
             let (Some(r), Some(t)) = (self.role_robot(Some(&f.role)), self.entity_named(&f.target))

@@ -269,3 +269,47 @@ fn yaw_rate_follows_the_command() {
         assert!(g.z < -0.999, "base tilted: gravity in base {g:?}");
     }
 }
+
+#[test]
+fn a_resting_bottle_presses_on_its_table_with_its_weight_at_the_table_top() {
+    let mut w = world("bottle-handoff", 1);
+    let model = Arc::clone(&w.model);
+    let stand = BodyCommand {
+        base_height_m: model.standing_base_height_m(),
+        body_target_rad: model.default_body(),
+        hand_target_rad: model.default_hands(),
+        ..BodyCommand::default()
+    };
+    for _ in 0..50 {
+        w.apply(0, &stand).unwrap();
+        w.apply(1, &stand).unwrap();
+        w.step(DEFAULT_PERIOD_SECS);
+    }
+    let s = w.world_state();
+    let c = s
+        .contacts
+        .iter()
+        .find(|c| (c.body_a.as_str(), c.body_b.as_str()) == ("bottle", "table"))
+        .expect("the bottle rests on the table");
+    // Sum of normal impulses over the tick / period: the weight (0.4 kg × 9.81 m/s²).
+    let weight_n = 0.4 * 9.81;
+    assert!(
+        (c.normal_force_n - weight_n).abs() < 0.1 * weight_n,
+        "{} N against {weight_n} N",
+        c.normal_force_n
+    );
+    // The point lies at the table top (0.75 m), under the bottle.
+    let p = c.point_m.expect("point");
+    let bottle = pos(body(&s, "bottle"));
+    assert!((p.z - 0.75).abs() < 0.01, "{p:?}");
+    assert!(
+        (p.x - bottle[0]).hypot(p.y - bottle[1]) < 0.04,
+        "{p:?} vs {bottle:?}"
+    );
+    for c in &s.contacts {
+        assert!(
+            c.normal_force_n.is_finite() && c.normal_force_n >= 0.0,
+            "{c:?}"
+        );
+    }
+}
