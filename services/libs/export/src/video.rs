@@ -510,8 +510,14 @@ pub fn codec_args(codec: Codec) -> Vec<&'static str> {
     args
 }
 
-/// libx264's preset for [`Codec::H264`].
-pub const H264_PRESET: &str = "veryfast";
+/// libx264's preset for [`Codec::H264`]: `ultrafast`. On the re-render's 640×480 stereo frames,
+/// x264 alone (both eyes at once, 2 cores) encodes 2.9× as many frames per second as with
+/// `veryfast` (207 against 71 stereo frames/s, same run, load average 6), at CRF 18 the same
+/// quality (55.8 against 54.5 dB PSNR to the frames encoded), files 2.2× larger; against the
+/// re-render at 160×120 the lowest frame PSNR is 37.4 dB (`veryfast`: 35.2 dB, its deblocking
+/// blurs small images) (docs/decisions/0031-export-append-and-fps.md). With keyframes every 2
+/// frames there is little for the slower presets' motion search to win.
+pub const H264_PRESET: &str = "ultrafast";
 
 /// An `ffmpeg` process encoding raw frames into one MP4 file.
 pub struct Encoder {
