@@ -209,7 +209,12 @@ pub async fn run(
     let (telemetry_tx, telemetry_rx) =
         tokio::sync::watch::channel(console::DriveTelemetry::default());
     let mut source: Box<dyn OperatorSource> = match operator {
-        Operator::Console { bind, tls } => {
+        Operator::Console {
+            bind,
+            tls,
+            token,
+            started,
+        } => {
             let (input_tx, input_rx) =
                 tokio::sync::watch::channel(console::source::StampedInput::default());
             let (status_tx, status_rx) =
@@ -220,9 +225,10 @@ pub async fn run(
                 source_status: status_rx,
                 telemetry: telemetry_rx,
             };
-            console::serve(
+            let console = console::serve(
                 &bind,
                 tls.as_ref(),
+                token,
                 session.clone(),
                 keys.clone(),
                 config.robot,
@@ -230,6 +236,10 @@ pub async fn run(
                 shutdown.clone(),
             )
             .await?;
+            if let Some(started) = started {
+                // The caller may have stopped listening; the console serves all the same.
+                let _ = started.send(console);
+            }
             Box::new(source)
         }
         Operator::Replay(file) => {

@@ -49,10 +49,14 @@ pub type SourceFactory =
 pub enum Operator {
     /// The operator console, served over HTTP (or HTTPS with `tls`) on `bind`.
     Console {
-        /// Address to serve on, e.g. `127.0.0.1:8080`.
+        /// Address to serve on ([`crate::console::DEFAULT_BIND`] unless the operator chose).
         bind: String,
         /// Certificate chain and key for HTTPS (WebXR needs a secure context).
         tls: Option<crate::console::TlsFiles>,
+        /// The token a client presents to open the console's socket.
+        token: crate::console::access::OperatorToken,
+        /// Told the address and URL once the console listens (the caller prints the URL).
+        started: Option<tokio::sync::oneshot::Sender<crate::console::ConsoleStarted>>,
     },
     /// The commands robot `GatewayConfig::robot` received in this episode file.
     Replay(PathBuf),
@@ -74,11 +78,14 @@ impl Operator {
 impl std::fmt::Debug for Operator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Operator::Console { bind, tls } => f
+            Operator::Console {
+                bind, tls, token, ..
+            } => f
                 .debug_struct("Console")
                 .field("bind", bind)
                 .field("tls", tls)
-                .finish(),
+                .field("token", token)
+                .finish_non_exhaustive(),
             Operator::Replay(path) => f.debug_tuple("Replay").field(path).finish(),
             Operator::Build(_) => f.write_str("Build(..)"),
         }

@@ -7,159 +7,18 @@
 //! left arm moves under the XR reach), a camera frame is drawn, the recording holds what the page
 //! asked for, and the episode counter counts the discard. A second test serves the console over
 //! HTTPS (a secure context, as WebXR needs) and shows a side-by-side stereo JPEG whole and as
-//! its left eye.
+//! its left eye. Each gateway binds port 0 and prints its console URL, the generated operator
+//! token in its fragment; the browser opens that URL.
 
 mod common;
+mod console_page;
 
-use common::{Procs, endpoint, mcap_files, spawn, temp_dir};
-use futures_util::{SinkExt, StreamExt};
+use common::{Procs, endpoint, mcap_files, spawn, spawn_captured, temp_dir};
+use console_page::{base64_decode, chromium, console_url, http_get, open_page};
 use mate_proto::v1;
-use serde_json::{Value, json};
-use std::io::{Read, Write};
-use std::process::{Child, Command, Stdio};
+use serde_json::json;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-use tokio_tungstenite::tungstenite::Message;
-
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-/// A minimal DevTools Protocol client: one page target, request/response by id.
-struct Cdp {
-    ws: Ws,
-    next_id: u64,
-}
-
-impl Cdp {
-    async fn call(&mut self, method: &str, params: Value) -> Value {
-        self.next_id += 1;
-        let id = self.next_id;
-        let request = json!({"id": id, "method": method, "params": params}).to_string();
-        self.ws
-            .send(Message::Text(request.into()))
-            .await
-            .expect("cdp send");
-        let deadline = Instant::now() + Duration::from_secs(20);
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            let msg = tokio::time::timeout(left, self.ws.next())
-                .await
-                .unwrap_or_else(|_| panic!("no answer to {method}"))
-                .expect("cdp closed")
-                .expect("cdp read");
-            let Message::Text(text) = msg else { continue };
-            let v: Value = serde_json::from_str(text.as_str()).expect("cdp json");
-            if v["id"] == id {
-                assert!(v.get("error").is_none(), "{method} failed: {v}");
-                return v["result"].clone();
-            }
-        }
-    }
-
-    /// Evaluates `expr` in the page and returns its value (promises awaited).
-    async fn eval(&mut self, expr: &str) -> Value {
-        let r = self
-            .call(
-                "Runtime.evaluate",
-                json!({"expression": expr, "returnByValue": true, "awaitPromise": true}),
-            )
-            .await;
-        assert!(r.get("exceptionDetails").is_none(), "{expr}: {r}");
-        r["result"]["value"].clone()
-    }
-
-    /// Polls `expr` until it is true.
-    async fn wait_for(&mut self, expr: &str, timeout: Duration) {
-        let deadline = Instant::now() + timeout;
-        while Instant::now() < deadline {
-            if self.eval(expr).await == Value::Bool(true) {
-                return;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-        let status = self.eval("JSON.stringify(mateConsole.lastStatus)").await;
-        panic!("timed out waiting for `{expr}`; last status {status}");
-    }
-
-    async fn key(&mut self, kind: &str, code: &str, key: &str, vk: u32) {
-        self.call(
-            "Input.dispatchKeyEvent",
-            json!({"type": kind, "code": code, "key": key, "windowsVirtualKeyCode": vk}),
-        )
-        .await;
-    }
-
-    async fn base(&mut self) -> (f64, f64, f64) {
-        let b = self.eval("mateConsole.lastStatus.base").await;
-        let f = |k: &str| b[k].as_f64().expect("base field");
-        (f("x_m"), f("y_m"), f("yaw_rad"))
-    }
-}
-
-/// `GET path` on 127.0.0.1:`port`, the body as text. Reads until the body has its
-/// `Content-Length` (DevTools' HTTP server keeps the connection open) or the server closes.
-fn http_get(port: u16, path: &str) -> Option<String> {
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(2))).ok()?;
-    write!(
-        s,
-        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
-    )
-    .ok()?;
-    let mut data = Vec::new();
-    let mut buf = [0u8; 8192];
-    loop {
-        let n = match s.read(&mut buf) {
-            Ok(0) | Err(_) => break,
-            Ok(n) => n,
-        };
-        data.extend_from_slice(&buf[..n]);
-        let text = String::from_utf8_lossy(&data);
-        if let Some((head, body)) = text.split_once("\r\n\r\n") {
-            let length = head.lines().find_map(|l| {
-                let (k, v) = l.split_once(':')?;
-                k.eq_ignore_ascii_case("content-length")
-                    .then(|| v.trim().parse::<usize>().ok())?
-            });
-            if length.is_some_and(|n| body.len() >= n) {
-                break;
-            }
-        }
-    }
-    let text = String::from_utf8_lossy(&data).into_owned();
-    text.split_once("\r\n\r\n").map(|(_, body)| body.to_owned())
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .expect("port")
-        .local_addr()
-        .expect("addr")
-        .port()
-}
-
-/// The Chromium binary, if one is installed.
-fn chromium() -> Option<String> {
-    ["chromium", "chromium-browser", "google-chrome"]
-        .into_iter()
-        .find(|b| {
-            Command::new(b)
-                .arg("--version")
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .status()
-                .is_ok_and(|s| s.success())
-        })
-        .map(str::to_owned)
-}
-
-struct Browser(Child);
-
-impl Drop for Browser {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_console_drives_the_robot_from_a_real_browser() {
@@ -171,8 +30,6 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     };
     let (ep, out) = (endpoint(), temp_dir("console"));
     let out_arg = out.to_str().expect("utf-8").to_owned();
-    let console_port = free_port();
-    let console_addr = format!("127.0.0.1:{console_port}");
     let mut procs = Procs(Vec::new());
     procs.0.push(spawn(&[
         "authority",
@@ -185,28 +42,41 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     for args in [
         vec!["recorder", "--out", &out_arg],
         vec!["renderer"],
-        vec!["gateway", "--robot", "0", "--console", &console_addr],
         vec!["gateway", "--robot", "1"],
     ] {
         let mut full = args.clone();
         full.extend(["--session", "console", "--connect", &ep]);
         procs.0.push(spawn(&full));
     }
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while http_get(console_port, "/").is_none_or(|b| !b.contains("MATE operator console")) {
-        assert!(Instant::now() < deadline, "the console never answered");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    let mut gateway = spawn_captured(&[
+        "gateway",
+        "--robot",
+        "0",
+        "--console",
+        "127.0.0.1:0",
+        "--session",
+        "console",
+        "--connect",
+        &ep,
+    ]);
+    let console = console_url(&mut gateway, Duration::from_secs(30));
+    procs.0.push(gateway);
+    assert!(console.token.is_some(), "a generated token is in the URL");
+    assert!(
+        http_get(console.port, "/").is_some_and(|b| b.contains("MATE operator console")),
+        "the console serves its page"
+    );
 
-    let (browser, mut cdp) =
-        open_page(&chrome, &out, &format!("http://{console_addr}/"), &[]).await;
+    let (browser, mut cdp) = open_page(&chrome, &out, &console.url, &[]).await;
 
     // The page is up, connected and showing the mesh's ticks.
     cdp.wait_for(
-        "!!(window.mateConsole && mateConsole.connected && mateConsole.lastStatus)",
+        "!!(window.mateConsole && mateConsole.connected && mateConsole.lastStatus && mateConsole.role === 'driver')",
         Duration::from_secs(20),
     )
     .await;
+    // The token left the address bar at once.
+    assert_eq!(cdp.eval("location.hash").await, json!(""));
     // Episode control from the page: ready, then start (realtime, 1500 ticks = 30 s at most).
     cdp.eval("document.getElementById('ticks').value = 1500; document.getElementById('start').click(); true")
         .await;
@@ -397,59 +267,6 @@ async fn the_console_drives_the_robot_from_a_real_browser() {
     let _ = std::fs::remove_dir_all(out);
 }
 
-/// Starts headless Chromium on `url` and connects to its page over the DevTools protocol.
-async fn open_page(
-    chrome: &str,
-    dir: &std::path::Path,
-    url: &str,
-    extra: &[&str],
-) -> (Browser, Cdp) {
-    let devtools_port = free_port();
-    let profile = dir.join(format!("chromium-profile-{devtools_port}"));
-    let browser = Browser(
-        Command::new(chrome)
-            .args([
-                "--headless=new",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-dev-shm-usage",
-                "--no-first-run",
-                "--window-size=1280,720",
-                &format!("--remote-debugging-port={devtools_port}"),
-                &format!("--user-data-dir={}", profile.display()),
-            ])
-            .args(extra)
-            .arg(url)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start chromium"),
-    );
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let page_ws = loop {
-        let targets = http_get(devtools_port, "/json/list")
-            .and_then(|b| serde_json::from_str::<Value>(&b).ok());
-        let page = targets.as_ref().and_then(|t| {
-            t.as_array()?
-                .iter()
-                .find(|t| t["type"] == "page")
-                .and_then(|t| t["webSocketDebuggerUrl"].as_str().map(str::to_owned))
-        });
-        if let Some(url) = page {
-            break url;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "chromium's DevTools never answered"
-        );
-        std::thread::sleep(Duration::from_millis(200));
-    };
-    let (ws, _) = tokio_tungstenite::connect_async(page_ws.as_str())
-        .await
-        .expect("devtools websocket");
-    (browser, Cdp { ws, next_id: 0 })
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_console_serves_https_and_wss_as_a_secure_context() {
     let Some(chrome) = chromium() else {
@@ -485,7 +302,6 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
         .status()
         .expect("openssl must be installed (.ci/run installs it)");
     assert!(made.success(), "self-signed certificate");
-    let console_addr = format!("127.0.0.1:{}", free_port());
     let mut procs = Procs(Vec::new());
     procs
         .0
@@ -495,7 +311,7 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
         cert.to_str().expect("utf-8").to_owned(),
         key.to_str().expect("utf-8").to_owned(),
     );
-    procs.0.push(spawn(&[
+    let mut gateway = spawn_captured(&[
         "gateway",
         "--robot",
         "0",
@@ -504,28 +320,18 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
         "--connect",
         &ep,
         "--console",
-        &console_addr,
+        "127.0.0.1:0",
         "--console-cert",
         &cert_arg,
         "--console-key",
         &key_arg,
-    ]));
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while std::net::TcpStream::connect(&console_addr).is_err() {
-        assert!(Instant::now() < deadline, "the console never listened");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    ]);
+    let console = console_url(&mut gateway, Duration::from_secs(30));
+    procs.0.push(gateway);
+    assert!(console.url.starts_with("https://"), "{}", console.url);
     // Plain HTTP on the TLS port gets no page.
     assert!(
-        http_get(
-            console_addr
-                .rsplit(':')
-                .next()
-                .and_then(|p| p.parse().ok())
-                .expect("port"),
-            "/"
-        )
-        .is_none_or(|b| !b.contains("MATE operator console")),
+        http_get(console.port, "/").is_none_or(|b| !b.contains("MATE operator console")),
         "the TLS console answered plain HTTP"
     );
     // The certificate is self-signed, so the browser is told to accept it; the page is then a
@@ -533,7 +339,7 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
     let (browser, mut cdp) = open_page(
         &chrome,
         &out,
-        &format!("https://{console_addr}/"),
+        &console.url,
         &["--ignore-certificate-errors"],
     )
     .await;
@@ -606,11 +412,4 @@ async fn the_console_serves_https_and_wss_as_a_secure_context() {
     drop(browser);
     drop(procs);
     let _ = std::fs::remove_dir_all(out);
-}
-
-fn base64_decode(text: &str) -> Vec<u8> {
-    use base64::Engine;
-    base64::engine::general_purpose::STANDARD
-        .decode(text)
-        .expect("base64")
 }

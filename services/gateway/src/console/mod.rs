@@ -1,26 +1,39 @@
 //! The operator console: an HTTP + WebSocket server inside the gateway, and the page it serves.
 //!
 //! `GET /` is one self-contained page (`index.html`, compiled in with `include_str!`, no
-//! front-end build step). `GET /ws` is a WebSocket:
-//! - browser → gateway, JSON text: `{"type":"desktop",…}` ([`DesktopInput`]), `{"type":"xr",…}`
-//!   ([`XrFrame`], sent at the headset's frame rate), `{"type":"calibrate"}` and
+//! front-end build step). `GET /ws` is a WebSocket, opened only by a page of the console's own
+//! origin that presents the operator token ([`access`]: 403 for another origin, 401 without the
+//! token, 503 past [`access::MAX_CLIENTS`]). The first client drives; the others are view-only.
+//! - browser → gateway, JSON text ([`message::parse`], bounded; anything else is refused with a
+//!   `{"type":"refused"}` reply and counted): `{"type":"desktop",…}` ([`DesktopInput`]),
+//!   `{"type":"xr",…}` ([`XrFrame`], sent at the headset's frame rate), `{"type":"calibrate"}`,
+//!   `{"type":"drive"}` (take the driver role when free) and
 //!   `{"type":"episode","action":"ready"|"start"|"stop"|"discard"|"reset", "ticks":…,"seed":…}`;
-//! - gateway → browser: a JSON `status` text message 20 times a second (tick, command age and
-//!   status, clock offset, episode state, stage, warnings, episode counter and amortized time
-//!   per successful episode, base pose and joints), and each new camera frame of the robot as a
-//!   binary message `[u32 LE header length][header JSON][image bytes]`.
+//!   from a view-only client every one but `drive` is refused and counted;
+//! - gateway → browser: `{"type":"role","role":"driver"|"viewer"}` on connecting and on every
+//!   change, a JSON `status` text message 20 times a second (tick, command age and status, clock
+//!   offset, episode state, stage, warnings, episode counter and amortized time per successful
+//!   episode, base pose and joints, the console's clients and refusals), and each new camera
+//!   frame of the robot as a binary message `[u32 LE header length][header JSON][image bytes]`.
 //!
-//! WebXR needs a secure context: `http://localhost` is one, so the page works on the machine
-//! running the gateway (and on a headset whose port is forwarded to it, e.g. `adb reverse
-//! tcp:8080 tcp:8080`). For a headset on the network, give the console a certificate and key
-//! ([`tls`], `--console-cert`/`--console-key`) and it serves HTTPS and `wss:`.
+//! The console binds `127.0.0.1:8080` unless told otherwise ([`DEFAULT_BIND`]); another address
+//! is logged as a warning. WebXR needs a secure context: `http://localhost` is one, so the page
+//! works on the machine running the gateway (and on a headset whose port is forwarded to it,
+//! e.g. `adb reverse tcp:8080 tcp:8080`). For a headset on the network, give the console a
+//! certificate and key ([`tls`], `--console-cert`/`--console-key`) and it serves HTTPS and
+//! `wss:`.
 
+pub mod access;
+pub mod message;
+#[cfg(test)]
+mod socket_tests;
 pub mod source;
 pub mod tls;
 
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::response::{Html, IntoResponse};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::{Html, IntoResponse, Response};
 use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
 use mate_keyspace::Keys;
@@ -30,14 +43,32 @@ use serde::Deserialize;
 use serde_json::json;
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
-use crate::retarget::{DesktopInput, XrFrame};
+use access::{Counters, OperatorToken, Refused, Role, Roles, Seat};
+use message::{ClientMessage, EpisodeAction};
 use source::{OperatorInput, SourceStatus, StampedInput};
+
+#[cfg(doc)]
+use crate::retarget::{DesktopInput, XrFrame};
 
 /// The page, served as is.
 pub const INDEX_HTML: &str = include_str!("index.html");
+
+/// Where a bare `--console` serves: loopback only, the port WebXR set-ups forward.
+pub const DEFAULT_BIND: &str = "127.0.0.1:8080";
+
+/// What a started console tells its caller.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConsoleStarted {
+    /// The bound address.
+    pub addr: SocketAddr,
+    /// The page's URL; with a generated token it carries it (`#token=…`, a fragment, so the
+    /// browser never sends it in a request line, a log or a `Referer`).
+    pub url: String,
+}
 
 /// What the command loop tells the console (clock estimate, commands sent).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -102,6 +133,10 @@ struct Ctx {
     status: watch::Receiver<Arc<String>>,
     camera: watch::Receiver<Option<Arc<Vec<u8>>>>,
     episodes: Arc<std::sync::Mutex<EpisodeBook>>,
+    token: Arc<OperatorToken>,
+    tls: bool,
+    roles: Arc<Roles>,
+    counters: Arc<Counters>,
 }
 
 /// Episode bookkeeping of this console: counts and the amortized wall time per success.
@@ -193,17 +228,20 @@ impl EpisodeBook {
     }
 }
 
-/// Starts the console on `bind` for robot `robot` (HTTPS when `tls` is given); runs until
-/// `shutdown`. Returns the bound address (port 0 picks a free one).
+/// Starts the console on `bind` for robot `robot` (HTTPS when `tls` is given), its socket open
+/// to holders of `token`; runs until `shutdown`. Returns the bound address (port 0 picks a
+/// free one) and the page's URL.
+#[allow(clippy::too_many_arguments)] // one call site, each argument a different thing
 pub async fn serve(
     bind: &str,
     tls: Option<&TlsFiles>,
+    token: OperatorToken,
     session: mate_mesh::Session,
     keys: Keys,
     robot: u32,
     links: ConsoleLinks,
     shutdown: Shutdown,
-) -> Result<SocketAddr, ConsoleError> {
+) -> Result<ConsoleStarted, ConsoleError> {
     let listener = tokio::net::TcpListener::bind(bind)
         .await
         .map_err(|source| ConsoleError::Bind {
@@ -216,6 +254,17 @@ pub async fn serve(
     })?;
     // Checked before anything is spawned, so a bad certificate fails the gateway at start-up.
     let acceptor = tls.map(|t| tls::acceptor(&t.cert, &t.key)).transpose()?;
+    if !addr.ip().is_loopback() {
+        tracing::warn!(
+            %addr,
+            tls = acceptor.is_some(),
+            "the operator console listens beyond this machine: anyone who reaches it and holds \
+             the operator token drives robot {robot}{}",
+            if acceptor.is_some() { "" } else { " (over plain HTTP the token crosses the network in clear)" }
+        );
+    }
+    let counters = Arc::new(Counters::default());
+    let roles = Arc::new(Roles::default());
     let (status_tx, status_rx) = watch::channel(Arc::new(String::new()));
     let (camera_tx, camera_rx) = watch::channel(None);
     let episodes = Arc::new(std::sync::Mutex::new(EpisodeBook {
@@ -230,6 +279,10 @@ pub async fn serve(
         status: status_rx,
         camera: camera_rx,
         episodes: episodes.clone(),
+        token: Arc::new(token.clone()),
+        tls: acceptor.is_some(),
+        roles: roles.clone(),
+        counters: counters.clone(),
     };
     // Subscriptions are declared before the server answers, so the first page load sees data.
     let ticks = subscribe_latest(&session, keys.tick()).await?;
@@ -246,10 +299,12 @@ pub async fn serve(
         status_tx,
         camera_tx,
         robot,
+        roles,
+        counters,
     };
     tokio::spawn(monitor.run(shutdown.clone()));
     let app = axum::Router::new()
-        .route("/", get(|| async { Html(INDEX_HTML) }))
+        .route("/", get(page))
         .route("/ws", get(ws_upgrade))
         .with_state(ctx);
     let scheme = if acceptor.is_some() { "https" } else { "http" };
@@ -280,8 +335,36 @@ pub async fn serve(
             });
         }
     }
-    tracing::info!(%addr, robot, "operator console at {scheme}://{addr}/");
-    Ok(addr)
+    // An unspecified bind address is reachable on loopback too: the URL names that.
+    let shown = match addr.ip() {
+        std::net::IpAddr::V4(ip) if ip.is_unspecified() => {
+            SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, addr.port()))
+        }
+        std::net::IpAddr::V6(ip) if ip.is_unspecified() => {
+            SocketAddr::from((std::net::Ipv6Addr::LOCALHOST, addr.port()))
+        }
+        _ => addr,
+    };
+    let url = if token.generated() {
+        format!("{scheme}://{shown}/#token={}", token.secret())
+    } else {
+        format!("{scheme}://{shown}/")
+    };
+    tracing::info!(%addr, robot, token_generated = token.generated(), "operator console listening");
+    Ok(ConsoleStarted { addr, url })
+}
+
+/// The page, never framed by another page (a frame would let it click the console's buttons
+/// under a decoy) and never naming itself in a `Referer`.
+async fn page() -> impl IntoResponse {
+    (
+        [
+            (header::CONTENT_SECURITY_POLICY, "frame-ancestors 'none'"),
+            (header::X_FRAME_OPTIONS, "DENY"),
+            (header::REFERRER_POLICY, "no-referrer"),
+        ],
+        Html(INDEX_HTML),
+    )
 }
 
 struct Monitor {
@@ -294,6 +377,8 @@ struct Monitor {
     status_tx: watch::Sender<Arc<String>>,
     camera_tx: watch::Sender<Option<Arc<Vec<u8>>>>,
     robot: u32,
+    roles: Arc<Roles>,
+    counters: Arc<Counters>,
 }
 
 impl Monitor {
@@ -373,9 +458,15 @@ impl Monitor {
                 });
                 json!({"x_m": x, "y_m": y, "z_m": z, "yaw_rad": yaw})
             });
+        let (clients, driven) = self.roles.occupancy();
         json!({
             "type": "status",
             "robot": self.robot,
+            "console": {
+                "clients": clients,
+                "driver": driven,
+                "refused": self.counters.to_json(),
+            },
             "tick": tick.as_ref().map(|t| t.seq),
             "mode": tick.as_ref().map(|t| mate_proto::domain::Pacing::from_wire(t.mode).name()),
             "episode_id": tick.as_ref().map(|t| t.episode_id.clone()),
@@ -426,29 +517,59 @@ fn camera_message(frame: &v1::CameraFrame) -> Vec<u8> {
     out
 }
 
-async fn ws_upgrade(ws: WebSocketUpgrade, State(ctx): State<Ctx>) -> impl IntoResponse {
-    ws.on_upgrade(move |socket| client(socket, ctx))
+/// The upgrade of `/ws`: origin, token and a seat are checked before the socket exists.
+async fn ws_upgrade(ws: WebSocketUpgrade, headers: HeaderMap, State(ctx): State<Ctx>) -> Response {
+    let admitted = access::admit(
+        headers.get(header::ORIGIN).map(|v| v.as_bytes()),
+        headers.get(header::HOST).map(|v| v.as_bytes()),
+        ctx.tls,
+        ws.requested_protocols().map(|v| v.as_bytes()),
+        &ctx.token,
+    )
+    .and_then(|()| ctx.roles.join());
+    match admitted {
+        Ok((seat, role)) => ws
+            .protocols([access::PROTOCOL])
+            .max_message_size(message::MAX_MESSAGE_BYTES)
+            .max_frame_size(message::MAX_MESSAGE_BYTES)
+            .on_upgrade(move |socket| client(socket, ctx, seat, role)),
+        Err(why) => {
+            ctx.counters.refused(why);
+            let origin = headers
+                .get(header::ORIGIN)
+                .map(|v| String::from_utf8_lossy(v.as_bytes()).into_owned());
+            tracing::warn!(?why, ?origin, "console connection refused");
+            let (status, text) = match why {
+                Refused::Origin => (
+                    StatusCode::FORBIDDEN,
+                    "this page's origin is not the console's",
+                ),
+                Refused::Token => (
+                    StatusCode::UNAUTHORIZED,
+                    "the operator token is missing or wrong",
+                ),
+                Refused::Full => (StatusCode::SERVICE_UNAVAILABLE, "too many console clients"),
+            };
+            (status, text).into_response()
+        }
+    }
 }
 
-/// A browser message.
-#[derive(Debug, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case")]
-enum ClientMessage {
-    Desktop(DesktopInput),
-    Xr(XrFrame),
-    Calibrate,
-    Episode {
-        action: String,
-        #[serde(default)]
-        ticks: u64,
-        #[serde(default)]
-        seed: u64,
-    },
+fn role_message(role: Role) -> Message {
+    Message::Text(
+        json!({"type": "role", "role": role.name()})
+            .to_string()
+            .into(),
+    )
 }
 
 /// One browser connection: status and frames out, input and episode control in.
-async fn client(socket: WebSocket, mut ctx: Ctx) {
+async fn client(socket: WebSocket, mut ctx: Ctx, seat: Seat, role: Role) {
     let (mut tx, mut rx) = socket.split();
+    tracing::info!(role = role.name(), "console client connected");
+    if tx.send(role_message(role)).await.is_err() {
+        return;
+    }
     // The status channel's current value was already seen by earlier clients: show it anyway.
     ctx.status.mark_changed();
     loop {
@@ -456,7 +577,8 @@ async fn client(socket: WebSocket, mut ctx: Ctx) {
             changed = ctx.status.changed() => {
                 if changed.is_err() { break }
                 let text = ctx.status.borrow_and_update().as_str().to_owned();
-                if tx.send(Message::Text(text.into())).await.is_err() { break }
+                // Empty until the monitor's first status (50 ms after start).
+                if !text.is_empty() && tx.send(Message::Text(text.into())).await.is_err() { break }
             }
             changed = ctx.camera.changed() => {
                 if changed.is_err() { break }
@@ -468,21 +590,67 @@ async fn client(socket: WebSocket, mut ctx: Ctx) {
                 }
             }
             incoming = rx.next() => {
-                let Some(Ok(message)) = incoming else { break };
-                let Message::Text(text) = message else { continue };
-                match serde_json::from_str::<ClientMessage>(text.as_str()) {
-                    Ok(message) => {
-                        if let Some(reply) = handle(&ctx, message).await
-                            && tx.send(Message::Text(reply.to_string().into())).await.is_err()
-                        {
-                            break;
-                        }
+                // A frame past the size limit ends the connection here (a read error).
+                let Some(Ok(incoming)) = incoming else { break };
+                let reply = match incoming {
+                    Message::Text(text) => received(&ctx, &seat, text.as_str()).await,
+                    Message::Binary(bytes) => {
+                        ctx.counters.malformed.fetch_add(1, Ordering::Relaxed);
+                        Some(refused(&format!("binary message of {} bytes: the console reads JSON text", bytes.len())))
                     }
-                    Err(err) => tracing::debug!(error = %err, "console message not understood"),
+                    Message::Ping(_) | Message::Pong(_) | Message::Close(_) => None,
+                };
+                if let Some(reply) = reply
+                    && tx.send(reply).await.is_err()
+                {
+                    break;
                 }
             }
         }
     }
+    tracing::info!(role = seat.role().name(), "console client disconnected");
+    // The seat (and the driver role) frees before the socket closes, so a client that sees the
+    // close and connects again finds the role free.
+    drop(seat);
+}
+
+fn refused(reason: &str) -> Message {
+    Message::Text(
+        json!({"type": "refused", "reason": reason})
+            .to_string()
+            .into(),
+    )
+}
+
+/// One text message of a client: parsed, checked against its role, acted on.
+async fn received(ctx: &Ctx, seat: &Seat, text: &str) -> Option<Message> {
+    let message = match message::parse(text) {
+        Ok(message) => message,
+        Err(err) => {
+            ctx.counters.malformed.fetch_add(1, Ordering::Relaxed);
+            tracing::debug!(error = %err, "console message refused");
+            return Some(refused(&err.to_string()));
+        }
+    };
+    if let ClientMessage::Drive = message {
+        return Some(role_message(seat.take()));
+    }
+    if message.drives() && seat.role() != Role::Driver {
+        ctx.counters.view_only.fetch_add(1, Ordering::Relaxed);
+        // Input arrives at 50 Hz and is dropped quietly; a control is answered.
+        return match message {
+            ClientMessage::Episode { action, .. } => Some(Message::Text(
+                json!({"type": "reply", "action": action.name(), "ok": false,
+                       "reason": "view only: another client drives this robot"})
+                .to_string()
+                .into(),
+            )),
+            _ => None,
+        };
+    }
+    handle(ctx, message)
+        .await
+        .map(|reply| Message::Text(reply.to_string().into()))
 }
 
 async fn handle(ctx: &Ctx, message: ClientMessage) -> Option<serde_json::Value> {
@@ -509,30 +677,37 @@ async fn handle(ctx: &Ctx, message: ClientMessage) -> Option<serde_json::Value> 
             ctx.links.input.send_modify(|s| s.calibration += 1);
             None
         }
+        ClientMessage::Drive => None,
         ClientMessage::Episode {
             action,
             ticks,
             seed,
-        } => Some(episode_control(ctx, &action, ticks, seed).await),
+        } => Some(episode_control(ctx, action, ticks, seed).await),
     }
 }
 
 /// Episode control on the authority's `control/episode`; "ready" and "discard" are the
 /// console's own: start is refused until the operator is ready, and discard stops the episode
 /// with the reason "discarded by operator" and keeps it out of the success count.
-async fn episode_control(ctx: &Ctx, action: &str, ticks: u64, seed: u64) -> serde_json::Value {
+async fn episode_control(
+    ctx: &Ctx,
+    action: EpisodeAction,
+    ticks: u64,
+    seed: u64,
+) -> serde_json::Value {
     use v1::episode_control::Action;
+    let name = action.name();
     let request = match action {
-        "ready" => {
+        EpisodeAction::Ready => {
             if let Ok(mut book) = ctx.episodes.lock() {
                 book.ready = !book.ready;
             }
-            return json!({"type": "reply", "action": action, "ok": true});
+            return json!({"type": "reply", "action": name, "ok": true});
         }
-        "start" => {
+        EpisodeAction::Start => {
             let ready = ctx.episodes.lock().map(|b| b.ready).unwrap_or(false);
             if !ready {
-                return json!({"type": "reply", "action": action, "ok": false, "reason": "press ready first"});
+                return json!({"type": "reply", "action": name, "ok": false, "reason": "press ready first"});
             }
             Action::Start(v1::EpisodeStart {
                 seed,
@@ -541,10 +716,10 @@ async fn episode_control(ctx: &Ctx, action: &str, ticks: u64, seed: u64) -> serd
                 ..v1::EpisodeStart::default()
             })
         }
-        "stop" => Action::Stop(v1::EpisodeStop {
+        EpisodeAction::Stop => Action::Stop(v1::EpisodeStop {
             reason: format!("stopped from the console of robot {}", ctx.robot),
         }),
-        "discard" => {
+        EpisodeAction::Discard => {
             if let Ok(mut book) = ctx.episodes.lock() {
                 book.discard_pending = Some(book.episode_id.clone());
             }
@@ -552,10 +727,7 @@ async fn episode_control(ctx: &Ctx, action: &str, ticks: u64, seed: u64) -> serd
                 reason: "discarded by operator".into(),
             })
         }
-        "reset" => Action::Reset(v1::EpisodeReset { seed }),
-        other => {
-            return json!({"type": "reply", "action": other, "ok": false, "reason": "unknown action"});
-        }
+        EpisodeAction::Reset => Action::Reset(v1::EpisodeReset { seed }),
     };
     let reply: Result<v1::EpisodeControlReply, _> = query(
         &ctx.session,
@@ -568,10 +740,10 @@ async fn episode_control(ctx: &Ctx, action: &str, ticks: u64, seed: u64) -> serd
     .await;
     match reply {
         Ok(r) => {
-            json!({"type": "reply", "action": action, "ok": r.ok, "reason": r.reason, "episode_id": r.episode_id})
+            json!({"type": "reply", "action": name, "ok": r.ok, "reason": r.reason, "episode_id": r.episode_id})
         }
         Err(err) => {
-            json!({"type": "reply", "action": action, "ok": false, "reason": err.to_string()})
+            json!({"type": "reply", "action": name, "ok": false, "reason": err.to_string()})
         }
     }
 }

@@ -3,6 +3,7 @@
 
 use super::args::{self, MeshArgs};
 use clap::Args;
+use mate_gateway::console::access::OperatorToken;
 use mate_gateway::operator::Operator;
 use mate_mesh::Mode;
 use std::path::PathBuf;
@@ -53,9 +54,21 @@ pub struct Gateway {
     /// Seed of the scripted operator [default: the config file's, else 0].
     #[arg(long)]
     seed: Option<u64>,
-    /// Serve the operator console on ADDR (e.g. 127.0.0.1:8080) and drive from it.
-    #[arg(long, value_name = "ADDR", conflicts_with = "replay")]
+    /// Serve the operator console and drive from it: on 127.0.0.1:8080 when bare, else on ADDR.
+    /// An address beyond loopback (e.g. 0.0.0.0:8443 for a headset, with --console-cert) is
+    /// logged as a warning. The page's URL, with a fresh operator token, is printed on stdout.
+    #[arg(
+        long,
+        value_name = "ADDR",
+        num_args = 0..=1,
+        default_missing_value = mate_gateway::console::DEFAULT_BIND,
+        conflicts_with = "replay"
+    )]
     console: Option<String>,
+    /// Read the operator token from this file instead of generating one (16 to 256 characters
+    /// of A-Z a-z 0-9 . _ ~ -); the printed URL then leaves it out.
+    #[arg(long, value_name = "FILE", requires = "console")]
+    console_token_file: Option<PathBuf>,
     /// Serve the console over HTTPS with this certificate chain (PEM; needs --console-key).
     #[arg(long, value_name = "PEM", requires = "console_key")]
     console_cert: Option<PathBuf>,
@@ -75,6 +88,7 @@ pub struct Gateway {
 impl Gateway {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_gateway::GatewayConfig = args::load_config(self.config.as_deref())?;
+        let (started_tx, started_rx) = tokio::sync::oneshot::channel();
         let operator = match (self.console, self.replay) {
             (Some(bind), _) => Operator::Console {
                 bind,
@@ -82,6 +96,11 @@ impl Gateway {
                     .console_cert
                     .zip(self.console_key)
                     .map(|(cert, key)| mate_gateway::console::TlsFiles { cert, key }),
+                token: match &self.console_token_file {
+                    Some(file) => OperatorToken::from_file(file)?,
+                    None => OperatorToken::random()?,
+                },
+                started: Some(started_tx),
             },
             (None, Some(file)) => Operator::Replay(file),
             (None, None) => Operator::Build(mate::operators::scripted()),
@@ -95,6 +114,12 @@ impl Gateway {
         cfg.device_id = self
             .device
             .unwrap_or_else(|| format!("{}-{}", operator.kind(), cfg.robot));
+        // The operator opens this URL; stdout, not the log, so it shows whatever MATE_LOG says.
+        tokio::spawn(async move {
+            if let Ok(started) = started_rx.await {
+                println!("operator console: {}", started.url);
+            }
+        });
         let mesh = cfg.mesh.clone();
         args::serve("gateway", &mesh, |session, shutdown| async move {
             let report = mate_gateway::run(cfg, operator, session, shutdown).await?;
