@@ -4,7 +4,8 @@
 //! `foxglove.SceneUpdate`, transforms, the scene's static boxes): the one conversion the recorder
 //! writes into every episode file and the live bridge serves. With the `live` feature, [`live`]
 //! is `mate foxglove`: a running session's keys served through Foxglove's WebSocket server
-//! (`foxglove.websocket.v1`) on the same channels, with the same schemas, as a recording.
+//! (`foxglove.sdk.v1`, formerly `foxglove.websocket.v1`) on the same channels, with the same
+//! schemas, as a recording.
 
 pub mod view;
 

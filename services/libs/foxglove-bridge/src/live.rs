@@ -1,8 +1,8 @@
 //! The live bridge: a running session's samples served to Foxglove over its WebSocket protocol
-//! (`foxglove.websocket.v1`, the `foxglove` crate's server), on the same channels with the same
-//! schemas as a recording of it: every `mate.v1` key on its recording topic (the key without
-//! `mate/v1/{session}`, schema from `mate-keyspace`, the mesh's FileDescriptorSet) and the
-//! derived Foxglove channels of [`crate::view`].
+//! (`foxglove.sdk.v1`, formerly `foxglove.websocket.v1`: the `foxglove` crate's server), on the
+//! same channels with the same schemas as a recording of it: every `mate.v1` key on its
+//! recording topic (the key without `mate/v1/{session}`, schema from `mate-keyspace`, the mesh's
+//! FileDescriptorSet) and the derived Foxglove channels of [`crate::view`].
 //!
 //! One task reads a bounded FIFO the Zenoh callback fills (a full FIFO drops and counts); a
 //! sample whose encoding does not name its key's schema is not served, and a sample with a view
@@ -191,7 +191,12 @@ struct Served {
 
 impl Served {
     fn log(&mut self, topic: &str, schema: &str, schema_data: &'static [u8], payload: &[u8]) {
-        self.log_cow(topic, schema, std::borrow::Cow::Borrowed(schema_data), payload);
+        self.log_cow(
+            topic,
+            schema,
+            std::borrow::Cow::Borrowed(schema_data),
+            payload,
+        );
     }
 
     fn log_cow(
@@ -339,7 +344,12 @@ impl Task {
             .strip_prefix(served.prefix.as_str())
             .unwrap_or(&received.key)
             .to_owned();
-        served.log(&topic, schema, mate_proto::FILE_DESCRIPTOR_SET, &received.payload);
+        served.log(
+            &topic,
+            schema,
+            mate_proto::FILE_DESCRIPTOR_SET,
+            &received.payload,
+        );
         served.counts.samples += 1;
         served.log_derived(derived);
     }

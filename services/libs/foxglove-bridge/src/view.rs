@@ -382,7 +382,8 @@ impl RobotGeometry {
     /// value is not finite.
     fn world_from_links(&self, state: &v1::RobotState) -> Option<Vec<Isometry3<f64>>> {
         let world_from_base = isometry(state.world_from_base.as_ref())?;
-        let q_body: [f64; BODY_JOINTS] = state.body_joint_position_rad.as_slice().try_into().ok()?;
+        let q_body: [f64; BODY_JOINTS] =
+            state.body_joint_position_rad.as_slice().try_into().ok()?;
         let q_hands: [f64; HAND_JOINTS] =
             state.hand_joint_position_rad.as_slice().try_into().ok()?;
         if !q_body.iter().chain(q_hands.iter()).all(|q| q.is_finite()) {
@@ -726,8 +727,7 @@ mod tests {
                     _ => 1,
                 })
                 .sum();
-            let drawn =
-                entity.cubes.len() + entity.cylinders.len() + entity.spheres.len();
+            let drawn = entity.cubes.len() + entity.cylinders.len() + entity.spheres.len();
             assert_eq!(drawn, expected, "{}", link.name);
         }
         // The pelvis box sits at the base pose plus its offset in the pelvis frame.
@@ -749,7 +749,10 @@ mod tests {
             .fold(f64::INFINITY, f64::min);
         assert!(lowest < 0.2, "lowest box at {lowest} m");
         let tf = fg::FrameTransforms::decode(derived[1].payload.as_slice()).expect("tf");
-        assert_eq!(tf.transforms[0].child_frame_id, "robot1/head_camera/left_eye");
+        assert_eq!(
+            tf.transforms[0].child_frame_id,
+            "robot1/head_camera/left_eye"
+        );
     }
 
     #[test]
