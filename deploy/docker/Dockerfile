@@ -3,11 +3,15 @@
 # Built by deploy/docker/build-images.sh from a scratch context holding only the host-built
 # binary and sim-scenes/, FROM a local base (`--build-arg BASE=mate-base:bookworm`, made with debootstrap) on a
 # machine whose engine cannot pull. On a normal machine the default base works as is:
-#   mkdir ctx && cp -r $CARGO_TARGET_DIR/debug/mate sim-scenes ctx/
-#   docker build -f deploy/docker/Dockerfile --target authority ctx
+#   mkdir ctx && cp -r $CARGO_TARGET_DIR/release/mate sim-scenes ctx/
+#   docker build -f deploy/docker/Dockerfile --build-arg PROFILE=release --target authority ctx
 # Targets: `mate` (generic, `mate <service>`), and one per service with its entrypoint set.
 ARG BASE=debian:bookworm-slim
 FROM ${BASE} AS mate
+# Which cargo profile built the binary (build-images.sh sets it): `dev`, the workspace's test
+# profile with no debug assertions or overflow checks in any dependency, or `release`.
+ARG PROFILE=dev
+LABEL mate.profile=${PROFILE}
 # iproute2 gives `tc netem` for the WAN tests (needs cap NET_ADMIN); the local base has it already,
 # a stock image installs it here.
 # libturbojpeg encodes the camera frames and Mesa's lavapipe (with the Vulkan loader) is the

@@ -1,5 +1,6 @@
 # The physics authority: exactly one per session (it is the clock), so one replica and
-# `Recreate` (never two side by side during a rollout). A client of the core router.
+# `Recreate` (never two side by side during a rollout). A client of the core router. Images:
+# `deploy/docker/build-images.sh --release` (the release profile, not the test one).
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -18,7 +19,7 @@ spec:
       terminationGracePeriodSeconds: 30
       containers:
         - name: authority
-          image: mate-authority:dev
+          image: mate-authority:release
           args: ["--session", "compose", "--mode", "client",
                  "--zenoh-config", "/tls/client-authority.json5"]
           resources:
@@ -28,5 +29,14 @@ spec:
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:
+        # Only this identity's key and certificate, the CA certificate and its config: its own
+        # secret (deploy/k8s/secrets.sh), read-only, mode 0400.
         - name: tls
-          secret: { secretName: mate-tls }
+          secret:
+            secretName: mate-tls-authority
+            defaultMode: 256 # 0400
+            items:
+              - { key: ca.crt, path: ca.crt }
+              - { key: authority.crt, path: authority.crt }
+              - { key: authority.key, path: authority.key }
+              - { key: client-authority.json5, path: client-authority.json5 }

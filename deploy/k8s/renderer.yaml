@@ -16,7 +16,7 @@ spec:
     spec:
       containers:
         - name: renderer
-          image: mate-renderer:dev
+          image: mate-renderer:release
           args: ["--session", "compose", "--mode", "client",
                  "--zenoh-config", "/tls/client-renderer.json5", "--id", "$(POD_NAME)"]
           env:
@@ -29,8 +29,17 @@ spec:
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:
+        # Only this identity's key and certificate, the CA certificate and its config: its own
+        # secret (deploy/k8s/secrets.sh), read-only, mode 0400.
         - name: tls
-          secret: { secretName: mate-tls }
+          secret:
+            secretName: mate-tls-renderer
+            defaultMode: 256 # 0400
+            items:
+              - { key: ca.crt, path: ca.crt }
+              - { key: renderer.crt, path: renderer.crt }
+              - { key: renderer.key, path: renderer.key }
+              - { key: client-renderer.json5, path: client-renderer.json5 }
 ---
 apiVersion: autoscaling/v2
 kind: HorizontalPodAutoscaler

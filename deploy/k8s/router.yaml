@@ -1,8 +1,8 @@
 # The core Zenoh router (mutual TLS + access control), reachable in the cluster as
 # `router-core:7447` (the name its certificate carries) and from remote sites through the
-# LoadBalancer. Its config and certificates come from the `mate-tls` secret:
+# LoadBalancer. Its config, key and certificate come from its own secret, `mate-tls-router-core`:
 #   deploy/tls/gen-certs.sh && mate acl --assignment deploy/config/assignment.toml --out deploy/tls/out
-#   kubectl create secret generic mate-tls --from-file=deploy/tls/out
+#   deploy/k8s/secrets.sh deploy/tls/out
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -18,7 +18,7 @@ spec:
     spec:
       containers:
         - name: router
-          image: mate-router:dev
+          image: mate-router:release
           args: ["--zenoh-config", "/tls/router-core.json5"]
           ports:
             - { name: zenoh-tls, containerPort: 7447, protocol: TCP }
@@ -31,8 +31,17 @@ spec:
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:
+        # Only this identity's key and certificate, the CA certificate and its config: its own
+        # secret (deploy/k8s/secrets.sh), read-only, mode 0400.
         - name: tls
-          secret: { secretName: mate-tls }
+          secret:
+            secretName: mate-tls-router-core
+            defaultMode: 256 # 0400
+            items:
+              - { key: ca.crt, path: ca.crt }
+              - { key: router-core.crt, path: router-core.crt }
+              - { key: router-core.key, path: router-core.key }
+              - { key: router-core.json5, path: router-core.json5 }
 ---
 apiVersion: v1
 kind: Service

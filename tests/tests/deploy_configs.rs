@@ -348,3 +348,329 @@ fn every_kubernetes_manifest_parses_and_references_what_exists() {
         );
     }
 }
+
+/// `${NAME:-default}` → `default`, as Compose reads it with `NAME` unset.
+fn compose_defaults(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let end = rest[start..].find('}').expect("a closing brace") + start;
+        let inner = &rest[start + 2..end];
+        out.push_str(inner.split_once(":-").map_or("", |(_, default)| default));
+        rest = &rest[end + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// The identity whose Zenoh config is `config` (`client-{cn}.json5`, or `{router}.json5`).
+fn identity_of(config: &str) -> &str {
+    let stem = config.strip_suffix(".json5").expect("a .json5 config");
+    stem.strip_prefix("client-").unwrap_or(stem)
+}
+
+/// What each container may read of the TLS material: the CA certificate, its own identity's
+/// certificate and key, its own config, each file mounted read-only on its own; never the whole
+/// folder, never another identity's key, never the CA's key.
+#[test]
+fn every_container_mounts_only_its_own_key_and_the_ca_certificate() {
+    let docs = yaml_docs(&repo_root().join("deploy/compose.yaml"));
+    let services = docs[0]["services"].as_mapping().expect("services");
+    let mut checked = Vec::new();
+    for (name, service) in services {
+        let name = name.as_str().expect("name");
+        let mut tls = Vec::new();
+        for volume in service["volumes"].as_sequence().into_iter().flatten() {
+            let spec = compose_defaults(volume.as_str().expect("short volume syntax"));
+            let parts: Vec<&str> = spec.split(':').collect();
+            let (source, target) = (parts[0], parts.get(1).copied().unwrap_or_default());
+            assert!(
+                !source.trim_end_matches('/').ends_with("tls/out") && target != "/tls",
+                "{name} mounts the whole TLS folder: {spec}"
+            );
+            let Some(file) = target.strip_prefix("/tls/") else {
+                assert!(!source.contains("tls/out"), "{name}: {spec}");
+                continue;
+            };
+            assert_eq!(parts.len(), 3, "{name}: {spec}");
+            assert_eq!(parts[2], "ro", "{name} mounts {file} writable");
+            assert_eq!(
+                source,
+                format!("./tls/out/{file}"),
+                "{name}: {file} comes from the generated folder under its own name"
+            );
+            tls.push(file.to_owned());
+        }
+        let config = tls
+            .iter()
+            .find(|f| f.ends_with(".json5"))
+            .unwrap_or_else(|| panic!("{name} mounts no Zenoh config"))
+            .clone();
+        let id = identity_of(&config);
+        let mut expected = vec![
+            "ca.crt".to_owned(),
+            format!("{id}.crt"),
+            format!("{id}.key"),
+            config.clone(),
+        ];
+        expected.sort();
+        tls.sort();
+        assert_eq!(
+            tls, expected,
+            "{name}: only its own key and the CA certificate"
+        );
+        // A service runs as the identity it mounts.
+        if let Some(command) = service["command"].as_sequence() {
+            let args: Vec<&str> = command.iter().filter_map(|a| a.as_str()).collect();
+            let at = args
+                .iter()
+                .position(|a| *a == "--zenoh-config")
+                .unwrap_or_else(|| panic!("{name} passes --zenoh-config"));
+            assert_eq!(args[at + 1], format!("/tls/{config}"), "{name}");
+        }
+        checked.push(format!("{name}={id}"));
+    }
+    assert_eq!(
+        checked,
+        [
+            "router-core=router-core",
+            "router-site=router-site",
+            "authority=authority",
+            "recorder=recorder",
+            "renderer-0=renderer",
+            "renderer-1=renderer",
+            "eais-worker=eais-worker",
+            "gateway-alice=gateway-alice",
+            "gateway-bob=gateway-bob",
+            "console=console",
+            "site-probe=gateway-alice",
+        ]
+    );
+}
+
+/// Each pod mounts its own identity's secret, read-only with mode 0400, and of it only the CA
+/// certificate, its key and certificate and its config; the images are the release ones.
+#[test]
+fn every_pod_mounts_only_its_own_secret_and_runs_a_release_image() {
+    let dir = repo_root().join("deploy/k8s");
+    let mut pods = Vec::new();
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("deploy/k8s")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+        .collect();
+    paths.sort();
+    for path in paths {
+        for doc in yaml_docs(&path) {
+            if doc["kind"].as_str() != Some("Deployment") {
+                continue;
+            }
+            let name = doc["metadata"]["name"].as_str().expect("name").to_owned();
+            let pod = &doc["spec"]["template"]["spec"];
+            let containers = pod["containers"].as_sequence().expect("containers");
+            assert_eq!(containers.len(), 1, "{name}");
+            let container = &containers[0];
+            let image = container["image"].as_str().expect("image");
+            assert!(
+                image.ends_with(":release"),
+                "{name} runs {image}: pods run the release build (build-images.sh --release)"
+            );
+            let args: Vec<&str> = container["args"]
+                .as_sequence()
+                .expect("args")
+                .iter()
+                .filter_map(|a| a.as_str())
+                .collect();
+            let at = args
+                .iter()
+                .position(|a| *a == "--zenoh-config")
+                .expect("--zenoh-config");
+            let config = args[at + 1]
+                .strip_prefix("/tls/")
+                .expect("a config under /tls");
+            let id = identity_of(config);
+            let volumes = pod["volumes"].as_sequence().expect("volumes");
+            assert_eq!(volumes.len(), 1, "{name}: the TLS volume only");
+            let secret = &volumes[0]["secret"];
+            assert_eq!(
+                secret["secretName"].as_str(),
+                Some(&*format!("mate-tls-{id}")),
+                "{name}"
+            );
+            assert_eq!(secret["defaultMode"].as_u64(), Some(0o400), "{name}");
+            let mut items: Vec<(String, String)> = secret["items"]
+                .as_sequence()
+                .unwrap_or_else(|| panic!("{name}: the secret's files are listed"))
+                .iter()
+                .map(|i| {
+                    let key = i["key"].as_str().expect("key").to_owned();
+                    let path = i["path"].as_str().expect("path").to_owned();
+                    (key, path)
+                })
+                .collect();
+            items.sort();
+            let mut expected: Vec<(String, String)> = [
+                "ca.crt".to_owned(),
+                format!("{id}.crt"),
+                format!("{id}.key"),
+                config.to_owned(),
+            ]
+            .into_iter()
+            .map(|f| (f.clone(), f))
+            .collect();
+            expected.sort();
+            assert_eq!(items, expected, "{name}");
+            let mounts = container["volumeMounts"]
+                .as_sequence()
+                .expect("volumeMounts");
+            assert_eq!(mounts.len(), 1, "{name}");
+            assert_eq!(mounts[0]["mountPath"].as_str(), Some("/tls"), "{name}");
+            assert_eq!(mounts[0]["readOnly"].as_bool(), Some(true), "{name}");
+            pods.push(format!("{name}={id}"));
+        }
+    }
+    assert_eq!(
+        pods,
+        [
+            "authority=authority",
+            "renderer=renderer",
+            "router-core=router-core"
+        ]
+    );
+    // secrets.sh makes exactly these secrets, from the same files.
+    let script = std::fs::read_to_string(dir.join("secrets.sh")).expect("secrets.sh");
+    for id in ["router-core", "authority", "renderer"] {
+        assert!(
+            script.contains(&format!("[{id}]=")),
+            "secrets.sh lacks {id}"
+        );
+    }
+}
+
+/// `gen-certs.sh`: the CA's key is written only to its own folder (mode 700, the key 600),
+/// every private key in the output is the owner's only (600), certificates are readable.
+#[test]
+fn gen_certs_keeps_the_ca_key_apart_and_every_private_key_owner_only() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = mate_tests::temp_dir("gen-certs-modes");
+    let out = dir.join("out");
+    let run = || {
+        let status = std::process::Command::new(repo_root().join("deploy/tls/gen-certs.sh"))
+            .arg(&out)
+            .output()
+            .expect("run gen-certs.sh (needs openssl)");
+        assert!(
+            status.status.success(),
+            "gen-certs.sh: {}",
+            String::from_utf8_lossy(&status.stderr)
+        );
+    };
+    run();
+    // A CA key left in the output folder (as an earlier version wrote it) is taken out by a
+    // re-run, which reuses the CA and keeps the modes.
+    std::fs::write(out.join("ca.key"), "stray").expect("write");
+    run();
+    let mode = |p: &Path| {
+        std::fs::metadata(p)
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+            .permissions()
+            .mode()
+            & 0o777
+    };
+    let ca = dir.join("out.ca");
+    assert_eq!(mode(&ca), 0o700);
+    assert_eq!(mode(&ca.join("ca.key")), 0o600);
+    assert_eq!(mode(&out), 0o700);
+    let mut keys = Vec::new();
+    for entry in std::fs::read_dir(&out).expect("out") {
+        let path = entry.expect("entry").path();
+        let file = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .expect("name")
+            .to_owned();
+        assert_ne!(file, "ca.key", "the CA key is in the folder the hosts get");
+        assert!(
+            !file.ends_with(".srl"),
+            "the CA's serial stays with the CA: {file}"
+        );
+        if file.ends_with(".key") {
+            assert_eq!(mode(&path), 0o600, "{file}");
+            keys.push(file);
+        } else if file.ends_with(".crt") {
+            assert_eq!(mode(&path), 0o644, "{file}");
+        }
+    }
+    keys.sort();
+    let assignment =
+        Assignment::load(&repo_root().join("deploy/config/assignment.toml")).expect("assignment");
+    let mut expected: Vec<String> = assignment
+        .services
+        .iter()
+        .chain([
+            &assignment.renderer,
+            &assignment.core_router.cn,
+            &assignment.site_router.cn,
+        ])
+        .chain(assignment.gateway.iter().map(|g| &g.cn))
+        .map(|cn| format!("{cn}.key"))
+        .collect();
+    expected.sort();
+    assert_eq!(keys, expected, "one key per identity of the assignment");
+    // The certificates still chain to the CA whose key was kept apart.
+    let verify = std::process::Command::new("openssl")
+        .args(["verify", "-CAfile"])
+        .arg(out.join("ca.crt"))
+        .arg(out.join("gateway-alice.crt"))
+        .output()
+        .expect("openssl verify");
+    assert!(
+        verify.status.success(),
+        "{}",
+        String::from_utf8_lossy(&verify.stdout)
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The plain configs of `deploy/zenoh/` bound messages as the generated ones do, for every
+/// session: the same per-key table (`mate_deploy_policy::limits`) and the core's transport bound.
+#[test]
+fn the_plain_zenoh_configs_carry_the_generated_size_limits() {
+    use mate_deploy_policy::limits;
+    let expected = limits::low_pass_filter(&limits::size_limits_any_session());
+    let dir = repo_root().join("deploy/zenoh");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).expect("deploy/zenoh") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_none_or(|e| e != "json5") {
+            continue;
+        }
+        let config = zenoh::Config::from_file(&path).expect("a Zenoh config");
+        let read = |key: &str| -> serde_json::Value {
+            serde_json::from_str(&config.get_json(key).expect("a known key")).expect("JSON")
+        };
+        assert_eq!(
+            read("transport/link/rx/max_message_size"),
+            serde_json::json!(limits::Side::Core.max_message_size()),
+            "{}",
+            path.display()
+        );
+        let filters = read("low_pass_filter");
+        let filters = filters.as_array().expect("a list");
+        let want = expected.as_array().expect("a list");
+        let fields = ["id", "messages", "key_exprs", "size_limit"];
+        let project = |f: &serde_json::Value| -> Vec<serde_json::Value> {
+            fields.iter().map(|k| f[*k].clone()).collect()
+        };
+        assert_eq!(
+            filters.iter().map(project).collect::<Vec<_>>(),
+            want.iter().map(project).collect::<Vec<_>>(),
+            "{}: copy low_pass_filter from this:\n{}",
+            path.display(),
+            serde_json::to_string_pretty(&expected).expect("json")
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 2);
+}

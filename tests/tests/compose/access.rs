@@ -58,6 +58,13 @@ fn access_control_keeps_each_gateway_to_its_own_robot_and_session() {
         args.extend(extra.iter().map(|s| (*s).to_owned()));
         let compose = repo().join("deploy/compose.yaml");
         let (project, tls) = (mesh.project.clone(), mesh.tls.clone());
+        // Each tool container mounts only the key of the identity it runs as.
+        let identity_variable = if service == "site-probe" {
+            "MATE_PROBE_IDENTITY"
+        } else {
+            "MATE_CONSOLE_IDENTITY"
+        };
+        let identity = identity.to_owned();
         std::thread::Builder::new()
             .name(format!("probe-{identity}"))
             .spawn(move || {
@@ -66,7 +73,8 @@ fn access_control_keeps_each_gateway_to_its_own_robot_and_session() {
                     .arg(compose)
                     .args(["-p", &project])
                     .args(&args)
-                    .env("MATE_TLS_DIR", tls))
+                    .env("MATE_TLS_DIR", tls)
+                    .env(identity_variable, identity))
             })
             .expect("probe thread")
     };

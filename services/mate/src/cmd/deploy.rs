@@ -1,5 +1,6 @@
-//! Deployment: `mate acl` (the routers' TLS + access-control configs, `mate-deploy-policy`) and
-//! `mate probe` (what an identity must not be able to do).
+//! Deployment: `mate acl` (the routers' TLS + access-control configs with their message size
+//! and rate limits, `mate-deploy-policy`) and `mate probe` (what an identity must not be able
+//! to do).
 
 use super::args::{self, MeshArgs};
 use clap::Args;
@@ -15,14 +16,24 @@ pub struct Acl {
     #[arg(long, default_value = "/tls")]
     tls_dir: String,
     /// Output folder.
+    #[arg(long, required_unless_present = "print_limits")]
+    out: Option<PathBuf>,
+    /// Only print the message size and rate limits every generated config carries.
     #[arg(long)]
-    out: PathBuf,
+    print_limits: bool,
 }
 
 impl Acl {
     pub fn run(self) -> anyhow::Result<()> {
         let assignment = mate_deploy_policy::Assignment::load(&self.assignment)?;
-        for path in mate_deploy_policy::write(&assignment, &self.tls_dir, &self.out)? {
+        if self.print_limits {
+            print!("{}", mate_deploy_policy::limits::describe(&assignment)?);
+            return Ok(());
+        }
+        let Some(out) = self.out else {
+            anyhow::bail!("--out is required");
+        };
+        for path in mate_deploy_policy::write(&assignment, &self.tls_dir, &out)? {
             println!("{}", path.display());
         }
         Ok(())
