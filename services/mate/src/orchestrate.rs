@@ -2,7 +2,7 @@
 
 use anyhow::{Context, bail};
 use mate_keyspace::{Keys, Role};
-use mate_mesh::{query, subscribe, wait_for_alive};
+use mate_mesh::{alive_ids, query, subscribe, wait_for_alive};
 use mate_proto::v1;
 use std::fmt;
 use std::time::Duration;
@@ -50,17 +50,103 @@ fn ms(nanos: i64) -> f64 {
     nanos as f64 / 1e6
 }
 
-impl fmt::Display for EpisodeResult {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let c = &self.closed;
-        let totals = self.ended.command_stats.iter().fold((0, 0, 0, 0), |a, s| {
+impl EpisodeResult {
+    /// Totals over robots: (applied, late, rejected, held ticks).
+    fn command_totals(&self) -> (u64, u64, u64, u64) {
+        self.ended.command_stats.iter().fold((0, 0, 0, 0), |a, s| {
             (
                 a.0 + s.applied,
                 a.1 + s.late,
                 a.2 + s.rejected,
                 a.3 + s.held_ticks,
             )
-        });
+        })
+    }
+
+    fn outcome(&self) -> &'static str {
+        v1::EpisodeOutcome::try_from(self.ended.outcome).map_or("unknown", |o| o.as_str_name())
+    }
+
+    /// The summary as JSON (what `--json` prints).
+    pub fn to_json(&self) -> serde_json::Value {
+        let c = &self.closed;
+        let (applied, late, rejected, held) = self.command_totals();
+        let robots: Vec<_> = self
+            .ended
+            .command_stats
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                serde_json::json!({
+                    "robot": i,
+                    "applied": s.applied,
+                    "late": s.late,
+                    "rejected": s.rejected,
+                    "held_ticks": s.held_ticks,
+                    "age_p50_ms": ms(s.age_p50_nanos),
+                    "age_p99_ms": ms(s.age_p99_nanos),
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "path": c.path,
+            "earlier_paths": self.earlier.iter().map(|e| e.path.clone()).collect::<Vec<_>>(),
+            "episode_id": c.episode_id,
+            "task": self.started.task,
+            "seed": self.started.seed,
+            "mode": mode_name(self.started.mode),
+            "ticks_recorded": c.ticks_recorded,
+            "ticks_expected": c.ticks_expected,
+            "missing_ticks": c.missing_ticks.len(),
+            "last_tick": self.ended.last_tick,
+            "outcome": self.outcome(),
+            "reason": self.ended.reason,
+            "robots": robots,
+            "commands": {"applied": applied, "late": late, "rejected": rejected, "held_ticks": held},
+            "messages": c.messages,
+            "complete": c.complete,
+            "manifest_episodes": self.manifest_episodes,
+            "wall_secs": self.wall.as_secs_f64(),
+        })
+    }
+
+    /// One line per episode (seed, outcome, ticks, commands, wall) and a success count.
+    pub fn table(results: &[EpisodeResult]) -> String {
+        let mut out = format!(
+            "{:>6}  {:<28} {:>7}  {:>8} {:>5} {:>8}  {:>7}  {}\n",
+            "seed", "outcome", "ticks", "applied", "late", "rejected", "wall s", "episode"
+        );
+        for r in results {
+            let (applied, late, rejected, _) = r.command_totals();
+            out.push_str(&format!(
+                "{:>6}  {:<28} {:>7}  {:>8} {:>5} {:>8}  {:>7.2}  {}\n",
+                r.started.seed,
+                r.outcome(),
+                r.closed.ticks_recorded,
+                applied,
+                late,
+                rejected,
+                r.wall.as_secs_f64(),
+                r.closed.episode_id
+            ));
+        }
+        let succeeded = results
+            .iter()
+            .filter(|r| r.ended.outcome == v1::EpisodeOutcome::Success as i32)
+            .count();
+        out.push_str(&format!(
+            "{succeeded}/{} succeeded, {} complete recordings",
+            results.len(),
+            results.iter().filter(|r| r.closed.complete).count()
+        ));
+        out
+    }
+}
+
+impl fmt::Display for EpisodeResult {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let c = &self.closed;
+        let totals = self.command_totals();
         writeln!(f, "{}", c.path)?;
         for e in &self.earlier {
             writeln!(
@@ -96,9 +182,7 @@ impl fmt::Display for EpisodeResult {
                 c.earlier_paths.join(", ")
             )?;
         }
-        let outcome =
-            v1::EpisodeOutcome::try_from(self.ended.outcome).map_or("unknown", |o| o.as_str_name());
-        writeln!(f, "  outcome   {outcome} ({})", self.ended.reason)?;
+        writeln!(f, "  outcome   {} ({})", self.outcome(), self.ended.reason)?;
         writeln!(f, "  robots    {}", self.started.robots.len())?;
         writeln!(
             f,
@@ -126,6 +210,9 @@ impl fmt::Display for EpisodeResult {
         write!(f, "  wall      {:.2} s", self.wall.as_secs_f64())
     }
 }
+
+/// Seconds without an authority liveliness token after which a running episode is given up.
+pub const AUTHORITY_GONE_SECS: u64 = 3;
 
 /// Starts one episode on the mesh reachable from `session` and waits until its file is closed.
 pub async fn run_episode(
@@ -178,11 +265,25 @@ pub async fn run_episode(
     let runs_to_end = |n: &v1::EpisodeClosed, e: &Option<v1::EpisodeEnded>| {
         e.as_ref().is_some_and(|e| n.ticks_expected > e.last_tick)
     };
+    // The authority ends the episode: if it leaves the session (no liveliness token for
+    // AUTHORITY_GONE_SECS), nothing will, so say so instead of waiting for the deadline.
+    let mut liveness = tokio::time::interval(Duration::from_secs(1));
+    let mut authority_seen = tokio::time::Instant::now();
+    let mut last_tick = None;
     while !notices.iter().any(|n| runs_to_end(n, &ended)) {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => bail!("episode {id} did not finish within {limit:?}"),
+            _ = liveness.tick(), if ended.is_none() => {
+                if !alive_ids(session, keys, Role::Authority).await?.is_empty() {
+                    authority_seen = tokio::time::Instant::now();
+                } else if authority_seen.elapsed() >= Duration::from_secs(AUTHORITY_GONE_SECS) {
+                    let at = last_tick.map_or("before its first tick".to_string(), |t| format!("after tick {t}"));
+                    bail!("the authority left the session during episode {id} ({at}): no authority liveliness token for {AUTHORITY_GONE_SECS} s");
+                }
+            }
             Some(sample) = events.rx.recv() => {
                 if let Ok(event) = sample.decode::<v1::Event>() {
+                    last_tick = Some(event.tick);
                     match event.kind {
                         Some(v1::event::Kind::EpisodeStarted(s)) if s.episode_id == id => started = Some(s),
                         Some(v1::event::Kind::EpisodeEnded(e)) if e.episode_id == id => ended = Some(e),

@@ -153,3 +153,43 @@ pub fn scene_ticks(task: &str) -> anyhow::Result<u64> {
         mate_proto::DEFAULT_PERIOD_SECS,
     ))
 }
+
+/// `--task`: a scene name under the scene folder (or a path to a `.toml` scene file); an unknown
+/// name is refused with the valid ones listed.
+pub fn task(value: &str) -> Result<String, String> {
+    if value.ends_with(".toml") {
+        return Ok(value.to_owned());
+    }
+    let names = mate_scene::scene_names();
+    if names.iter().any(|n| n == value) {
+        return Ok(value.to_owned());
+    }
+    Err(format!(
+        "unknown task `{value}`; the tasks in {} are: {} (`mate tasks` describes them)",
+        mate_scene::scene_dir().display(),
+        names.join(", ")
+    ))
+}
+
+/// `--task` where empty means "the authority's".
+pub fn task_or_empty(value: &str) -> Result<String, String> {
+    if value.is_empty() {
+        Ok(String::new())
+    } else {
+        task(value)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn an_unknown_task_names_the_valid_ones() {
+        let err = super::task("bottle-handof").unwrap_err();
+        assert!(
+            err.contains("bottle-handoff") && err.contains("push-hospital-bed"),
+            "{err}"
+        );
+        assert_eq!(super::task("bottle-handoff").unwrap(), "bottle-handoff");
+        assert_eq!(super::task_or_empty("").unwrap(), "");
+    }
+}

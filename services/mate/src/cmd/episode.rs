@@ -5,7 +5,7 @@
 use super::args::{self, MeshArgs};
 use clap::Args;
 use mate::inproc::{InProcessMesh, MeshPlan};
-use mate::orchestrate::{EpisodeRequest, run_episode};
+use mate::orchestrate::{EpisodeRequest, EpisodeResult, run_episode};
 use mate_keyspace::Keys;
 use mate_mesh::MeshConfig;
 use mate_proto::domain::Pacing;
@@ -20,8 +20,8 @@ pub struct Demo {
     /// Seed of the scene randomization and the scripted operators.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Task (a scene under sim-scenes/).
-    #[arg(long, default_value = "bottle-handoff")]
+    /// Task (a scene under sim-scenes/; `mate tasks` lists them).
+    #[arg(long, default_value = "bottle-handoff", value_parser = args::task)]
     task: String,
     /// Ticks to run (50 per second of sim time); default: the scene's duration (a task ends
     /// earlier on success or failure).
@@ -30,6 +30,13 @@ pub struct Demo {
     /// Pacing.
     #[arg(long, value_parser = args::pacing(), default_value = "lockstep")]
     pace: Pacing,
+    /// Episodes to run, seeds `--seed` .. `--seed + N - 1`, on the one mesh; a summary table
+    /// follows when N > 1.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    episodes: u64,
+    /// Print one JSON object per episode (a JSON array) instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 impl Demo {
@@ -51,20 +58,52 @@ impl Demo {
         };
         let mesh = InProcessMesh::start(&session, &plan);
         args::drain_on_signals(mesh.shutdown_signal());
-        let request = EpisodeRequest {
-            task: self.task,
-            seed: self.seed,
-            ticks,
-            mode: self.pace.to_wire(),
-            gateways: 2,
-            wait_manifest: true,
-        };
-        let result = run_episode(&session, &Keys::new("demo")?, &request).await;
+        let keys = Keys::new("demo")?;
+        let mut results = Vec::new();
+        let mut failure = None;
+        for seed in self.seed..self.seed.saturating_add(self.episodes) {
+            let request = EpisodeRequest {
+                task: self.task.clone(),
+                seed,
+                ticks,
+                mode: self.pace.to_wire(),
+                gateways: 2,
+                wait_manifest: true,
+            };
+            match run_episode(&session, &keys, &request).await {
+                Ok(result) => {
+                    if !self.json {
+                        println!("{result}");
+                    }
+                    results.push(result);
+                }
+                Err(e) => {
+                    failure = Some(e.context(format!("episode with seed {seed}")));
+                    break;
+                }
+            }
+        }
         let stopped = mesh.stop().await;
-        let result = result?;
+        if self.json {
+            let rows: Vec<_> = results.iter().map(EpisodeResult::to_json).collect();
+            println!("{}", serde_json::to_string_pretty(&rows)?);
+        } else if results.len() > 1 {
+            println!("\n{}", EpisodeResult::table(&results));
+        }
+        if let Some(e) = failure {
+            return Err(e);
+        }
         stopped?;
-        println!("{result}");
-        anyhow::ensure!(result.closed.complete, "the recording is incomplete");
+        let incomplete: Vec<&str> = results
+            .iter()
+            .filter(|r| !r.closed.complete)
+            .map(|r| r.closed.episode_id.as_str())
+            .collect();
+        anyhow::ensure!(
+            incomplete.is_empty(),
+            "incomplete recordings: {}",
+            incomplete.join(", ")
+        );
         Ok(())
     }
 }
@@ -78,7 +117,7 @@ pub struct Up {
     #[arg(long, default_value = "episodes")]
     out: PathBuf,
     /// Task the authority starts with.
-    #[arg(long, default_value = "open-floor")]
+    #[arg(long, default_value = "open-floor", value_parser = args::task)]
     task: String,
     /// Scripted gateways for these robot indices (e.g. --gateway 0 --gateway 1).
     #[arg(long)]
@@ -119,7 +158,7 @@ pub struct Episode {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Task; empty = the authority's.
-    #[arg(long, default_value = "")]
+    #[arg(long, default_value = "", value_parser = args::task_or_empty)]
     task: String,
     /// Ticks to run.
     #[arg(long, default_value_t = 500)]
@@ -130,6 +169,9 @@ pub struct Episode {
     /// Gateways that must be connected first.
     #[arg(long, default_value_t = 2)]
     gateways: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 impl Episode {
@@ -145,7 +187,11 @@ impl Episode {
             wait_manifest: false,
         };
         let result = run_episode(&session, &Keys::new(&self.mesh.session())?, &request).await?;
-        println!("{result}");
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&result.to_json())?);
+        } else {
+            println!("{result}");
+        }
         anyhow::ensure!(result.closed.complete, "the recording is incomplete");
         Ok(())
     }
