@@ -138,7 +138,8 @@ pub struct Skipped {
 }
 
 fn pct(v: Option<f64>) -> String {
-    v.map_or("–".into(), |v| format!("{:.1} %", v * 100.0))
+    // `+ 0.0`: an empty f64 sum is -0.0.
+    v.map_or("–".into(), |v| format!("{:.1} %", v * 100.0 + 0.0))
 }
 
 /// The index page over `views` (each with the file name of its page), and the skipped
@@ -213,7 +214,8 @@ pub fn render(
         margins,
         (0.0, hi),
         (n as f64, 0.0),
-    );
+    )
+    .integer_x();
     chart.x_axis("episodes");
     chart.row_labels(&labels);
     for (i, t) in tasks.iter().enumerate() {
@@ -252,7 +254,8 @@ pub fn render(
         },
         (0.0, count),
         (0.0, top),
-    );
+    )
+    .integer_x();
     lengths.axes("episode (table order)", "sim time (s)");
     for (i, v) in refs.iter().enumerate() {
         let class = if v.succeeded() { "st-fresh" } else { "st-hold" };

@@ -164,7 +164,8 @@ pub fn decimate(points: &[(f64, f64)], max: usize) -> Vec<(f64, f64)> {
 
 /// A time axis over the episode (s), with a dashed line at its end.
 fn time_chart(view: &EpisodeView, height: f64, margins: Margins, y: (f64, f64)) -> Chart {
-    let end = view.sim_secs().max(view.secs(1));
+    // The last tick lasts one period: its status band and spans end at `ticks × period`.
+    let end = view.secs(view.ticks).max(view.secs(1));
     Chart::new(WIDTH, height, margins, (0.0, end), y)
 }
 

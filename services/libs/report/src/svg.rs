@@ -47,6 +47,8 @@ fn nice_step(span: f64, target: usize) -> f64 {
     let raw = span / target.max(1) as f64;
     let magnitude = 10f64.powf(raw.log10().floor());
     let fraction = raw / magnitude;
+    // A little slack: 1.2 / 6 is 0.20000000000000004 and must give a step of 0.2.
+    let fraction = fraction * (1.0 - 1e-9);
     let nice = if fraction <= 1.0 {
         1.0
     } else if fraction <= 2.0 {
@@ -187,6 +189,7 @@ pub struct Chart {
     class: String,
     body: String,
     elements: usize,
+    integer_x: bool,
 }
 
 fn px(v: f64) -> String {
@@ -225,6 +228,7 @@ impl Chart {
             class: "chart".into(),
             body: String::new(),
             elements: 0,
+            integer_x: false,
         }
     }
 
@@ -259,6 +263,12 @@ impl Chart {
     /// Sets the CSS class of the `<svg>` element (default `chart`).
     pub fn class(mut self, class: &str) -> Self {
         self.class = class.to_owned();
+        self
+    }
+
+    /// Only whole numbers as x tick values (counts, episode numbers).
+    pub fn integer_x(mut self) -> Self {
+        self.integer_x = true;
         self
     }
 
@@ -308,6 +318,9 @@ impl Chart {
             px(h)
         );
         for v in ticks(self.x.lo.min(self.x.hi), self.x.lo.max(self.x.hi), 8) {
+            if self.integer_x && v.fract() != 0.0 {
+                continue;
+            }
             let px_x = self.x.map(v);
             let _ = write!(
                 self.body,

@@ -53,7 +53,8 @@ fn an_episode_page_has_every_section_and_loads_nothing() {
     assert_eq!(p.path_points, 240, "{p:?}");
     assert!(p.status_spans >= 2 * 23, "{p:?}");
     assert_eq!(p.footprints, 2, "the table and the side table");
-    assert_eq!(p.stages_planned, 3);
+    let scene = mate_scene::load_scene("bottle-handoff").expect("scene");
+    assert_eq!(p.stages_planned, scene.stages.len());
     assert_eq!(p.eais, "no_manifest");
     assert!(html.contains("no manifest"));
     assert!(html.contains("bottle-handoff"));
@@ -96,11 +97,8 @@ fn a_folder_index_lists_every_episode_and_what_it_could_not_read() {
     let report = mate_report::folder_report(&dir, &out, |_, _| calls += 1).expect("index");
     assert_eq!(report.episodes.len(), 2);
     assert_eq!(report.skipped.len(), 1);
-    assert!(
-        report.skipped[0].reason.contains("MCAP"),
-        "{:?}",
-        report.skipped
-    );
+    assert!(report.skipped[0].files[0].ends_with("broken.mcap"));
+    assert!(!report.skipped[0].reason.is_empty());
     assert_eq!(calls, 3);
     let index = std::fs::read_to_string(&out).expect("index");
     assert_self_contained(&index);

@@ -11,6 +11,7 @@ mod export;
 mod files;
 mod foxglove;
 mod render;
+mod report;
 mod serve;
 
 use clap::Subcommand;
@@ -61,6 +62,10 @@ pub enum Command {
     Eais(files::Eais),
     /// Export recorded episodes as a training dataset (LeRobot v2.1 / v3.0, GR00T modality).
     Export(export::Export),
+    /// Draw recorded episodes as self-contained HTML pages: one episode (stage timeline,
+    /// contacts and grasps, command age and status, base paths, EAIS weights), or a folder's
+    /// index (success per task, episode lengths, collection efficiency) with a page per episode.
+    Report(report::Report),
     /// Benchmarks of the mesh against raw baselines measured in the same run.
     Bench(bench::Bench),
     /// List the tasks (scene files): roles, instructions, objects, stages, success condition.
@@ -92,6 +97,7 @@ impl Command {
             Command::Recover(c) => c.run(),
             Command::Eais(c) => c.run(),
             Command::Export(c) => c.run(),
+            Command::Report(c) => c.run(),
             Command::Bench(c) => c.run().await,
             Command::Tasks(c) => c.run(),
             Command::Robot(c) => c.run(),
