@@ -145,15 +145,14 @@ impl From<&BodyCommand> for v1::WholeBodyCommand {
 }
 
 /// A command from the wire whose payload is well formed. Whether the robot index, device and
-/// claim token are the right ones is the authority's check, since only it knows the claims.
+/// claim token are the right ones is the authority's check, since only it knows the claims: the
+/// token stays on the wire value and never enters this one (which is logged and kept).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotCommand {
     /// Robot the command drives.
     pub robot_index: u32,
     /// Device bound to the robot.
     pub device_id: String,
-    /// Claim token from the join.
-    pub claim_token: u64,
     /// Gateway sequence number.
     pub seq: u64,
     /// Tick the command is meant for.
@@ -179,7 +178,6 @@ impl TryFrom<&v1::Command> for RobotCommand {
         Ok(Self {
             robot_index: wire.robot_index,
             device_id: wire.device_id.clone(),
-            claim_token: wire.claim_token,
             seq: wire.seq,
             target_tick: wire.target_tick,
             sent_authority_nanos: i128::from(wire.sent_wall_nanos)
@@ -258,6 +256,24 @@ mod tests {
     }
 
     #[test]
+    fn a_recorded_command_keeps_neither_token() {
+        let wire = v1::Command {
+            robot_index: 1,
+            body: Some(wire_body()),
+            claim_token: 0xDEAD_BEEF,
+            claim_token_v2: vec![0xAB; 16],
+            ..Default::default()
+        };
+        let kept = recorded_command(&wire).unwrap();
+        assert_eq!((kept.claim_token, kept.claim_token_v2.len()), (0, 0));
+        let shown = format!("{:?}", RobotCommand::try_from(&wire).unwrap());
+        assert!(
+            !shown.contains("171"),
+            "no token in a domain value's Debug: {shown}"
+        );
+    }
+
+    #[test]
     fn empty_velocity_feed_forward_means_zero() {
         let mut body = wire_body();
         body.body_joint_velocity_radps.clear();
@@ -267,6 +283,12 @@ mod tests {
         );
     }
 }
+
+/// The most ticks one episode may run (2^22: 23 hours at 50 Hz): the authority refuses an
+/// `EpisodeStart` asking for more, and the recorder follows no tick past it
+/// (`mate_recorder::sample::MAX_EPISODE_TICKS`, the same number), so that every episode the
+/// authority runs can be recorded whole.
+pub const MAX_EPISODE_TICKS: u64 = 1 << 22;
 
 /// The copy of a command that may be kept (the authority's history) or recorded (the
 /// recorder's files): re-encoded from the validated domain value, so unknown-field padding is
@@ -285,6 +307,7 @@ pub fn recorded_command(wire: &v1::Command) -> Option<v1::Command> {
         enable: valid.enable,
         body: Some(v1::WholeBodyCommand::from(&valid.body)),
         claim_token: 0,
+        claim_token_v2: Vec::new(),
     })
 }
 

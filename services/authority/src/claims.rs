@@ -2,8 +2,10 @@
 //!
 //! A claim binds (robot index, device id) for the session. A robot already bound to another
 //! device, a device already bound to another robot, an unknown robot or another session's claim
-//! is refused with a reason. The same device claiming the same robot again (a rejoin) gets a new
-//! token, which voids the old one, so commands of the previous connection are refused.
+//! is refused with a reason. While a claim lives, its robot goes back only to the holder of its
+//! token: the same device claiming again with the claim's token (a restarted or reconnected
+//! gateway) gets a new token, which voids the old one, so commands of the previous connection are
+//! refused; without the token (or with another) the claim is refused until the lease runs out.
 //!
 //! Tokens are 128 bits from the operating system's RNG ([`ClaimToken`]): one token says nothing
 //! about another, of this run or any other. They live only in the authority's memory and in the
@@ -21,9 +23,11 @@ pub const DEFAULT_LEASE: Duration = Duration::from_secs(10);
 
 /// A claim token: 128 bits from the OS RNG.
 ///
-/// On the wire, `ClaimReply.claim_token_v2` carries all 16 bytes and the older `claim_token`
-/// (u64) the first 8, little-endian ([`ClaimToken::legacy`]): that is what `Command.claim_token`
-/// and `LeaveRequest.claim_token` carry today and what the authority compares.
+/// On the wire, `ClaimReply.claim_token_v2` carries all 16 bytes, and so do
+/// `Command.claim_token_v2`, `LeaveRequest.claim_token_v2` and a re-claim's
+/// `ClaimRequest.claim_token_v2`; the authority compares them whole, in constant time
+/// ([`ClaimToken::matches`]). The deprecated u64 `ClaimReply.claim_token` still carries the
+/// first 8 bytes ([`ClaimToken::legacy`]); nothing compares it.
 #[derive(Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ClaimToken([u8; 16]);
 
@@ -40,8 +44,28 @@ impl ClaimToken {
         self.0
     }
 
-    /// The first 8 bytes as a little-endian u64 (the `claim_token` fields), never 0 (the value
-    /// of a command that carries no token).
+    /// Whether `shown` (a wire `claim_token_v2`) is this token. The time taken depends on the
+    /// length of `shown` only, never on how many leading bytes are right, so that a guesser
+    /// learns nothing from the authority's answer times.
+    pub fn matches(&self, shown: &[u8]) -> bool {
+        if shown.len() != self.0.len() {
+            return false;
+        }
+        let diff = self
+            .0
+            .iter()
+            .zip(shown)
+            .fold(0u8, |acc, (a, b)| acc | (a ^ b));
+        std::hint::black_box(diff) == 0
+    }
+
+    /// The token made of `bytes` (a test's or a fuzz target's fixed token).
+    pub fn from_bytes(bytes: [u8; 16]) -> Self {
+        Self(bytes)
+    }
+
+    /// The first 8 bytes as a little-endian u64 (the deprecated `ClaimReply.claim_token`),
+    /// never 0.
     pub fn legacy(&self) -> u64 {
         let mut low = [0u8; 8];
         low.copy_from_slice(&self.0[..8]);
@@ -91,6 +115,14 @@ pub enum ClaimError {
     /// The device id is empty or not printable.
     #[error("device id must be 1-128 printable characters")]
     BadDevice,
+    /// The robot's device claims it again without the claim's token (or with another one).
+    #[error(
+        "robot {robot} is already claimed by this device; taking it back needs the claim's token (or wait until its lease runs out)"
+    )]
+    TokenRequired {
+        /// The robot asked for.
+        robot: u32,
+    },
     /// Another device already drives the robot.
     #[error("robot {robot} is already claimed by device `{device}` (until its lease runs out)")]
     RobotTaken {
@@ -139,7 +171,10 @@ impl Claims {
         }
     }
 
-    /// Binds `device` to `robot` at `now`, returning the new token.
+    /// Binds `device` to `robot` at `now`, returning the new token. `held` is the token the
+    /// device shows (`ClaimRequest.claim_token_v2`, empty for a first claim): a robot still
+    /// claimed goes back only to its device showing its claim's token.
+    #[allow(clippy::too_many_arguments)]
     pub fn claim(
         &mut self,
         session_ok: Result<(), ClaimError>,
@@ -147,6 +182,7 @@ impl Claims {
         count: u32,
         device: &str,
         operator: &str,
+        held: &[u8],
         now: Instant,
     ) -> Result<ClaimToken, ClaimError> {
         session_ok?;
@@ -158,13 +194,16 @@ impl Claims {
         }
         // A claim whose lease ran out binds nothing, whether or not the sweep came by yet.
         self.expire(now);
-        if let Some(existing) = self.by_robot.get(&robot)
-            && existing.device_id != device
-        {
-            return Err(ClaimError::RobotTaken {
-                robot,
-                device: existing.device_id.clone(),
-            });
+        if let Some(existing) = self.by_robot.get(&robot) {
+            if existing.device_id != device {
+                return Err(ClaimError::RobotTaken {
+                    robot,
+                    device: existing.device_id.clone(),
+                });
+            }
+            if !existing.token.matches(held) {
+                return Err(ClaimError::TokenRequired { robot });
+            }
         }
         if let Some((&other, _)) = self
             .by_robot
@@ -189,10 +228,10 @@ impl Claims {
         Ok(token)
     }
 
-    /// Removes `robot`'s claim if `device` and `token` (the `claim_token` u64) match it.
-    pub fn leave(&mut self, robot: u32, device: &str, token: u64) -> bool {
+    /// Removes `robot`'s claim if `device` and `token` (a wire `claim_token_v2`) match it.
+    pub fn leave(&mut self, robot: u32, device: &str, token: &[u8]) -> bool {
         match self.by_robot.get(&robot) {
-            Some(c) if c.device_id == device && c.token.legacy() == token => {
+            Some(c) if c.device_id == device && c.token.matches(token) => {
                 self.by_robot.remove(&robot);
                 true
             }
@@ -243,39 +282,42 @@ mod tests {
     fn conflicting_device_or_robot_is_refused_and_rejoin_rotates_the_token() {
         let mut c = Claims::new();
         let now = Instant::now();
-        let t0 = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
+        let t0 = c.claim(Ok(()), 0, 2, "quest-A", "ann", &[], now).unwrap();
         assert_eq!(
-            c.claim(Ok(()), 0, 2, "quest-B", "bob", now),
+            c.claim(Ok(()), 0, 2, "quest-B", "bob", &[], now),
             Err(ClaimError::RobotTaken {
                 robot: 0,
                 device: "quest-A".into()
             })
         );
         assert_eq!(
-            c.claim(Ok(()), 1, 2, "quest-A", "ann", now),
+            c.claim(Ok(()), 1, 2, "quest-A", "ann", &[], now),
             Err(ClaimError::DeviceBusy {
                 device: "quest-A".into(),
                 robot: 0
             })
         );
         assert_eq!(
-            c.claim(Ok(()), 2, 2, "quest-C", "cat", now),
+            c.claim(Ok(()), 2, 2, "quest-C", "cat", &[], now),
             Err(ClaimError::NoSuchRobot { robot: 2, count: 2 })
         );
         assert_eq!(
-            c.claim(Ok(()), 1, 2, "", "x", now),
+            c.claim(Ok(()), 1, 2, "", "x", &[], now),
             Err(ClaimError::BadDevice)
         );
-        let t1 = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
+        let t1 = c
+            .claim(Ok(()), 0, 2, "quest-A", "ann", &t0.bytes(), now)
+            .unwrap();
         assert_ne!(t0, t1);
-        assert!(!c.leave(0, "quest-A", t0.legacy()));
-        assert!(c.leave(0, "quest-A", t1.legacy()));
+        assert!(!c.leave(0, "quest-A", &t0.bytes()));
+        assert!(!c.leave(0, "quest-A", &t1.bytes()[..8]), "half a token");
+        assert!(c.leave(0, "quest-A", &t1.bytes()));
         assert!(c.get(0).is_none());
         let wrong = Err(ClaimError::WrongSession {
             got: "x".into(),
             ours: "y".into(),
         });
-        assert!(c.claim(wrong, 0, 2, "quest-B", "bob", now).is_err());
+        assert!(c.claim(wrong, 0, 2, "quest-B", "bob", &[], now).is_err());
     }
 
     /// The splitmix finalizer the old tokens went through, undone: a token gave away the
@@ -297,8 +339,10 @@ mod tests {
         assert_eq!(unmix(mix(0x1234_5678_9abc_def0)), 0x1234_5678_9abc_def0);
         let mut c = Claims::new();
         let now = Instant::now();
-        let first = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
-        let second = c.claim(Ok(()), 0, 2, "quest-A", "ann", now).unwrap();
+        let first = c.claim(Ok(()), 0, 2, "quest-A", "ann", &[], now).unwrap();
+        let second = c
+            .claim(Ok(()), 0, 2, "quest-A", "ann", &first.bytes(), now)
+            .unwrap();
         assert_ne!(first.bytes(), second.bytes());
         assert_ne!(first.bytes()[8..], [0; 8], "128 bits, not a u64 widened");
         assert_eq!(format!("{first:?}"), "ClaimToken(..)", "never printed");
@@ -319,8 +363,8 @@ mod tests {
         let lease = Duration::from_secs(10);
         let mut c = Claims::with_lease(lease);
         let t0 = Instant::now();
-        c.claim(Ok(()), 0, 2, "quest-A", "ann", t0).unwrap();
-        c.claim(Ok(()), 1, 2, "quest-B", "bob", t0).unwrap();
+        c.claim(Ok(()), 0, 2, "quest-A", "ann", &[], t0).unwrap();
+        c.claim(Ok(()), 1, 2, "quest-B", "bob", &[], t0).unwrap();
         // Robot 0's gateway shows up (a command, its liveliness) at 8 s; robot 1's never.
         c.renew(0, t0 + Duration::from_secs(8));
         assert!(c.expire(t0 + lease).is_empty(), "a whole lease is kept");
@@ -332,11 +376,67 @@ mod tests {
         // before a sweep came by.
         let later = t0 + Duration::from_secs(12);
         assert!(matches!(
-            c.claim(Ok(()), 0, 2, "quest-C", "cat", later),
+            c.claim(Ok(()), 0, 2, "quest-C", "cat", &[], later),
             Err(ClaimError::RobotTaken { .. })
         ));
         let after = t0 + Duration::from_secs(19);
-        assert!(c.claim(Ok(()), 0, 2, "quest-C", "cat", after).is_ok());
+        assert!(c.claim(Ok(()), 0, 2, "quest-C", "cat", &[], after).is_ok());
         assert_eq!(c.get(0).map(|c| c.device_id.as_str()), Some("quest-C"));
+    }
+
+    /// A restarted gateway (same device, its saved token) gets its robot back while the lease
+    /// lives; the same device without the token, or with another, does not (before, any rejoin
+    /// of the device id took the robot, and device ids are not secret); after the lease anyone
+    /// may claim it.
+    #[test]
+    fn a_claim_goes_back_only_to_the_holder_of_its_token_while_the_lease_lives() {
+        let lease = Duration::from_secs(10);
+        let mut c = Claims::with_lease(lease);
+        let t0 = Instant::now();
+        let token = c.claim(Ok(()), 0, 2, "gw-0", "ann", &[], t0).unwrap();
+        let soon = t0 + Duration::from_secs(3);
+        assert_eq!(
+            c.claim(Ok(()), 0, 2, "gw-0", "ann", &[], soon),
+            Err(ClaimError::TokenRequired { robot: 0 })
+        );
+        let mut forged = token.bytes();
+        forged[15] ^= 1;
+        assert_eq!(
+            c.claim(Ok(()), 0, 2, "gw-0", "ann", &forged, soon),
+            Err(ClaimError::TokenRequired { robot: 0 })
+        );
+        assert!(matches!(
+            c.claim(Ok(()), 0, 2, "gw-x", "eve", &token.bytes(), soon),
+            Err(ClaimError::RobotTaken { .. })
+        ));
+        let back = c
+            .claim(Ok(()), 0, 2, "gw-0", "ann", &token.bytes(), soon)
+            .unwrap();
+        assert_ne!(back, token, "a new token voids the old connection's");
+        assert!(c.get(0).is_some_and(|k| k.token == back));
+        // The old token is spent.
+        assert_eq!(
+            c.claim(Ok(()), 0, 2, "gw-0", "ann", &token.bytes(), soon),
+            Err(ClaimError::TokenRequired { robot: 0 })
+        );
+        // The lease counts from the re-claim; once it ran out, anyone may claim.
+        let after = soon + lease + Duration::from_secs(1);
+        let other = c.claim(Ok(()), 0, 2, "gw-y", "bob", &[], after).unwrap();
+        assert!(
+            c.get(0)
+                .is_some_and(|k| k.token == other && k.device_id == "gw-y")
+        );
+    }
+
+    #[test]
+    fn a_token_matches_only_its_own_sixteen_bytes() {
+        let t = ClaimToken::from_bytes([7; 16]);
+        assert!(t.matches(&[7; 16]));
+        assert!(!t.matches(&[7; 15]));
+        assert!(!t.matches(&[7; 17]));
+        assert!(!t.matches(&[]));
+        let mut last = [7; 16];
+        last[15] = 8;
+        assert!(!t.matches(&last));
     }
 }

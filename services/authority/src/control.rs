@@ -275,6 +275,7 @@ impl Control {
             count,
             &req.device_id,
             &req.operator,
+            &req.claim_token_v2,
             Instant::now(),
         );
         let answer = match result {
@@ -322,7 +323,7 @@ impl Control {
         let ok = self
             .shared
             .claims()
-            .leave(req.robot_index, &req.device_id, req.claim_token);
+            .leave(req.robot_index, &req.device_id, &req.claim_token_v2);
         let reason = if ok {
             String::new()
         } else {

@@ -7,7 +7,7 @@
 
 use crate::control::{ControlRequest, Shared};
 use crate::inbox::{Inbox, Offered, history_copy};
-use crate::names::check_name;
+use crate::names::{check_name, check_start};
 use crate::{AuthorityConfig, AuthorityError, mode_of};
 use mate_keyspace::{Key, Keys};
 use mate_mesh::{Publisher, Received, Shutdown, Subscription, subscribe, wall_nanos};
@@ -275,16 +275,13 @@ impl Ticker {
             return Err(format!("episode {} is running", ep.episode_id));
         }
         // The configured task may be a path (the operator's own file); one asked for over the
-        // network is a name under `sim-scenes/`, never a path.
+        // network is a name under `sim-scenes/`, never a path; the ticks are bounded.
+        check_start(&start, &self.task)?;
         let task = if start.task.is_empty() || start.task == self.task {
             self.task.clone()
         } else {
-            check_name("task", &start.task).map_err(|e| e.to_string())?;
             start.task.clone()
         };
-        if !start.episode_id.is_empty() {
-            check_name("episode id", &start.episode_id).map_err(|e| e.to_string())?;
-        }
         if task != self.task {
             let world = mate_world::open_world(&task, start.seed)
                 .map_err(|e| mate_mesh::error_chain(&e))?;

@@ -295,7 +295,7 @@ impl Inbox {
         if claim.device_id != wire.device_id {
             return Err(self.reject(Some(robot), Rejection::WrongDevice));
         }
-        if claim.token.legacy() != wire.claim_token {
+        if !claim.token.matches(&wire.claim_token_v2) {
             return Err(self.reject(Some(robot), Rejection::WrongToken));
         }
         let Ok(mut command) = RobotCommand::try_from(wire) else {
@@ -311,7 +311,7 @@ impl Inbox {
             }
             SeqCheck::TooOld => return Err(self.reject(Some(robot), Rejection::Replayed)),
         }
-        if command.target_tick > next_tick + MAX_LEAD_TICKS {
+        if command.target_tick > next_tick.saturating_add(MAX_LEAD_TICKS) {
             return Err(self.reject(Some(robot), Rejection::TooFarAhead));
         }
         let slot = &mut self.robots[robot as usize];
@@ -503,25 +503,27 @@ mod tests {
     use super::*;
     use std::time::Instant;
 
-    fn setup() -> (Inbox, Claims, u64) {
+    type Token = [u8; 16];
+
+    fn setup() -> (Inbox, Claims, Token) {
         let mut claims = Claims::new();
         let token = claims
-            .claim(Ok(()), 0, 2, "dev0", "op", Instant::now())
+            .claim(Ok(()), 0, 2, "dev0", "op", &[], Instant::now())
             .unwrap()
-            .legacy();
+            .bytes();
         let mut inbox = Inbox::new(2, 12);
         inbox.start_episode();
         (inbox, claims, token)
     }
 
-    fn cmd(seq: u64, target: u64, token: u64) -> v1::Command {
+    fn cmd(seq: u64, target: u64, token: Token) -> v1::Command {
         v1::Command {
             robot_index: 0,
             device_id: "dev0".into(),
             seq,
             target_tick: target,
             enable: true,
-            claim_token: token,
+            claim_token_v2: token.to_vec(),
             body: Some(v1::WholeBodyCommand::from(&BodyCommand::default())),
             ..Default::default()
         }
@@ -619,8 +621,25 @@ mod tests {
             inbox.offer(Some(0), Some(&wrong_dev), &claims, 1),
             Err(Rejection::WrongDevice)
         );
+        let mut forged = token;
+        forged[15] ^= 2;
         assert_eq!(
-            inbox.offer(Some(0), Some(&cmd(1, 1, token ^ 2)), &claims, 1),
+            inbox.offer(Some(0), Some(&cmd(1, 1, forged)), &claims, 1),
+            Err(Rejection::WrongToken)
+        );
+        // The token's first 8 bytes, in the field every command carried before, are not a
+        // token any more (the old authority compared only those).
+        let mut legacy = cmd(1, 1, token);
+        legacy.claim_token_v2.clear();
+        legacy.claim_token = claims.get(0).unwrap().token.legacy();
+        assert_eq!(
+            inbox.offer(Some(0), Some(&legacy), &claims, 1),
+            Err(Rejection::WrongToken)
+        );
+        let mut half = cmd(1, 1, token);
+        half.claim_token_v2.truncate(8);
+        assert_eq!(
+            inbox.offer(Some(0), Some(&half), &claims, 1),
             Err(Rejection::WrongToken)
         );
         let mut nan = cmd(1, 1, token);
@@ -656,8 +675,8 @@ mod tests {
             inbox.offer(Some(1), Some(&unclaimed), &claims, 1),
             Err(Rejection::NotClaimed)
         );
-        assert_eq!(inbox.rejections().values().sum::<u64>(), 9);
-        assert_eq!(inbox.counters(0).unwrap().rejected, 6);
+        assert_eq!(inbox.rejections().values().sum::<u64>(), 11);
+        assert_eq!(inbox.counters(0).unwrap().rejected, 8);
     }
 
     #[test]
@@ -777,13 +796,29 @@ mod tests {
         inbox
             .offer(Some(0), Some(&cmd(u64::MAX, 1, token)), &claims, 1)
             .unwrap();
-        assert!(claims.leave(0, "dev0", token));
+        assert!(claims.leave(0, "dev0", &token));
         let next = claims
-            .claim(Ok(()), 0, 2, "dev0", "op", Instant::now())
+            .claim(Ok(()), 0, 2, "dev0", "op", &[], Instant::now())
             .unwrap()
-            .legacy();
+            .bytes();
         assert_eq!(
             inbox.offer(Some(0), Some(&cmd(1, 2, next)), &claims, 1),
+            Ok(Offered::Accepted)
+        );
+    }
+
+    /// Found by the `command` fuzz target: the lead bound was `next_tick + MAX_LEAD_TICKS`,
+    /// which overflowed (a panic with overflow checks) once the tick neared `u64::MAX`.
+    #[test]
+    fn the_lead_bound_does_not_overflow_at_the_end_of_time() {
+        let (mut inbox, claims, token) = setup();
+        assert_eq!(
+            inbox.offer(
+                Some(0),
+                Some(&cmd(1, u64::MAX, token)),
+                &claims,
+                u64::MAX - 1
+            ),
             Ok(Offered::Accepted)
         );
     }

@@ -57,9 +57,68 @@ pub fn check_name(what: &'static str, value: &str) -> Result<(), NameError> {
     }
 }
 
+/// Checks an `EpisodeStart` that came over the network before anything is built for it: its
+/// task (unless it is `configured`, the authority's own, which may be a path) and its episode id
+/// (unless empty) are names, and it asks for at most
+/// [`mate_proto::domain::MAX_EPISODE_TICKS`] ticks (0: the scene's duration). The reason of a
+/// refusal is one line for the control reply.
+pub fn check_start(start: &mate_proto::v1::EpisodeStart, configured: &str) -> Result<(), String> {
+    if !(start.task.is_empty() || start.task == configured) {
+        check_name("task", &start.task).map_err(|e| e.to_string())?;
+    }
+    if !start.episode_id.is_empty() {
+        check_name("episode id", &start.episode_id).map_err(|e| e.to_string())?;
+    }
+    let most = mate_proto::domain::MAX_EPISODE_TICKS;
+    if start.ticks > most {
+        return Err(format!(
+            "{} ticks asked for; an episode runs at most {most}",
+            start.ticks
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The recorder sizes what it keeps by the ticks an episode start announces; the authority
+    /// started any number (`u64::MAX` included), which no recording could hold whole.
+    #[test]
+    fn an_episode_start_past_the_tick_bound_is_refused() {
+        use mate_proto::v1::EpisodeStart;
+        let most = mate_proto::domain::MAX_EPISODE_TICKS;
+        for ticks in [0, 1, most] {
+            let start = EpisodeStart {
+                ticks,
+                ..Default::default()
+            };
+            assert_eq!(check_start(&start, "open-floor"), Ok(()), "{ticks}");
+        }
+        for ticks in [most + 1, 1 << 40, u64::MAX] {
+            let start = EpisodeStart {
+                ticks,
+                ..Default::default()
+            };
+            let err = check_start(&start, "open-floor").unwrap_err();
+            assert!(err.contains("at most"), "{err}");
+        }
+        let path = EpisodeStart {
+            task: "../../etc/passwd".into(),
+            ..Default::default()
+        };
+        assert!(check_start(&path, "open-floor").is_err());
+        let own = EpisodeStart {
+            task: "/my/own.toml".into(),
+            ..Default::default()
+        };
+        assert_eq!(
+            check_start(&own, "/my/own.toml"),
+            Ok(()),
+            "the configured task"
+        );
+    }
 
     #[test]
     fn identifiers_pass_and_paths_do_not() {

@@ -54,6 +54,7 @@ impl Running {
             device_id: device.into(),
             operator: "test".into(),
             session: self.keys.session().into(),
+            ..Default::default()
         };
         let reply: v1::ClaimReply = query(
             &self.session,
@@ -108,7 +109,7 @@ fn command(
         seq,
         target_tick,
         enable: true,
-        claim_token: reply.claim_token,
+        claim_token_v2: reply.claim_token_v2.clone(),
         body: Some(v1::WholeBodyCommand::from(&BodyCommand::default())),
         ..Default::default()
     }
@@ -163,7 +164,7 @@ async fn a_flood_on_one_robots_key_does_not_starve_the_other_robot() {
     // Robot 0's gateway floods its own key, from two tasks, with commands that fail the token
     // check while the authority builds the articulated world and runs the tick.
     let mut forged = command(0, "dev0", &r0, 1, 1);
-    forged.claim_token ^= 2;
+    forged.claim_token_v2[15] ^= 2;
     let forged = encode(&forged);
     let flooding = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
     let floods: Vec<_> = (0..2)
@@ -252,6 +253,7 @@ async fn the_history_keeps_commands_re_encoded_without_padding_or_token() {
         );
         let cmd: v1::Command = mate_codec::decode_untagged(&sample.payload).expect("command");
         assert_eq!(cmd.claim_token, 0, "the token is not kept");
+        assert!(cmd.claim_token_v2.is_empty(), "the token is not kept");
         assert_eq!(cmd.device_id, "dev0");
     }
     mesh.stop().await;

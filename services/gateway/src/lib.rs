@@ -49,6 +49,12 @@ pub struct GatewayConfig {
     /// multi-link router hop (`mate acl`'s site router) each copy crosses on its own link, and a
     /// command is late only when all of them stall; the authority keeps the first to arrive.
     pub command_copies: u8,
+    /// Where the claim's token is kept across restarts; `None` (the default): a file in the
+    /// temporary folder named after the session, the authority's instance, the robot and the
+    /// device ([`claim_token_path`]). A gateway that restarts within its claim's lease takes
+    /// its robot back with the token it finds there; it writes every token it is given (mode
+    /// 0600) and removes the file when it leaves.
+    pub claim_token_file: Option<std::path::PathBuf>,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -63,6 +69,7 @@ impl Default for GatewayConfig {
             seed: 0,
             connect_timeout_secs: 10.0,
             command_copies: 1,
+            claim_token_file: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -158,11 +165,23 @@ pub async fn claim(
     keys: &Keys,
     config: &GatewayConfig,
 ) -> Result<v1::ClaimReply, GatewayError> {
+    claim_with(session, keys, config, &[]).await
+}
+
+/// [`claim`] showing `held`, the token of this device's claim on the robot (empty: none): a
+/// claim that still lives goes back to the holder of its token, with a new token.
+pub async fn claim_with(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    config: &GatewayConfig,
+    held: &[u8],
+) -> Result<v1::ClaimReply, GatewayError> {
     let request = v1::ClaimRequest {
         robot_index: config.robot,
         device_id: config.device_id.clone(),
         operator: config.operator.clone(),
         session: config.session.clone(),
+        claim_token_v2: held.to_vec(),
     };
     let reply: v1::ClaimReply = query(
         session,
@@ -193,7 +212,7 @@ pub async fn run(
     let timeout = Duration::from_secs_f64(config.connect_timeout_secs);
     mate_mesh::wait_for_alive(&session, &keys, Role::Authority, 1, timeout).await?;
     let (mut filter, mut instance, period_nanos) = synced_clock(&session, &keys).await?;
-    let mut claimed = claim(&session, &keys, &config).await?;
+    let mut claimed = claim_kept(&session, &keys, &config, instance).await?;
     let scene: v1::SceneDescription = query(
         &session,
         &keys.control_scene(),
@@ -267,7 +286,7 @@ pub async fn run(
             &session,
             &keys,
             &config,
-            claimed.claim_token,
+            &claimed.claim_token_v2,
             filter,
             instance,
             source.as_mut(),
@@ -289,11 +308,13 @@ pub async fn run(
         tracing::info!(robot = config.robot, "a new authority: claiming again");
         let rejoined = tokio::select! {
             _ = shutdown.wait() => None,
-            rejoined = rejoin(&session, &keys, &config) => Some(rejoined),
+            rejoined = rejoin(&session, &keys, &config, &claimed.claim_token_v2) => Some(rejoined),
         };
         let Some(((new_filter, new_instance, _), new_claim)) = rejoined else {
             break;
         };
+        forget_claim_token(&claim_token_path(&config, instance));
+        keep_claim_token(&claim_token_path(&config, new_instance), &new_claim);
         (filter, instance, claimed) = (new_filter, new_instance, new_claim);
         report.reclaims += 1;
         tracing::info!(
@@ -305,7 +326,7 @@ pub async fn run(
     let leave = v1::LeaveRequest {
         robot_index: config.robot,
         device_id: config.device_id.clone(),
-        claim_token: claimed.claim_token,
+        claim_token_v2: claimed.claim_token_v2.clone(),
     };
     if let Err(err) = query::<_, v1::LeaveReply>(
         &session,
@@ -317,7 +338,104 @@ pub async fn run(
     {
         tracing::debug!(error = %err, "leave not acknowledged");
     }
+    if failure.is_none() {
+        forget_claim_token(&claim_token_path(&config, instance));
+    }
     failure.map_or(Ok(report), Err)
+}
+
+/// Where the claim's token is kept: `config.claim_token_file`, or by default
+/// `<temp dir>/mate-claim-<session>-<authority instance>-robot<r>-<device>.token` (characters
+/// other than letters, digits, `-`, `_` and `.` as `_`). The authority's instance is in the
+/// name so that gateways of different meshes on one machine never read each other's token; a
+/// restarted authority knows no claim, so its gateways need none.
+pub fn claim_token_path(config: &GatewayConfig, authority_instance: u64) -> std::path::PathBuf {
+    if let Some(path) = &config.claim_token_file {
+        return path.clone();
+    }
+    let name: String = format!(
+        "mate-claim-{}-{authority_instance:016x}-robot{}-{}.token",
+        config.session, config.robot, config.device_id
+    )
+    .chars()
+    .map(|c| {
+        if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+            c
+        } else {
+            '_'
+        }
+    })
+    .collect();
+    std::env::temp_dir().join(name)
+}
+
+/// Claims as [`claim_with`], showing the token an earlier run of this gateway kept
+/// ([`claim_token_path`]), and keeps the token it is given: a gateway restarted within its
+/// claim's lease takes its robot back.
+pub async fn claim_kept(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    config: &GatewayConfig,
+    authority_instance: u64,
+) -> Result<v1::ClaimReply, GatewayError> {
+    let path = claim_token_path(config, authority_instance);
+    let held = load_claim_token(&path).unwrap_or_else(|err| {
+        tracing::warn!(file = %path.display(), error = %err, "claim token file unreadable: claiming without");
+        Vec::new()
+    });
+    let reply = claim_with(session, keys, config, &held).await?;
+    keep_claim_token(&path, &reply);
+    Ok(reply)
+}
+
+fn keep_claim_token(path: &std::path::Path, reply: &v1::ClaimReply) {
+    if let Err(err) = save_claim_token(path, &reply.claim_token_v2) {
+        // Driving goes on; only a restart within the lease would need the file.
+        tracing::warn!(file = %path.display(), error = %err, "claim token not kept");
+    }
+}
+
+fn forget_claim_token(path: &std::path::Path) {
+    if let Err(err) = std::fs::remove_file(path)
+        && err.kind() != std::io::ErrorKind::NotFound
+    {
+        tracing::warn!(file = %path.display(), error = %err, "claim token file not removed");
+    }
+}
+
+/// The token kept in `path` by an earlier run (hex, 32 digits); empty when there is no file or
+/// it holds no token (a claim without a token is a first claim, never an error).
+pub fn load_claim_token(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(err) if err.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(err) => return Err(err),
+    };
+    let hex = text.trim();
+    let token: Option<Vec<u8>> = (hex.len() == 32)
+        .then(|| {
+            (0..16)
+                .map(|i| u8::from_str_radix(hex.get(2 * i..2 * i + 2)?, 16).ok())
+                .collect()
+        })
+        .flatten();
+    Ok(token.unwrap_or_default())
+}
+
+/// Writes `token` into `path` (hex), readable by its owner only, replacing the file whole (a
+/// crash mid-write leaves the previous token, never half of one).
+pub fn save_claim_token(path: &std::path::Path, token: &[u8]) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let hex: String = token.iter().map(|b| format!("{b:02x}")).collect();
+    let partial = path.with_extension("partial");
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    let mut file = options.open(&partial)?;
+    file.write_all(hex.as_bytes())?;
+    file.sync_all()?;
+    std::fs::rename(&partial, path)
 }
 
 /// A clock filter primed with eight exchanges, the instance of the authority that answered and
@@ -343,13 +461,14 @@ async fn rejoin(
     session: &mate_mesh::Session,
     keys: &Keys,
     config: &GatewayConfig,
+    held: &[u8],
 ) -> ((ClockFilter, u64, u64), v1::ClaimReply) {
     loop {
         let attempt = async {
             mate_mesh::wait_for_alive(session, keys, Role::Authority, 1, Duration::from_secs(1))
                 .await?;
             let filter = synced_clock(session, keys).await?;
-            let claimed = claim(session, keys, config).await?;
+            let claimed = claim_with(session, keys, config, held).await?;
             Ok::<_, GatewayError>((filter, claimed))
         };
         match attempt.await {
@@ -384,7 +503,7 @@ pub async fn drive(
     session: &mate_mesh::Session,
     keys: &Keys,
     config: &GatewayConfig,
-    token: u64,
+    token: &[u8],
     mut filter: ClockFilter,
     instance: u64,
     source: &mut dyn OperatorSource,
@@ -524,7 +643,8 @@ pub async fn drive(
             clock_offset_nanos: offset,
             enable: true,
             body: Some(v1::WholeBodyCommand::from(&body)),
-            claim_token: token,
+            claim_token: 0,
+            claim_token_v2: token.to_vec(),
         };
         if let Some(slot) = pacer.slot_nanos(target_tick) {
             arrivals.sent(seq, slot - (command.sent_wall_nanos as i64 + offset));

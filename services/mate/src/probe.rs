@@ -106,6 +106,7 @@ pub async fn run(
         device_id: request.device_id.clone(),
         operator: "probe".into(),
         session: request.session.clone(),
+        ..Default::default()
     };
     let claim_key = keys.control_claim_robot(request.other_robot);
     let claim_reply =

@@ -1,6 +1,7 @@
 //! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
 //! (`episode`), recorded files (`files`), training export (`export`), offline re-rendering (`render`), deployment
-//! (`deploy`), benchmarks (`bench`) and the catalog of tasks and robots (`catalog`).
+//! (`deploy`), benchmarks (`bench`), the catalog of tasks and robots (`catalog`) and the fuzz
+//! targets (`fuzz`).
 
 mod args;
 mod bench;
@@ -10,6 +11,7 @@ mod episode;
 mod export;
 mod files;
 mod foxglove;
+mod fuzz;
 mod render;
 mod report;
 mod serve;
@@ -72,6 +74,9 @@ pub enum Command {
     Tasks(catalog::Tasks),
     /// Robot files: `mate robot urdf <file>` writes one as URDF.
     Robot(catalog::Robot),
+    /// Run the fuzz targets (hostile commands, claims, episode control, render leases, scene
+    /// files) in-process; prints per target inputs, panics, NaN in the world and time.
+    Fuzz(fuzz::Fuzz),
 }
 
 impl Command {
@@ -101,6 +106,7 @@ impl Command {
             Command::Bench(c) => c.run().await,
             Command::Tasks(c) => c.run(),
             Command::Robot(c) => c.run(),
+            Command::Fuzz(c) => c.run(),
         }
     }
 }
