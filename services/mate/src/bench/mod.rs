@@ -7,8 +7,10 @@
 //! - batch ticks/s for 2 and 8 robots: the authority stepping, publishing and the recorder
 //!   writing, against the same world stepped and encoded with no mesh at all.
 //!
-//! Every figure is the median of `repeats` runs, interleaved.
+//! Every figure is the median of `repeats` runs, interleaved. The training export has its own
+//! bench ([`export`], `mate bench --export`).
 
+pub mod export;
 mod latency;
 
 use crate::inproc::{InProcessMesh, MeshPlan};

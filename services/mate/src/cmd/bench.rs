@@ -1,5 +1,6 @@
-//! `mate bench`: the mesh's benchmarks (`mate::bench`) and, with `--render-pool`, the offline
-//! re-render through the renderer pool (`mate_renderer::bench`).
+//! `mate bench`: the mesh's benchmarks (`mate::bench`); with `--render-pool`, the offline
+//! re-render through the renderer pool (`mate_renderer::bench`); with `--export`, the training
+//! export against x264 alone and LeRobot's writer (`mate::bench::export`).
 
 use super::args;
 use anyhow::Context;
@@ -18,20 +19,56 @@ pub struct Bench {
     /// episodes of --ticks ticks (150 if not given).
     #[arg(long)]
     render_pool: bool,
-    /// With --render-pool: each eye's image size, WxH.
+    /// With --render-pool or --export: each eye's image size, WxH.
     #[arg(long, default_value = "640x480")]
     image: String,
+    /// Only the training export (`mate export`): frames/s and x real time, parquet only and
+    /// with stereo video, rendering included and not, beside x264 alone on the same frames
+    /// and (with --lerobot-python) LeRobot's own writer; episodes of --ticks ticks (250 if
+    /// not given).
+    #[arg(long, conflicts_with = "render_pool")]
+    export: bool,
+    /// With --export: fixture episodes to export.
+    #[arg(long, default_value_t = 2)]
+    episodes: usize,
+    /// With --export: render worker threads.
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// With --export: a Python with LeRobot installed (e.g. `.venv/bin/python`), to time
+    /// LeRobot's writer on the same frames with the same codec in the same run.
+    #[arg(long)]
+    lerobot_python: Option<std::path::PathBuf>,
+}
+
+fn image_size(image: &str) -> anyhow::Result<(u32, u32)> {
+    image
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
+        .context("--image must be WxH, e.g. 640x480")
 }
 
 impl Bench {
     pub async fn run(self) -> anyhow::Result<()> {
         args::init_tracing("warn");
+        if self.export {
+            let (width_px, height_px) = image_size(&self.image)?;
+            let bench = mate::bench::export::ExportBench {
+                ticks: self.ticks.unwrap_or(250),
+                episodes: self.episodes,
+                repeats: self.repeats,
+                width_px,
+                height_px,
+                render_workers: self.workers,
+                lerobot_python: self.lerobot_python,
+            };
+            let report = tokio::task::spawn_blocking(move || mate::bench::export::run(&bench))
+                .await
+                .context("the export bench panicked")??;
+            print!("{report}");
+            return Ok(());
+        }
         if self.render_pool {
-            let (width_px, height_px) = self
-                .image
-                .split_once('x')
-                .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                .context("--image must be WxH, e.g. 640x480")?;
+            let (width_px, height_px) = image_size(&self.image)?;
             let report = mate_renderer::bench::run(&mate_renderer::bench::RenderPoolBench {
                 ticks: self.ticks.unwrap_or(150),
                 repeats: self.repeats,

@@ -34,7 +34,8 @@ pub struct Export {
     /// Which eyes become video features.
     #[arg(long, default_value = "stereo", value_parser = PossibleValuesParser::new(["none", "left", "stereo"]).map(|s| match s.as_str() { "none" => Eyes::None, "left" => Eyes::Left, _ => Eyes::Stereo }))]
     eyes: Eyes,
-    /// Dataset frames per second [default: the recording's tick rate, the only one supported].
+    /// Dataset frames per second: the tick rate or a rate that divides it (50 Hz ticks: 50, 25,
+    /// 10, 5, 2, 1; frame j is tick j·k) [default: the tick rate; with --append the dataset's].
     #[arg(long)]
     fps: Option<u32>,
     /// Video codec of the MP4 files.
@@ -49,7 +50,8 @@ pub struct Export {
     /// Replace an existing dataset.
     #[arg(long, conflicts_with = "append")]
     overwrite: bool,
-    /// Add to an existing dataset (refused: splits would stop being one range each).
+    /// Add the episodes to an existing dataset of the same format, fps and features (episodes
+    /// already in it are skipped and listed).
     #[arg(long)]
     append: bool,
     /// Print the summary as JSON.
