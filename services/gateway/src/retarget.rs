@@ -94,8 +94,9 @@ pub struct RetargetConfig {
     pub wrist_reach_m: f64,
     /// Operator-to-robot scale of XR hand displacements.
     pub arm_scale: f64,
-    /// Commanded pelvis height (m).
-    pub base_height_m: f64,
+    /// Commanded pelvis height (m); `None`: the robot file's standing height
+    /// (`standing_base_height_m`, 0.778 m for the G1).
+    pub base_height_m: Option<f64>,
 }
 
 impl Default for RetargetConfig {
@@ -107,7 +108,7 @@ impl Default for RetargetConfig {
             wrist_speed_mps: 0.25,
             wrist_reach_m: 0.3,
             arm_scale: 1.0,
-            base_height_m: 0.65,
+            base_height_m: None,
         }
     }
 }
@@ -174,6 +175,8 @@ pub struct Retargeter {
     calibration: Option<Calibration>,
     hand_open: [f64; HAND_JOINTS],
     hand_closed: [f64; HAND_JOINTS],
+    /// The pelvis height commanded (m): the config's, else the robot file's standing height.
+    base_height_m: f64,
 }
 
 impl Retargeter {
@@ -203,7 +206,12 @@ impl Retargeter {
                 j.default_rad + 0.8 * (far - j.default_rad)
             })
         });
+        let base_height_m = config
+            .base_height_m
+            .filter(|h| h.is_finite())
+            .unwrap_or_else(|| model.standing_base_height_m());
         Ok(Self {
+            base_height_m,
             solver,
             config,
             period_secs,
@@ -355,7 +363,7 @@ impl Retargeter {
             base_vx_mps: clamp_unit(base[0]) * cfg.max_vx_mps,
             base_vy_mps: clamp_unit(base[1]) * cfg.max_vy_mps,
             base_yaw_rate_radps: clamp_unit(base[2]) * cfg.max_yaw_rate_radps,
-            base_height_m: cfg.base_height_m,
+            base_height_m: self.base_height_m,
             body_target_rad: self.q_body,
             body_velocity_radps: qd,
             ..BodyCommand::default()
@@ -415,6 +423,12 @@ mod tests {
         let (cmd, report) = last.expect("steps");
         assert!((cmd.base_vx_mps - 0.6).abs() < 1e-12);
         assert!((cmd.base_yaw_rate_radps + 0.4).abs() < 1e-12);
+        // The pelvis stands at the robot file's height, not a literal.
+        let standing = RobotModel::builtin_g1()
+            .expect("g1")
+            .standing_base_height_m();
+        assert_eq!(cmd.base_height_m, standing);
+        assert!((standing - 0.778).abs() < 1e-9);
         assert!(!report.ik_failed);
         // Half a second at 0.25 m/s: the right wrist target moved 12.5 cm forward.
         let (_, right) = rt.wrist_targets();

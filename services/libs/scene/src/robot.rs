@@ -32,6 +32,34 @@ impl RobotFile {
     pub fn from_toml_str(text: &str) -> Result<Self, toml::de::Error> {
         toml::from_str(text)
     }
+
+    /// The hand joint targets of closure `closure` (0 open, 1 closed; clamped, NaN is open) by
+    /// the file's synergy, for the joints named `names` in order: each joint moves from its
+    /// `default_rad` towards its `closed_rad` (a joint without one, or unknown, stays at its
+    /// default, 0 if unknown).
+    pub fn hand_closure<'a>(
+        &self,
+        names: impl IntoIterator<Item = &'a str>,
+        closure: f64,
+    ) -> Vec<f64> {
+        let c = if closure.is_nan() {
+            0.0
+        } else {
+            closure.clamp(0.0, 1.0)
+        };
+        names
+            .into_iter()
+            .map(|name| {
+                self.joints
+                    .iter()
+                    .find(|j| j.name == name)
+                    .map_or(0.0, |j| {
+                        let closed = j.closed_rad.unwrap_or(j.default_rad);
+                        j.default_rad + c * (closed - j.default_rad)
+                    })
+            })
+            .collect()
+    }
 }
 
 /// `[robot]`.
@@ -178,6 +206,12 @@ pub struct JointSpec {
     pub default_rad: f64,
     /// PD gain hint.
     pub pd_hint: PdHintSpec,
+    /// Hand joints: the joint's angle with the hand fully closed, its part of the hand's
+    /// closure synergy (a closure `c` in [0, 1] commands `default_rad + c · (closed_rad −
+    /// default_rad)`, see [`RobotFile::hand_closure`]). Within the limits; body joints leave it
+    /// out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub closed_rad: Option<f64>,
 }
 
 /// `[[frames]]`.
@@ -218,6 +252,38 @@ mod tests {
         assert_eq!(file.robot.layout, Layout::G1Dof29Dex3);
         assert_eq!(file.joints.len(), 43);
         assert!(file.cameras.iter().any(|c| c.name == "head_camera"));
+    }
+
+    #[test]
+    fn the_g1_hands_close_by_a_per_joint_synergy_within_their_limits() {
+        let file = RobotFile::from_toml_str(G1).expect("g1.toml parses");
+        let hands: Vec<&JointSpec> = file
+            .joints
+            .iter()
+            .filter(|j| j.name.contains("_hand_"))
+            .collect();
+        assert_eq!(hands.len(), 14);
+        for j in &hands {
+            let closed = j.closed_rad.expect("every hand joint has closed_rad");
+            assert!(
+                (j.limits.lower_rad..=j.limits.upper_rad).contains(&closed),
+                "{}",
+                j.name
+            );
+        }
+        let names: Vec<&str> = hands.iter().map(|j| j.name.as_str()).collect();
+        let open = file.hand_closure(names.iter().copied(), 0.0);
+        let closed = file.hand_closure(names.iter().copied(), 1.0);
+        let half = file.hand_closure(names.iter().copied(), 0.5);
+        assert!(open.iter().zip(&hands).all(|(q, j)| *q == j.default_rad));
+        // Not one value for all: the joints close by different amounts.
+        let distinct: std::collections::BTreeSet<u64> =
+            closed.iter().map(|q| q.abs().to_bits()).collect();
+        assert!(distinct.len() >= 3, "{closed:?}");
+        for ((h, o), c) in half.iter().zip(&open).zip(&closed) {
+            assert!((h - 0.5 * (o + c)).abs() < 1e-12);
+        }
+        assert_eq!(file.hand_closure(names.iter().copied(), f64::NAN), open);
     }
 
     #[test]
