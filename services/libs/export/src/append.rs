@@ -325,6 +325,9 @@ fn stats_of(e: &Value) -> BTreeMap<String, Value> {
 
 type Loaded = (Vec<EpisodeMeta>, Vec<String>, BTreeMap<String, Stats>);
 
+/// A video key's columns: key, chunk and file indices, from and to timestamps.
+type VideoColumns = (String, Vec<i64>, Vec<i64>, Vec<f64>, Vec<f64>);
+
 fn load_v21(root: &Path) -> Result<Loaded, ExportError> {
     let path = root.join("meta/episodes.jsonl");
     let lines = read_jsonl(&path)?;
@@ -393,7 +396,7 @@ fn load_v30(root: &Path, video_keys: &[String]) -> Result<Loaded, ExportError> {
         let data_chunk = c.ints("data/chunk_index")?;
         let data_file = c.ints("data/file_index")?;
         let task_lists = c.lists("tasks")?;
-        let mut videos: Vec<(String, Vec<i64>, Vec<i64>, Vec<f64>, Vec<f64>)> = Vec::new();
+        let mut videos: Vec<VideoColumns> = Vec::new();
         for key in video_keys {
             videos.push((
                 key.clone(),

@@ -168,7 +168,7 @@ pub fn valid_fps(period_nanos: u64) -> Vec<u32> {
         .rev()
         .filter(|f| {
             let frame_nanos = 1_000_000_000u128 / u128::from(*f);
-            1_000_000_000u128 % u128::from(*f) == 0 && frame_nanos % period == 0
+            1_000_000_000u128.is_multiple_of(u128::from(*f)) && frame_nanos.is_multiple_of(period)
         })
         .collect()
 }

@@ -279,7 +279,7 @@ pub enum PixelInput {
 impl PixelInput {
     /// The input of an eye of `width`×`height`: 4:2:0 planes need even sizes.
     pub fn for_eye(width: u32, height: u32) -> Self {
-        if width % 2 == 0 && height % 2 == 0 {
+        if width.is_multiple_of(2) && height.is_multiple_of(2) {
             PixelInput::Yuv420
         } else {
             PixelInput::Rgb24
