@@ -52,10 +52,6 @@ impl Refusal {
 
 /// A sample's message, decoded by its key's schema.
 #[derive(Debug, Clone, PartialEq)]
-#[expect(
-    clippy::large_enum_variant,
-    reason = "one per sample, moved once into the writer: a box would only add an allocation"
-)]
 pub enum Message {
     /// `clock/tick`.
     Tick(v1::Tick),

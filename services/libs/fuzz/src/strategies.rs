@@ -346,7 +346,7 @@ pub enum LeaseInput {
     /// `RenderLease` bytes off the wire.
     Bytes(Vec<u8>),
     /// A lease with hostile fields.
-    Built(v1::RenderLease),
+    Built(Box<v1::RenderLease>),
 }
 
 fn rgb() -> BoxedStrategy<v1::Rgb> {
@@ -465,7 +465,7 @@ pub fn lease() -> BoxedStrategy<v1::RenderLease> {
 pub fn lease_input() -> BoxedStrategy<LeaseInput> {
     prop_oneof![
         1 => vec(any::<u8>(), 0..600).prop_map(LeaseInput::Bytes),
-        3 => lease().prop_map(LeaseInput::Built),
+        3 => lease().prop_map(|l| LeaseInput::Built(Box::new(l))),
     ]
     .boxed()
 }

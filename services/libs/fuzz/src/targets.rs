@@ -188,7 +188,7 @@ impl CommandBench {
             }
         }
         outcome.non_finite += non_finite_in(&format!("{:?}", self.world.world_state()));
-        if self.steps % STEPS_PER_RESET == 0 || outcome.non_finite > 0 {
+        if self.steps.is_multiple_of(STEPS_PER_RESET) || outcome.non_finite > 0 {
             self.world.reset(self.steps);
         }
         outcome
@@ -386,7 +386,7 @@ pub fn check_lease(input: &LeaseInput) -> Outcome {
             Ok(wire) => wire,
             Err(_) => return Outcome::REFUSED,
         },
-        LeaseInput::Built(wire) => wire.clone(),
+        LeaseInput::Built(wire) => wire.as_ref().clone(),
     };
     match mate_renderer::offline::Lease::try_from(wire) {
         Ok(lease) => {
