@@ -15,10 +15,6 @@ use mate_tests::{messages, task_episode, temp_dir, within};
 /// debounced over 3 frames and the release comes a tick after the hand opens.
 const EVENT_SLACK_TICKS: usize = 6;
 
-/// How long before the grasp assist attaches the hand may already touch the body (a hand
-/// reaches, touches, then closes).
-const TOUCH_BEFORE_GRASP_TICKS: usize = 50;
-
 /// One hold of a robot: the first and last recorded tick at which it holds `body`.
 #[derive(Debug, Clone)]
 struct Held {
@@ -124,13 +120,15 @@ async fn a_held_body_touches_its_hand_and_eais_sees_grasp_and_placement() {
                         .iter()
                         .any(|e| e.kind == kind && e.frame.abs_diff(at) <= EVENT_SLACK_TICKS)
                 };
-                // The acquisition is the touch that led to the grasp: at most a second before
-                // the hand closed on it, or within the debounce after.
-                let acquired = events.iter().any(|e| {
-                    e.kind == EventKind::Acquisition
-                        && e.frame + TOUCH_BEFORE_GRASP_TICKS >= h.first
-                        && e.frame <= h.first + EVENT_SLACK_TICKS
-                });
+                // The acquisition is the touch that led to the grasp: the hand touches the body,
+                // then closes on it (up to seconds later, e.g. while the partner still holds
+                // it); the debounced contact stays on from that acquisition through the grasp.
+                let acquired = events
+                    .iter()
+                    .filter(|e| e.frame <= h.first + EVENT_SLACK_TICKS)
+                    .filter(|e| e.kind.is_contact())
+                    .last()
+                    .is_some_and(|e| e.kind == EventKind::Acquisition);
                 let released = ended_holding || near(EventKind::Release, released_at);
                 // No release while the body is held (the old world put one at the grasp).
                 let spurious = events.iter().any(|e| {
@@ -138,10 +136,14 @@ async fn a_held_body_touches_its_hand_and_eais_sees_grasp_and_placement() {
                         && e.frame > h.first + EVENT_SLACK_TICKS
                         && e.frame + EVENT_SLACK_TICKS < released_at
                 });
+                let contact_events: Vec<_> =
+                    events.iter().filter(|e| e.kind.is_contact()).collect();
+                let first_on = robot.contact.iter().position(|c| *c);
                 report.push(format!(
                     "{task}: robot {r} held {} ticks {}..={}: hand contact on {touching}/{held}; \
                      acquisition near the grasp: {acquired}; release near tick {released_at}: \
-                     {released}; release while held: {spurious}",
+                     {released}; release while held: {spurious}; contact events \
+                     {contact_events:?}; contact first on at {first_on:?}",
                     h.body, h.first, h.last
                 ));
                 if touching + 2 < held || !acquired || !released || spurious {
