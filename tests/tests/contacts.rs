@@ -126,8 +126,7 @@ async fn a_held_body_touches_its_hand_and_eais_sees_grasp_and_placement() {
                 let acquired = events
                     .iter()
                     .filter(|e| e.frame <= h.first + EVENT_SLACK_TICKS)
-                    .filter(|e| e.kind.is_contact())
-                    .last()
+                    .rfind(|e| e.kind.is_contact())
                     .is_some_and(|e| e.kind == EventKind::Acquisition);
                 let released = ended_holding || near(EventKind::Release, released_at);
                 // No release while the body is held (the old world put one at the grasp).
