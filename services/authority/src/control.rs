@@ -111,25 +111,16 @@ pub(crate) fn scene_description(scene: &mate_scene::Scene) -> v1::SceneDescripti
     }
 }
 
-/// The robot description files under `sim-scenes/robots/`, recorded with every episode.
+/// The robot description files under `sim-scenes/robots/` (or their copies built into the
+/// binary), recorded with every episode.
 fn robot_files() -> Vec<v1::NamedFile> {
-    let dir = mate_scene::scene_dir().join("robots");
-    let Ok(entries) = std::fs::read_dir(&dir) else {
-        return Vec::new();
-    };
-    let mut files: Vec<v1::NamedFile> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .filter_map(|p| {
-            let name = format!("robots/{}", p.file_name()?.to_str()?);
-            Some(v1::NamedFile {
-                name,
-                text: std::fs::read_to_string(&p).ok()?,
-            })
+    mate_scene::list_scene_files("robots")
+        .into_iter()
+        .filter_map(|name| {
+            let (_, text) = mate_scene::read_scene_file(&name).ok()?;
+            Some(v1::NamedFile { name, text })
         })
-        .collect();
-    files.sort_by(|a, b| a.name.cmp(&b.name));
-    files
+        .collect()
 }
 
 /// The robot named by a per-robot control key (`control/claim/{r}`, `control/leave/{r}`).

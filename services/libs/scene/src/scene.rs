@@ -67,6 +67,7 @@
 //! scenes without robots, conditions naming unknown roles, bodies or stages, each with the
 //! offending entry named.
 
+use crate::source::scene_dir;
 use crate::task::{Failure, SceneArticulation, Stage, Success};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -366,42 +367,30 @@ fn check_vec(v: &[f64; 3], positive: bool) -> Result<(), &'static str> {
     Ok(())
 }
 
-/// The folder holding scene files: `$MATE_SCENES` if set, else the repository's `sim-scenes/`
-/// (as built), else `/usr/share/mate/sim-scenes` (container images).
-pub fn scene_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("MATE_SCENES") {
-        return PathBuf::from(dir);
-    }
-    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../sim-scenes");
-    if repo.is_dir() {
-        return repo;
-    }
-    PathBuf::from("/usr/share/mate/sim-scenes")
-}
-
-/// The task names of every scene file under [`scene_dir`] (file stems), sorted.
+/// The task names of every scene file (file stems, sorted): those of [`scene_dir`] if it exists,
+/// else the embedded ones ([`crate::source`]).
 pub fn scene_names() -> Vec<String> {
-    let Ok(entries) = std::fs::read_dir(scene_dir()) else {
-        return Vec::new();
-    };
-    let mut names: Vec<String> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
-        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_owned))
-        .collect();
-    names.sort();
-    names
+    crate::source::list_scene_files("")
+        .iter()
+        .filter_map(|n| n.strip_suffix(".toml").map(str::to_owned))
+        .collect()
 }
 
-/// Loads the scene of task `task` (a file stem under [`scene_dir`]) or a path to a `.toml` file.
+/// Loads the scene of task `task` (a scene file stem: from [`scene_dir`], else embedded) or a
+/// path to a `.toml` file.
 pub fn load_scene(task: &str) -> Result<Scene, SceneError> {
-    let path = if task.ends_with(".toml") {
-        PathBuf::from(task)
+    let read = if task.ends_with(".toml") {
+        let path = PathBuf::from(task);
+        std::fs::read_to_string(&path).map(|text| (path, text))
     } else {
-        scene_dir().join(format!("{task}.toml"))
+        crate::source::read_scene_file(&format!("{task}.toml"))
     };
-    let text = std::fs::read_to_string(&path).map_err(|source| SceneError::Read {
-        path: path.clone(),
+    let (path, text) = read.map_err(|source| SceneError::Read {
+        path: if task.ends_with(".toml") {
+            PathBuf::from(task)
+        } else {
+            scene_dir().join(format!("{task}.toml"))
+        },
         source,
     })?;
     Scene::from_toml_str(&text, &path)

@@ -157,11 +157,17 @@ impl ArticulatedWorld {
         world
     }
 
-    /// Loads the robot description from the scene folder (`robots/g1.toml`) and builds the
-    /// world.
+    /// Loads the robot description from the scene folder (`robots/g1.toml`, or its copy built
+    /// into the binary) and builds the world.
     pub fn open(scene: Scene, seed: u64) -> Result<Self, WorldError> {
-        let path = mate_scene::scene_dir().join("robots").join("g1.toml");
-        let model = RobotModel::load(&path).map_err(|source| WorldError::Robot {
+        let (path, text) = mate_scene::read_scene_file("robots/g1.toml").map_err(|source| {
+            let path = mate_scene::scene_dir().join("robots").join("g1.toml");
+            WorldError::Robot {
+                path: path.clone(),
+                source: mate_kinematics::ModelError::Io { path, source },
+            }
+        })?;
+        let model = RobotModel::from_toml_str(&text).map_err(|source| WorldError::Robot {
             path: path.clone(),
             source,
         })?;
