@@ -329,34 +329,19 @@ pub(super) fn command_section(view: &EpisodeView, counts: &mut Counts) -> String
 }
 
 pub(super) fn path_section(view: &EpisodeView, counts: &mut Counts) -> String {
-    let xs = view
+    // Everything drawn sets the extent: robot and object paths, both corners of each footprint.
+    let points: Vec<(f64, f64)> = view
         .robots
         .iter()
-        .flat_map(|r| r.path_m.iter().map(|p| p.0))
-        .chain(
-            view.footprints
-                .iter()
-                .flat_map(|f| [f.center_m.0 - f.half_m.0, f.center_m.0 + f.half_m.0]),
-        )
-        .chain(
-            view.object_paths_m
-                .values()
-                .flat_map(|p| p.iter().map(|q| q.0)),
-        );
-    let ys = view
-        .robots
-        .iter()
-        .flat_map(|r| r.path_m.iter().map(|p| p.1))
-        .chain(
-            view.footprints
-                .iter()
-                .flat_map(|f| [f.center_m.1 - f.half_m.1, f.center_m.1 + f.half_m.1]),
-        )
-        .chain(
-            view.object_paths_m
-                .values()
-                .flat_map(|p| p.iter().map(|q| q.1)),
-        );
+        .flat_map(|r| r.path_m.iter().copied())
+        .chain(view.footprints.iter().flat_map(|f| {
+            let ((cx, cy), (hx, hy)) = (f.center_m, f.half_m);
+            [(cx - hx, cy - hy), (cx + hx, cy + hy)]
+        }))
+        .chain(view.object_paths_m.values().flat_map(|p| p.iter().copied()))
+        .collect();
+    let xs = points.iter().map(|p| p.0);
+    let ys = points.iter().map(|p| p.1);
     let (x0, x1) = extent(xs).map_or((-1.0, 1.0), |(a, b)| (a - 0.3, b + 0.3));
     let (y0, y1) = extent(ys).map_or((-1.0, 1.0), |(a, b)| (a - 0.3, b + 0.3));
     let mut chart = Chart::equal_aspect(
