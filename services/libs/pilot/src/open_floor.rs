@@ -3,15 +3,20 @@
 //! function of tick, seed, robot and role only (it reads no state), which makes open-floor
 //! lockstep episodes reproducible bit for bit.
 //!
-//! The robot is the built-in G1 (`sim-scenes/robots/g1.toml`, as `mate_kinematics::G1_TOML`):
-//! the script commands its standing pelvis height and closes its hands by the file's per-joint
-//! closure synergy (`closed_rad` of each hand joint).
+//! The robot is the built-in G1 (`sim-scenes/robots/g1.toml`, as `mate_kinematics::G1_TOML`),
+//! simulated whole-body by the articulated world (`mate_world::open_world` gives every scene,
+//! the open floors included, the same G1 the tasks use): the script commands its standing
+//! pelvis height and base velocities through the same command path as every operator, and
+//! closes its hands by the file's per-joint closure synergy (`closed_rad` of each hand joint).
 
 use super::SplitMix64;
 use mate_kinematics::HAND_JOINT_NAMES;
 use mate_proto::domain::BodyCommand;
 use mate_scene::robot::RobotFile;
 use std::f64::consts::PI;
+
+/// The walker's yaw rate (rad/s): a circle of radius speed / yaw rate, 1.3–1.7 m.
+const WALKER_YAW_RATE_RADPS: f64 = 0.35;
 
 /// The built-in G1's standing pelvis height (m) and its hand joint targets, open and closed,
 /// in command order.
@@ -87,7 +92,7 @@ impl RoleScript {
             _ => {
                 if moving {
                     cmd.base_vx_mps = self.speed_mps;
-                    cmd.base_yaw_rate_radps = 0.35;
+                    cmd.base_yaw_rate_radps = WALKER_YAW_RATE_RADPS;
                 }
             }
         }
@@ -144,5 +149,76 @@ mod tests {
         assert!(q[3] < 0.0 && q[10] > 0.0, "{q:?}");
         let distinct: std::collections::BTreeSet<u64> = q.iter().map(|v| v.to_bits()).collect();
         assert!(distinct.len() > 4, "{q:?}");
+    }
+
+    fn base_xy(world: &dyn mate_world::World, robot: usize) -> [f64; 2] {
+        let p = world
+            .robot_state(robot)
+            .ok()
+            .and_then(|s| s.world_from_base)
+            .and_then(|p| p.position_m)
+            .expect("a robot state with a base pose");
+        [p.x, p.y]
+    }
+
+    fn body_xy(world: &dyn mate_world::World, name: &str) -> [f64; 2] {
+        let p = world
+            .world_state()
+            .bodies
+            .into_iter()
+            .find(|b| b.name == name)
+            .and_then(|b| b.world_from_body)
+            .and_then(|p| p.position_m)
+            .expect("the body is in the world state");
+        [p.x, p.y]
+    }
+
+    /// The roles do what the scene file says on the articulated G1, through `World::apply`:
+    /// the pusher's legs shove the crate ahead of it, the walker walks a circle of radius
+    /// speed / yaw rate (0.45–0.6 m/s at 0.35 rad/s: 1.3–1.7 m) and comes back near its start.
+    #[test]
+    fn on_the_articulated_g1_the_pusher_shoves_the_crate_and_the_walker_circles() {
+        let period = mate_proto::DEFAULT_PERIOD_SECS;
+        let mut world = mate_world::open_world("open-floor", 1).expect("open-floor opens");
+        let roles: Vec<String> = world
+            .scene()
+            .robots
+            .iter()
+            .map(|r| r.role.clone())
+            .collect();
+        assert_eq!(roles, ["pusher", "walker"]);
+        let scripts: Vec<RoleScript> = roles
+            .iter()
+            .enumerate()
+            .map(|(r, role)| RoleScript::new(role, 1, r as u32, period))
+            .collect();
+        let crate_start = body_xy(&*world, "crate");
+        let walker_start = base_xy(&*world, 1);
+        let walker = &scripts[1];
+        // One full turn after the walker starts moving.
+        let turn_ticks =
+            ((walker.pause_secs + 2.0 * PI / WALKER_YAW_RATE_RADPS) / period).round() as u64;
+        let mut farthest_m: f64 = 0.0;
+        for tick in 1..=turn_ticks {
+            for (r, script) in scripts.iter().enumerate() {
+                world.apply(r, &script.command(tick)).expect("robot exists");
+            }
+            world.step(period);
+            let p = base_xy(&*world, 1);
+            farthest_m = farthest_m.max((p[0] - walker_start[0]).hypot(p[1] - walker_start[1]));
+        }
+        let crate_end = body_xy(&*world, "crate");
+        assert!(
+            crate_end[0] > crate_start[0] + 0.5,
+            "the crate moved from {crate_start:?} to {crate_end:?}"
+        );
+        let radius_m = walker.speed_mps / WALKER_YAW_RATE_RADPS;
+        let back = base_xy(&*world, 1);
+        let gap_m = (back[0] - walker_start[0]).hypot(back[1] - walker_start[1]);
+        assert!(
+            farthest_m > 1.6 * radius_m && gap_m < 0.5 * radius_m,
+            "walker: radius {radius_m:.2} m, farthest {farthest_m:.2} m, back within {gap_m:.2} m"
+        );
+        assert!(world.outcome().is_none(), "{:?}", world.outcome());
     }
 }

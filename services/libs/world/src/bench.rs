@@ -1,80 +1,82 @@
-//! Physics tick benchmark: one 50 Hz tick of [`ArticulatedWorld`] for each task scene with its
-//! robots and for open floors with 2, 4 and 8 humanoids, with a breakdown of where the time goes
-//! (rapier step, the world's own bookkeeping after the step, building and encoding the states).
+//! Physics tick benchmark: one 50 Hz tick of a world (the articulated G1 that [`crate::open_world`]
+//! builds for every scene, or the old capsule [`ServoWorld`] as the baseline) under the same
+//! exercise, with a breakdown of where the articulated world's time goes (rapier step, the
+//! world's own bookkeeping after the step, building and encoding the states).
+//!
+//! The `physics_bench` example runs these rows in interleaved rounds beside MuJoCo on the same
+//! robot file (`bench/mujoco_tick.py`), so every figure it prints is a same-run ratio.
 
-use crate::{ArticulatedWorld, World, WorldError};
+use crate::{ArticulatedWorld, ServoWorld, World, WorldError};
 use mate_proto::DEFAULT_PERIOD_SECS;
 use mate_proto::domain::BodyCommand;
-use mate_scene::load_scene;
+use mate_scene::Scene;
 use prost::Message;
-use std::fmt;
 use std::time::Instant;
 
-/// Median timings of one scene (ms per tick).
+/// Physics substeps per tick of the articulated world (for the benchmark's header).
+pub const ARTICULATED_SUBSTEPS: usize = crate::humanoid::SUBSTEPS;
+
+/// Which world a row measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum BenchWorld {
+    /// The old support model: capsule bases and servo joints ([`ServoWorld`]), which open-floor
+    /// and bench-8 ran before they moved to the articulated G1. Kept only as this baseline.
+    Servo,
+    /// The world every scene runs ([`ArticulatedWorld`]).
+    Articulated,
+}
+
+impl BenchWorld {
+    /// A short name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Servo => "servo (old)",
+            Self::Articulated => "articulated",
+        }
+    }
+}
+
+/// Median timings of one scene in one world (ms per tick).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PhysicsBenchRow {
-    /// Scene (task name, or `open-floor xN`).
+    /// Scene (task name).
     pub scene: String,
+    /// The world measured.
+    pub world: BenchWorld,
     /// Humanoids in it.
     pub robots: usize,
     /// Median of the whole tick: apply, step, states built and encoded (ms).
     pub tick_ms: f64,
-    /// Median of the rapier step itself, all substeps (ms).
-    pub step_ms: f64,
-    /// Median of the world's work after the step: joints, colliders, contacts, grasps, task (ms).
-    pub bookkeeping_ms: f64,
+    /// Median of the rapier step itself, all substeps (ms; the articulated world only).
+    pub step_ms: Option<f64>,
+    /// Median of the world's work after the step: joints, colliders, contacts, grasps, task
+    /// (ms; the articulated world only).
+    pub bookkeeping_ms: Option<f64>,
     /// Median of building and encoding the robot and world states (ms).
     pub state_ms: f64,
+    /// The first tick at which the world reported an outcome, and the outcome's reason: a
+    /// diverged world stops stepping, and its later ticks cost nothing, so a row with one is
+    /// not a timing of the physics.
+    pub ended: Option<(usize, String)>,
+}
+
+impl PhysicsBenchRow {
     /// 20 ms divided by the median tick.
-    pub realtime_factor: f64,
-}
-
-/// Every row of one benchmark run.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PhysicsBench {
-    /// Ticks measured per scene.
-    pub ticks: usize,
-    /// One row per scene.
-    pub rows: Vec<PhysicsBenchRow>,
-}
-
-impl fmt::Display for PhysicsBench {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(
-            f,
-            "physics tick, medians of {} ticks (50 Hz, {} substeps), ms",
-            self.ticks,
-            crate::humanoid::SUBSTEPS
-        )?;
-        writeln!(
-            f,
-            "{:<26} {:>6} {:>8} {:>8} {:>8} {:>8} {:>9}",
-            "scene", "robots", "tick", "step", "book", "state", "x realtime"
-        )?;
-        for r in &self.rows {
-            writeln!(
-                f,
-                "{:<26} {:>6} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>9.1}",
-                r.scene,
-                r.robots,
-                r.tick_ms,
-                r.step_ms,
-                r.bookkeeping_ms,
-                r.state_ms,
-                r.realtime_factor
-            )?;
-        }
-        Ok(())
+    pub fn realtime_factor(&self) -> f64 {
+        DEFAULT_PERIOD_SECS * 1e3 / self.tick_ms.max(1e-9)
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median of `v` (the upper one of an even count; 0 when empty).
+pub fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v.get(v.len() / 2).copied().unwrap_or(0.0)
 }
 
-/// A moving command: walk slowly in a circle, swing the arms, open and close the hands.
-fn exercise(world: &ArticulatedWorld, r: usize, tick: usize) -> BodyCommand {
+/// The benchmark's exercise for robot `r` at `tick`: walk slowly in a circle (0.3 m/s, 0.3 rad/s),
+/// swing the arms, bend the elbows, open and close the hands every 1.5 s. `mujoco_tick.py`
+/// commands the same.
+pub fn exercise(r: usize, tick: usize) -> BodyCommand {
     let t = tick as f64 * DEFAULT_PERIOD_SECS;
     let mut c = BodyCommand {
         base_vx_mps: 0.3,
@@ -96,73 +98,97 @@ fn exercise(world: &ArticulatedWorld, r: usize, tick: usize) -> BodyCommand {
         let sign = if i < 7 { -1.0 } else { 1.0 };
         *q = sign * grip;
     }
-    let _ = world;
     c
 }
 
-fn run(world: &mut ArticulatedWorld, label: String, ticks: usize) -> PhysicsBenchRow {
-    let (mut tick, mut step, mut book, mut state) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+/// Per-tick samples of one run (ms).
+#[derive(Default)]
+struct Samples {
+    tick: Vec<f64>,
+    step: Vec<f64>,
+    book: Vec<f64>,
+    state: Vec<f64>,
+    ended: Option<(usize, String)>,
+}
+
+/// Runs `ticks` ticks of the exercise in `world`; `profile` reads the step's own split (s).
+fn run<W: World>(world: &mut W, ticks: usize, profile: impl Fn(&W) -> Option<[f64; 2]>) -> Samples {
+    let mut s = Samples::default();
     let robots = world.robot_count();
     for n in 0..ticks {
         let t0 = Instant::now();
         for r in 0..robots {
-            let c = exercise(world, r, n);
-            let _ = world.apply(r, &c);
+            let _ = world.apply(r, &exercise(r, n));
         }
         world.step(DEFAULT_PERIOD_SECS);
         let t1 = Instant::now();
         let mut bytes = 0;
         for r in 0..robots {
-            if let Ok(s) = world.robot_state(r) {
-                bytes += s.encode_to_vec().len();
+            if let Ok(state) = world.robot_state(r) {
+                bytes += state.encode_to_vec().len();
             }
         }
         bytes += world.world_state().encode_to_vec().len();
         std::hint::black_box(bytes);
         let _ = world.take_events();
         let t2 = Instant::now();
-        tick.push((t2 - t0).as_secs_f64() * 1e3);
-        state.push((t2 - t1).as_secs_f64() * 1e3);
-        step.push(world.last_step_profile[0] * 1e3);
-        book.push(world.last_step_profile[1] * 1e3);
+        s.tick.push((t2 - t0).as_secs_f64() * 1e3);
+        s.state.push((t2 - t1).as_secs_f64() * 1e3);
+        if let Some([step, book]) = profile(world) {
+            s.step.push(step * 1e3);
+            s.book.push(book * 1e3);
+        }
+        if s.ended.is_none()
+            && let Some((_, reason)) = world.outcome()
+        {
+            s.ended = Some((n, reason));
+        }
     }
-    let tick_ms = median(tick);
-    PhysicsBenchRow {
-        scene: label,
-        robots,
-        tick_ms,
-        step_ms: median(step),
-        bookkeeping_ms: median(book),
-        state_ms: median(state),
-        realtime_factor: DEFAULT_PERIOD_SECS * 1e3 / tick_ms.max(1e-9),
-    }
+    s
 }
 
-/// Runs `ticks` ticks of every scene in `tasks` and of open floors with each of `crowds`
-/// humanoids (robots on a 1.2 m grid, the open-floor scene's objects).
-pub fn bench_physics(
+/// Times `ticks` ticks of `scene` (seed 1) in `world`.
+pub fn bench_world(
+    world: BenchWorld,
+    scene: &Scene,
     ticks: usize,
-    tasks: &[&str],
-    crowds: &[usize],
-) -> Result<PhysicsBench, WorldError> {
-    let mut rows = Vec::new();
-    for task in tasks {
-        let mut world = ArticulatedWorld::open(load_scene(task)?, 1)?;
-        rows.push(run(&mut world, (*task).to_owned(), ticks));
-    }
-    for &n in crowds {
-        let mut scene = load_scene("open-floor")?;
-        let template = scene.robots[0].clone();
-        scene.robots = (0..n)
-            .map(|i| {
-                let mut r = template.clone();
-                r.spawn_m = [-2.0 + 1.2 * (i % 4) as f64, -3.0 + 1.5 * (i / 4) as f64];
-                r
+) -> Result<PhysicsBenchRow, WorldError> {
+    let samples = match world {
+        BenchWorld::Servo => run(&mut ServoWorld::new(scene.clone(), 1), ticks, |_| None),
+        // The split is the articulated world's own, read through the concrete type rather than
+        // widening the `World` trait for a benchmark.
+        BenchWorld::Articulated => {
+            run(&mut ArticulatedWorld::open(scene.clone(), 1)?, ticks, |w| {
+                Some(w.last_step_profile)
             })
-            .collect();
-        let mut world = ArticulatedWorld::open(scene, 1)?;
-        rows.push(run(&mut world, format!("open-floor x{n}"), ticks));
+        }
+    };
+    let profiled = !samples.step.is_empty();
+    Ok(PhysicsBenchRow {
+        scene: scene.scene.name.clone(),
+        world,
+        robots: scene.robots.len(),
+        tick_ms: median(samples.tick),
+        step_ms: profiled.then(|| median(samples.step)),
+        bookkeeping_ms: profiled.then(|| median(samples.book)),
+        state_ms: median(samples.state),
+        ended: samples.ended,
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_worlds_step_every_scene_row_with_its_robots() {
+        let scene = mate_scene::load_scene("open-floor").unwrap();
+        for world in [BenchWorld::Servo, BenchWorld::Articulated] {
+            let row = bench_world(world, &scene, 3).unwrap();
+            assert_eq!(row.robots, 2);
+            assert!(row.tick_ms > 0.0 && row.tick_ms.is_finite(), "{row:?}");
+            assert_eq!(row.step_ms.is_some(), world == BenchWorld::Articulated);
+        }
     }
-    Ok(PhysicsBench { ticks, rows })
 }

@@ -2,25 +2,26 @@
 //!
 //! The physics authority owns one [`World`] and drives it once per tick: apply every active
 //! robot's command (or hold), step, read back robot and world state and the events of the step.
-//! The trait is the seam where worlds of growing fidelity drop in. [`ArticulatedWorld`] is the
-//! one [`open_world`] builds for task scenes: whole-body G1 humanoids loaded from `sim-scenes/robots/g1.toml`
-//! (force-limited multibody arms and hands on a supported base), objects, hinged doors and
-//! carts on casters, with task stages, success and failure. [`ServoWorld`] is the first support
-//! model (a capsule base and servo joints), kept as the lightest world for comparisons.
-//! [`bench_physics`] measures tick times.
+//! [`open_world`] builds an [`ArticulatedWorld`] for every scene, the task scenes and the open
+//! floors (`open-floor`, `bench-8`) alike: whole-body G1 humanoids loaded from
+//! `sim-scenes/robots/g1.toml` (force-limited multibody arms and hands on a supported base),
+//! objects, hinged doors and carts on casters, with task stages, success and failure where the
+//! scene has them. [`ServoWorld`] (capsule bases, servo joints) is what the open floors ran
+//! before; nothing opens it any more, and it stays only as the "old world" baseline of the
+//! physics benchmark ([`bench`]: `cargo run --release -p mate-world --example physics_bench`,
+//! beside MuJoCo on the same robot file).
 //!
 //! Scenes, their files and their validation are `mate-scene`'s; this crate builds worlds from
 //! them. Every world is deterministic: the same scene, seed and command sequence give
 //! bit-identical states (rapier3d is built with `enhanced-determinism`, and randomization uses
 //! [`mate_rng::SplitMix64`]).
 
-mod bench;
+pub mod bench;
 mod clamp;
 mod humanoid;
 mod props;
 mod servo;
 
-pub use bench::{PhysicsBench, PhysicsBenchRow, bench_physics};
 pub use humanoid::ArticulatedWorld;
 pub use servo::ServoWorld;
 
@@ -88,12 +89,8 @@ pub trait World: Send + Sync {
 /// its initial state for `seed`.
 pub fn open_world(task: &str, seed: u64) -> Result<Box<dyn World>, WorldError> {
     let scene = load_scene(task)?;
-    // Task scenes (with stages or a success condition) get the articulated humanoids; the
-    // smoke-test floors keep the cheaper servo support model, which the mesh's own tests and
-    // benchmarks are measured on (see ARCHITECTURE.md, Decisions).
-    if scene.stages.is_empty() && scene.success.is_none() {
-        Ok(Box::new(ServoWorld::new(scene, seed)))
-    } else {
-        Ok(Box::new(ArticulatedWorld::open(scene, seed)?))
-    }
+    // Every scene runs the articulated G1, the open floors too: the mesh's own tests and the
+    // 8-robot figures are then about the robot the tasks use (issue 19). Scenes without stages
+    // or a success condition simply never end by outcome.
+    Ok(Box::new(ArticulatedWorld::open(scene, seed)?))
 }

@@ -5,7 +5,10 @@
 //! planar velocity and yaw rate track the command through force- and torque-limited impulses, so
 //! a robot that walks into an object pushes it through real contacts and is slowed by it. The 29
 //! body and 14 hand joints are rate-limited position servos within their limits; they carry no
-//! collision geometry yet. The articulated G1 replaces this support model in its own world type.
+//! collision geometry. The articulated G1 ([`crate::ArticulatedWorld`]) replaced it everywhere:
+//! `open-floor` and `bench-8` ran this world until issue 19. Nothing opens it now; it stays only
+//! as the "old world" baseline of the physics benchmark ([`crate::bench`]), so that what the
+//! whole-body physics costs is measured in the same run, not remembered.
 
 use crate::clamp::{CommandLimits, clamp_command};
 use crate::{World, WorldError, WorldEvent};
