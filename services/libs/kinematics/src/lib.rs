@@ -62,6 +62,7 @@
 
 pub mod bench;
 pub mod fk;
+pub mod gait;
 pub mod ik;
 pub mod layout;
 pub mod model;
