@@ -9,10 +9,12 @@
 //! - [`query`] asks a queryable and decodes its one reply;
 //! - [`Lane`] says which link of a multi-link router hop a message rides (its Zenoh priority);
 //! - [`clock`] holds the NTP-style offset estimation that gateways run against the authority;
-//! - [`Shutdown`] is the drain signal every service's `run` takes.
+//! - [`Shutdown`] is the drain signal every service's `run` takes;
+//! - [`health`] is each service's liveness and readiness, served for Kubernetes probes.
 
 pub mod clock;
 mod config;
+pub mod health;
 mod history;
 mod lane;
 pub mod panic;
