@@ -118,14 +118,22 @@ impl Ticker {
         })
     }
 
-    pub async fn run(&mut self, shutdown: Shutdown) -> Result<(), AuthorityError> {
+    /// Ticks episodes and serves control requests until `shutdown`, beating `health` on every
+    /// turn (each tick, each request, and at least every [`mate_mesh::health::BEAT_EVERY`]).
+    pub async fn run(
+        &mut self,
+        shutdown: Shutdown,
+        health: mate_mesh::health::Health,
+    ) -> Result<(), AuthorityError> {
         loop {
+            health.beat();
             if self.episode.is_some() {
                 self.tick_once(&shutdown).await?;
                 continue;
             }
             tokio::select! {
                 _ = shutdown.wait() => return Ok(()),
+                _ = tokio::time::sleep(mate_mesh::health::BEAT_EVERY) => {}
                 Some(request) = self.control_rx.recv() => self.on_control(request).await?,
                 Some(sample) = next_command(&mut self.commands, self.next_queue) => {
                     self.offer(sample);

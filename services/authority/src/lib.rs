@@ -45,6 +45,9 @@ pub struct AuthorityConfig {
     /// A claim whose gateway shows no sign (command, liveliness token, rejoin) for this long is
     /// dropped and its robot freed (s).
     pub claim_lease_secs: f64,
+    /// Serve `/livez` and `/readyz` here (e.g. `0.0.0.0:8081`; [`mate_mesh::health`]); `None`
+    /// (the default): no health endpoint.
+    pub health_listen: Option<String>,
     /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
@@ -61,6 +64,7 @@ impl Default for AuthorityConfig {
             history_secs: 30.0,
             history_max_bytes: mate_mesh::History::DEFAULT_MAX_BYTES as u64,
             claim_lease_secs: claims::DEFAULT_LEASE.as_secs_f64(),
+            health_listen: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -84,6 +88,9 @@ pub enum AuthorityError {
     /// A task of the authority panicked: the process should end and be restarted clean.
     #[error("a task of the authority panicked")]
     Panicked(#[from] mate_mesh::panic::Panicked),
+    /// The health endpoint could not start.
+    #[error("health endpoint")]
+    Health(#[from] mate_mesh::health::HealthError),
 }
 
 impl AuthorityConfig {
@@ -128,6 +135,16 @@ pub async fn run(
     shutdown: Shutdown,
 ) -> Result<(), AuthorityError> {
     config.validate()?;
+    let health = mate_mesh::health::Health::new("authority");
+    let health_server = mate_mesh::health::listen_if_configured(
+        config.health_listen.as_deref(),
+        &health,
+        &shutdown,
+    )
+    .await?;
+    if let Some(server) = &health_server {
+        tracing::info!("health endpoint on {}", server.url());
+    }
     let keys = mate_keyspace::Keys::new(&config.session)?;
     let world = mate_world::open_world(&config.task, 0)?;
     let (control_tx, control_rx) = tokio::sync::mpsc::channel(16);
@@ -139,9 +156,11 @@ pub async fn run(
     let _alive =
         mate_mesh::declare_alive(&session, &keys, mate_keyspace::Role::Authority, &config.id)
             .await?;
+    // Its queryables and its liveliness token are declared: peers can claim and start.
+    health.set_ready();
     tracing::info!(session = %config.session, task = %config.task, "authority ready");
     let tick_shutdown = shutdown.clone();
-    let tick_loop = tokio::spawn(async move { ticker.run(tick_shutdown).await });
+    let tick_loop = tokio::spawn(async move { ticker.run(tick_shutdown, health).await });
     let others = vec![
         (
             "control plane",

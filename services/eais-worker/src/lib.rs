@@ -35,6 +35,9 @@ pub struct EaisWorkerConfig {
     pub dataset: String,
     /// Where manifests are written (default: the folder of the episodes).
     pub out_dir: Option<PathBuf>,
+    /// Serve `/livez` and `/readyz` here (e.g. `0.0.0.0:8082`; [`mate_mesh::health`]); `None`
+    /// (the default): no health endpoint.
+    pub health_listen: Option<String>,
     /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
@@ -46,6 +49,7 @@ impl Default for EaisWorkerConfig {
             id: "eais-0".into(),
             dataset: "default".into(),
             out_dir: None,
+            health_listen: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -84,6 +88,9 @@ pub enum EaisWorkerError {
         #[source]
         source: std::io::Error,
     },
+    /// The health endpoint could not start.
+    #[error("health endpoint")]
+    Health(#[from] mate_mesh::health::HealthError),
 }
 
 /// Episode files named by `inputs`: files as given, folders expanded to their `*.mcap` files,
@@ -152,6 +159,16 @@ pub async fn run(
     session: mate_mesh::Session,
     shutdown: Shutdown,
 ) -> Result<(), EaisWorkerError> {
+    let health = mate_mesh::health::Health::new("eais-worker");
+    let health_server = mate_mesh::health::listen_if_configured(
+        config.health_listen.as_deref(),
+        &health,
+        &shutdown,
+    )
+    .await?;
+    if let Some(server) = &health_server {
+        tracing::info!("health endpoint on {}", server.url());
+    }
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let mut closed = subscribe(&session, keys.recording_closed_all(), 1024).await?;
     let publisher: Publisher<v1::SamplingManifest> =
@@ -159,10 +176,15 @@ pub async fn run(
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Eais, &config.id).await?;
     let mut files: Vec<PathBuf> = Vec::new();
     let mut cache = Some(signals::SignalCache::default());
+    // Subscribed to the closing episodes and declared: nothing else to wait for (the worker
+    // knows the files from their `EpisodeClosed` notices; it scans no folder).
+    health.set_ready();
     tracing::info!(dataset = %config.dataset, "EAIS worker ready");
     loop {
+        health.beat();
         let sample = tokio::select! {
             _ = shutdown.wait() => return Ok(()),
+            _ = tokio::time::sleep(mate_mesh::health::BEAT_EVERY) => continue,
             Some(sample) = closed.rx.recv() => sample,
         };
         let Ok(notice) = sample.decode::<v1::EpisodeClosed>() else {
@@ -183,12 +205,14 @@ pub async fn run(
             .unwrap_or_else(|| path.parent().map(Path::to_owned).unwrap_or_default());
         let batch = files.clone();
         let mut signal_cache = cache.take().unwrap_or_default();
-        // The computation is CPU work: keep it off the runtime's reactor threads.
-        let joined = tokio::task::spawn_blocking(move || {
-            let result = manifests_of(&mut signal_cache, &batch, &out_dir);
-            (signal_cache, result)
-        })
-        .await;
+        // The computation is CPU work: keep it off the runtime's reactor threads. A dataset
+        // can take longer than the stale bound: the loop beats while it waits.
+        let joined = health
+            .beat_while(tokio::task::spawn_blocking(move || {
+                let result = manifests_of(&mut signal_cache, &batch, &out_dir);
+                (signal_cache, result)
+            }))
+            .await;
         let result = match joined {
             Ok((signal_cache, result)) => {
                 cache = Some(signal_cache);

@@ -55,6 +55,9 @@ pub struct GatewayConfig {
     /// its robot back with the token it finds there; it writes every token it is given (mode
     /// 0600) and removes the file when it leaves.
     pub claim_token_file: Option<std::path::PathBuf>,
+    /// Serve `/livez` and `/readyz` here (e.g. `0.0.0.0:8081`; [`mate_mesh::health`]); `None`
+    /// (the default): no health endpoint.
+    pub health_listen: Option<String>,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -70,6 +73,7 @@ impl Default for GatewayConfig {
             connect_timeout_secs: 10.0,
             command_copies: 1,
             claim_token_file: None,
+            health_listen: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -111,6 +115,9 @@ pub enum GatewayError {
     /// `command_copies` is not 1 or 2.
     #[error("command_copies must be 1, 2 or 3, not {0}")]
     CommandCopies(u8),
+    /// The health endpoint could not start.
+    #[error("health endpoint")]
+    Health(#[from] mate_mesh::health::HealthError),
 }
 
 /// What a gateway did, reported when it stops.
@@ -208,8 +215,19 @@ pub async fn run(
     session: mate_mesh::Session,
     shutdown: Shutdown,
 ) -> Result<GatewayReport, GatewayError> {
+    let health = mate_mesh::health::Health::new("gateway");
+    let health_server = mate_mesh::health::listen_if_configured(
+        config.health_listen.as_deref(),
+        &health,
+        &shutdown,
+    )
+    .await?;
+    if let Some(server) = &health_server {
+        tracing::info!("health endpoint on {}", server.url());
+    }
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     let timeout = Duration::from_secs_f64(config.connect_timeout_secs);
+    health.set_not_ready("waiting for the authority");
     mate_mesh::wait_for_alive(&session, &keys, Role::Authority, 1, timeout).await?;
     let (mut filter, mut instance, period_nanos) = synced_clock(&session, &keys).await?;
     let mut claimed = claim_kept(&session, &keys, &config, instance).await?;
@@ -282,6 +300,7 @@ pub async fn run(
     let mut report = GatewayReport::default();
     let mut failure = None;
     loop {
+        health.set_ready();
         let driven = drive(
             &session,
             &keys,
@@ -293,6 +312,7 @@ pub async fn run(
             Some(&telemetry_tx),
             &mut report,
             shutdown.clone(),
+            &health,
         )
         .await;
         match driven {
@@ -306,9 +326,11 @@ pub async fn run(
         // Another authority answers (the one we claimed from restarted): it knows no claim, so
         // sync the clock afresh and claim again.
         tracing::info!(robot = config.robot, "a new authority: claiming again");
+        health.set_not_ready("the authority restarted: claiming again");
+        // Waiting for the new authority is this loop's work: it stays alive meanwhile.
         let rejoined = tokio::select! {
             _ = shutdown.wait() => None,
-            rejoined = rejoin(&session, &keys, &config, &claimed.claim_token_v2) => Some(rejoined),
+            rejoined = health.beat_while(rejoin(&session, &keys, &config, &claimed.claim_token_v2)) => Some(rejoined),
         };
         let Some(((new_filter, new_instance, _), new_claim)) = rejoined else {
             break;
@@ -497,7 +519,8 @@ pub const CLOCK_REFRESH: Duration = Duration::from_millis(250);
 /// The command loop: one command per target ([`pacer::Pacer`]), clock refreshed every
 /// [`CLOCK_REFRESH`], until `shutdown` or until another authority instance than `instance` answers the
 /// clock exchanges (the one claimed from restarted); counts go into `report`,
-/// and what it does is reported on `telemetry` (the console's status bar) when given.
+/// and what it does is reported on `telemetry` (the console's status bar) when given. Each
+/// turn of the loop beats `health`.
 #[allow(clippy::too_many_arguments)]
 pub async fn drive(
     session: &mate_mesh::Session,
@@ -510,6 +533,7 @@ pub async fn drive(
     telemetry: Option<&tokio::sync::watch::Sender<console::DriveTelemetry>>,
     report: &mut GatewayReport,
     shutdown: Shutdown,
+    health: &mate_mesh::health::Health,
 ) -> Result<DriveEnd, GatewayError> {
     let alive_id = format!("robot{}", config.robot);
     let _alive = mate_mesh::declare_alive(session, keys, Role::Gateway, &alive_id).await?;
@@ -566,6 +590,7 @@ pub async fn drive(
     // The newest tick heard: its episode and mode frame every command.
     let mut newest: Option<v1::Tick> = None;
     loop {
+        health.beat();
         let schedule =
             pacer::Schedule::from_estimate(clock_rx.borrow().as_ref()).learned(&arrivals);
         let send_in = pacer
@@ -573,6 +598,7 @@ pub async fn drive(
             .map(|at| Duration::from_nanos(at.saturating_sub(wall_nanos() as i64).max(0) as u64));
         let target = tokio::select! {
             _ = shutdown.wait() => break,
+            _ = tokio::time::sleep(mate_mesh::health::BEAT_EVERY) => None,
             Ok(answered_by) = &mut restarted => {
                 tracing::info!(robot = config.robot, instance = answered_by, "the authority restarted");
                 end = DriveEnd::AuthorityRestarted;

@@ -47,6 +47,9 @@ pub struct RecorderConfig {
     pub repair_every_ticks: u64,
     /// Fault injection for tests: drop this fraction of incoming samples (0 in production).
     pub inject_loss_fraction: f64,
+    /// Serve `/livez` and `/readyz` here (e.g. `0.0.0.0:8081`; [`mate_mesh::health`]); `None`
+    /// (the default): no health endpoint.
+    pub health_listen: Option<String>,
     /// How to join the mesh (`[mesh]`): the caller opens the session `run` takes from it.
     pub mesh: MeshConfig,
 }
@@ -60,6 +63,7 @@ impl Default for RecorderConfig {
             chunk_size_bytes: CHUNK_SIZE_BYTES,
             repair_every_ticks: 50,
             inject_loss_fraction: 0.0,
+            health_listen: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -91,6 +95,9 @@ pub enum RecorderError {
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Config(String),
+    /// The health endpoint could not start.
+    #[error("health endpoint")]
+    Health(#[from] mate_mesh::health::HealthError),
 }
 
 /// Runs the recorder until `shutdown`; an episode still open then is finalized as incomplete.
@@ -104,6 +111,16 @@ pub async fn run(
             "inject_loss_fraction must be in [0, 1) and chunk_size_bytes >= 1024".into(),
         ));
     }
+    let health = mate_mesh::health::Health::new("recorder");
+    let health_server = mate_mesh::health::listen_if_configured(
+        config.health_listen.as_deref(),
+        &health,
+        &shutdown,
+    )
+    .await?;
+    if let Some(server) = &health_server {
+        tracing::info!("health endpoint on {}", server.url());
+    }
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     std::fs::create_dir_all(&config.out_dir).map_err(|source| RecorderError::OutDir {
         path: config.out_dir.clone(),
@@ -115,14 +132,31 @@ pub async fn run(
     let (rx, stats, guard) = subscription.into_parts();
     let status = mate_mesh::Publisher::declare(&session, keys.recording_status()).await?;
     let _alive = mate_mesh::declare_alive(&session, &keys, Role::Recorder, &config.id).await?;
+    // Subscribed; ready if an episode file could be created now (a read-only or full volume
+    // is reported, not found at the next episode).
+    match writable(&config.out_dir) {
+        Ok(()) => health.set_ready(),
+        Err(err) => health.set_not_ready(format!(
+            "cannot write in {}: {err}",
+            config.out_dir.display()
+        )),
+    }
     tracing::info!(out = %config.out_dir.display(), "recorder ready");
     let handle = tokio::runtime::Handle::current();
     let writer = writer::Writer::new(config, keys, session.clone(), stats, status, handle);
     let thread_shutdown = shutdown.clone();
-    let thread =
-        mate_mesh::panic::spawn_watched("recorder-writer", move || writer.run(rx, thread_shutdown))
-            .map_err(RecorderError::Thread)?;
+    let thread = mate_mesh::panic::spawn_watched("recorder-writer", move || {
+        writer.run(rx, thread_shutdown, health)
+    })
+    .map_err(RecorderError::Thread)?;
     supervise(thread, guard, shutdown).await
+}
+
+/// Whether a file can be created in `dir`: one is, with a name no episode file has, and removed.
+fn writable(dir: &std::path::Path) -> std::io::Result<()> {
+    let probe = dir.join(format!(".mate-recorder-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"")?;
+    std::fs::remove_file(&probe)
 }
 
 /// Waits for `shutdown` or the end of the writer thread, whichever comes first; a panic of the

@@ -6,6 +6,7 @@ use crate::foxglove_view;
 use crate::manifest::{EpisodeFacts, scene_metadata};
 use crate::sample::{Admitted, MAX_EPISODE_TICKS, Message, Refusal, admit};
 use mate_keyspace::{Key, Keys};
+use mate_mesh::health::Health;
 use mate_mesh::{ChannelStats, Publisher, Received, Shutdown, error_chain, query, wall_nanos};
 use mate_proto::v1;
 use mcap::Attachment;
@@ -174,7 +175,8 @@ impl Writer {
 
     /// Writes until the channel closes or `shutdown`. A recorder (re)started while an episode runs
     /// needs no start-up check: the next tick of the unknown episode opens it from the history.
-    pub fn run(mut self, mut rx: Receiver<Received>, shutdown: Shutdown) {
+    /// Every turn (a sample, or half a second idle) beats `health`.
+    pub fn run(mut self, mut rx: Receiver<Received>, shutdown: Shutdown, health: Health) {
         let mut last_status = Instant::now();
         enum Next {
             Sample(Received),
@@ -182,6 +184,7 @@ impl Writer {
             Stop,
         }
         loop {
+            health.beat();
             let next = self.handle.block_on(async {
                 tokio::select! {
                     biased;

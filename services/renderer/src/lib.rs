@@ -77,6 +77,9 @@ pub struct RendererConfig {
     pub membership_poll_secs: f64,
     /// How often the calibration is re-published and the scene re-checked (s).
     pub calibration_every_secs: f64,
+    /// Serve `/livez` and `/readyz` here (e.g. `0.0.0.0:8081`; [`mate_mesh::health`]); `None`
+    /// (the default): no health endpoint.
+    pub health_listen: Option<String>,
     /// How to join the mesh.
     pub mesh: MeshConfig,
 }
@@ -92,6 +95,7 @@ impl Default for RendererConfig {
             jpeg_quality: 80,
             membership_poll_secs: 0.25,
             calibration_every_secs: 1.0,
+            health_listen: None,
             mesh: MeshConfig::default(),
         }
     }
@@ -109,6 +113,9 @@ pub enum RendererError {
     /// Settings that cannot work.
     #[error("invalid renderer settings: {0}")]
     Config(String),
+    /// The health endpoint could not start.
+    #[error("health endpoint")]
+    Health(#[from] mate_mesh::health::HealthError),
 }
 
 /// FNV-1a of the worker id and the robot index: stable across processes and versions.
@@ -278,7 +285,17 @@ fn render_thread(
     quality: i32,
     inbox: Inbox,
     out: tokio::sync::mpsc::Sender<Output>,
+    health: mate_mesh::health::Health,
 ) {
+    // Ready once a Vulkan device opens (a GPU, else lavapipe): a pod without one says so in its
+    // readiness rather than at its first frame. Scenes get devices of their own as they come.
+    match mate_render::Gpu::new(16, 16, 1) {
+        Ok(gpu) => {
+            tracing::info!(adapter = gpu.adapter(), "render device up");
+            health.set_ready();
+        }
+        Err(e) => health.set_not_ready(format!("no render device: {}", mate_mesh::error_chain(&e))),
+    }
     let mut live = match JpegEncoder::new(quality) {
         Ok(encoder) => LiveRenderer {
             stereo,
@@ -405,6 +422,16 @@ pub async fn run(
             config.fps
         )));
     }
+    let health = mate_mesh::health::Health::new("renderer");
+    let health_server = mate_mesh::health::listen_if_configured(
+        config.health_listen.as_deref(),
+        &health,
+        &shutdown,
+    )
+    .await?;
+    if let Some(server) = &health_server {
+        tracing::info!("health endpoint on {}", server.url());
+    }
     let keys = Keys::new(&config.session).map_err(MeshError::from)?;
     mate_keyspace::check_id("camera name", &config.camera).map_err(MeshError::from)?;
     let mut latest = subscribe_latest(&session, keys.world_state()).await?;
@@ -427,9 +454,10 @@ pub async fn run(
         leases: lease_rx,
         bell: bell_rx,
     };
+    let thread_health = health.clone();
     let thread = std::thread::Builder::new()
         .name(format!("render-{}", config.id))
-        .spawn(move || render_thread(id, stereo, quality, inbox, out_tx))
+        .spawn(move || render_thread(id, stereo, quality, inbox, out_tx, thread_health))
         .map_err(|e| RendererError::Render(e.to_string()))?;
     // Lease queries waiting for their chunk, by sequence number.
     let mut pending: BTreeMap<u64, zenoh::query::Query> = BTreeMap::new();
@@ -467,8 +495,10 @@ pub async fn run(
     let camera_frame = "head_camera";
     tracing::info!(id = %config.id, camera = %config.camera, fps = config.fps, "renderer ready");
     let result = loop {
+        health.beat();
         tokio::select! {
             _ = shutdown.wait() => break Ok(()),
+            _ = tokio::time::sleep(mate_mesh::health::BEAT_EVERY) => {}
             changed = members.changed() => {
                 if changed.is_ok() {
                     workers = members.borrow_and_update().clone();

@@ -8,11 +8,31 @@ use mate_gateway::operator::Operator;
 use mate_mesh::Mode;
 use std::path::PathBuf;
 
+/// `--health-listen`, the same on every service.
+#[derive(Args)]
+pub struct HealthArgs {
+    /// Serve the health probes on ADDR, e.g. 0.0.0.0:8081: `GET /livez` and `GET /readyz`,
+    /// 200 or 503 with a JSON body, from the service's own state. Port 0 takes a free port,
+    /// logged as `health endpoint on http://ADDR` [default: the config file's `health_listen`,
+    /// else no endpoint].
+    #[arg(long, value_name = "ADDR")]
+    health_listen: Option<String>,
+}
+
+impl HealthArgs {
+    /// The flag's address, else the config file's.
+    fn or(self, configured: Option<String>) -> Option<String> {
+        self.health_listen.or(configured)
+    }
+}
+
 /// `mate authority`.
 #[derive(Args)]
 pub struct Authority {
     #[command(flatten)]
     mesh: MeshArgs,
+    #[command(flatten)]
+    health: HealthArgs,
     /// TOML config (mate_authority::AuthorityConfig); flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -24,6 +44,7 @@ pub struct Authority {
 impl Authority {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_authority::AuthorityConfig = args::load_config(self.config.as_deref())?;
+        cfg.health_listen = self.health.or(cfg.health_listen);
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);
         if let Some(task) = self.task {
@@ -42,6 +63,8 @@ impl Authority {
 pub struct Gateway {
     #[command(flatten)]
     mesh: MeshArgs,
+    #[command(flatten)]
+    health: HealthArgs,
     /// TOML config (mate_gateway::GatewayConfig); flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -88,6 +111,7 @@ pub struct Gateway {
 impl Gateway {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_gateway::GatewayConfig = args::load_config(self.config.as_deref())?;
+        cfg.health_listen = self.health.or(cfg.health_listen);
         let (started_tx, started_rx) = tokio::sync::oneshot::channel();
         let operator = match (self.console, self.replay) {
             (Some(bind), _) => Operator::Console {
@@ -135,6 +159,8 @@ impl Gateway {
 pub struct Recorder {
     #[command(flatten)]
     mesh: MeshArgs,
+    #[command(flatten)]
+    health: HealthArgs,
     /// TOML config (mate_recorder::RecorderConfig); flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -146,6 +172,7 @@ pub struct Recorder {
 impl Recorder {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_recorder::RecorderConfig = args::load_config(self.config.as_deref())?;
+        cfg.health_listen = self.health.or(cfg.health_listen);
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);
         if let Some(out) = self.out {
@@ -164,6 +191,8 @@ impl Recorder {
 pub struct Renderer {
     #[command(flatten)]
     mesh: MeshArgs,
+    #[command(flatten)]
+    health: HealthArgs,
     /// Worker id, unique in the pool [default: the config file's, else `renderer-0`].
     #[arg(long)]
     id: Option<String>,
@@ -176,6 +205,7 @@ pub struct Renderer {
 impl Renderer {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_renderer::RendererConfig = args::load_config(self.config.as_deref())?;
+        cfg.health_listen = self.health.or(cfg.health_listen);
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);
         if let Some(id) = self.id {
@@ -194,6 +224,8 @@ impl Renderer {
 pub struct EaisWorker {
     #[command(flatten)]
     mesh: MeshArgs,
+    #[command(flatten)]
+    health: HealthArgs,
     /// TOML config (mate_eais_worker::EaisWorkerConfig); flags override it.
     #[arg(long)]
     config: Option<PathBuf>,
@@ -203,6 +235,7 @@ impl EaisWorker {
     pub async fn run(self) -> anyhow::Result<()> {
         let mut cfg: mate_eais_worker::EaisWorkerConfig =
             args::load_config(self.config.as_deref())?;
+        cfg.health_listen = self.health.or(cfg.health_listen);
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);
         let mesh = cfg.mesh.clone();
