@@ -99,7 +99,7 @@ fn session_second(robots: u32, camera_bytes: usize) -> Vec<(String, &'static str
 }
 
 /// Figures of one ingest comparison.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct IngestReport {
     /// Robots simulated.
     pub robots: u32,

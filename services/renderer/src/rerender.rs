@@ -40,7 +40,7 @@ pub mod threads;
 pub use crate::offline::FrameJob;
 pub use lease_book::LeaseBook;
 pub use pool::{PoolOptions, rerender_pool};
-pub use threads::{WorkerError, rerender};
+pub use threads::{WorkerError, rerender, rerender_with_progress};
 
 use mate_render::StereoConfig;
 use serde::Deserialize;

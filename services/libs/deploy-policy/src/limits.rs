@@ -35,7 +35,7 @@ pub const WORST_CAMERA_JPEG_BYTES: usize = 1_845_248;
 pub const DEFAULT_CHUNK_FRAMES: usize = 30;
 
 /// One size limit: the keys it covers, the messages it applies to, the bound and why.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct SizeLimit {
     /// Rule id (unique in a config).
     pub id: &'static str,
@@ -50,7 +50,7 @@ pub struct SizeLimit {
 }
 
 /// One minimum interval between a gateway's queries on some keys.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct QueryRate {
     /// Rule id.
     pub id: &'static str,

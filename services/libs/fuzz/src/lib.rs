@@ -84,13 +84,19 @@ pub struct Target {
     pub name: &'static str,
     /// What it feeds where.
     pub about: &'static str,
-    run: fn(u64, u64) -> Figures,
+    run: fn(u64, u64, &dyn Fn(u64)) -> Figures,
 }
 
 impl Target {
     /// Runs `cases` inputs drawn with `seed`.
     pub fn run(&self, cases: u64, seed: u64) -> Figures {
-        (self.run)(cases, seed)
+        (self.run)(cases, seed, &|_| {})
+    }
+
+    /// [`Target::run`], calling `on_input(inputs_done)` after each input (`mate fuzz`'s
+    /// progress bar).
+    pub fn run_with_progress(&self, cases: u64, seed: u64, on_input: &dyn Fn(u64)) -> Figures {
+        (self.run)(cases, seed, on_input)
     }
 }
 
@@ -100,23 +106,29 @@ pub fn all() -> Vec<Target> {
         Target {
             name: "command",
             about: "Command bytes → codec → authority inbox → servo world step (finite state)",
-            run: |cases, seed| {
+            run: |cases, seed, on_input| {
                 let mut bench = targets::CommandBench::new("open-floor");
-                draw("command", strategies::command_input(), cases, seed, |i| {
-                    bench.check(i)
-                })
+                draw_with_progress(
+                    "command",
+                    strategies::command_input(),
+                    cases,
+                    seed,
+                    on_input,
+                    |i| bench.check(i),
+                )
             },
         },
         Target {
             name: "command-g1",
             about: "as `command`, into the articulated G1 world of bottle-handoff",
-            run: |cases, seed| {
+            run: |cases, seed, on_input| {
                 let mut bench = targets::CommandBench::new("bottle-handoff");
-                draw(
+                draw_with_progress(
                     "command-g1",
                     strategies::command_input(),
                     cases,
                     seed,
+                    on_input,
                     |i| bench.check(i),
                 )
             },
@@ -124,12 +136,13 @@ pub fn all() -> Vec<Target> {
         Target {
             name: "claims",
             about: "claim / leave / lease sequences (wire and built) → Claims, invariants after each",
-            run: |cases, seed| {
-                draw(
+            run: |cases, seed, on_input| {
+                draw_with_progress(
                     "claims",
                     strategies::claim_script(),
                     cases,
                     seed,
+                    on_input,
                     |script| targets::check_claims(script),
                 )
             },
@@ -137,12 +150,13 @@ pub fn all() -> Vec<Target> {
         Target {
             name: "episode",
             about: "EpisodeControl bytes and EpisodeStart (names, huge ticks) → check_start",
-            run: |cases, seed| {
-                draw(
+            run: |cases, seed, on_input| {
+                draw_with_progress(
                     "episode",
                     strategies::episode_input(),
                     cases,
                     seed,
+                    on_input,
                     targets::check_episode,
                 )
             },
@@ -150,12 +164,13 @@ pub fn all() -> Vec<Target> {
         Target {
             name: "lease",
             about: "RenderLease bytes and built leases → offline::Lease::try_from",
-            run: |cases, seed| {
-                draw(
+            run: |cases, seed, on_input| {
+                draw_with_progress(
                     "lease",
                     strategies::lease_input(),
                     cases,
                     seed,
+                    on_input,
                     targets::check_lease,
                 )
             },
@@ -163,13 +178,14 @@ pub fn all() -> Vec<Target> {
         Target {
             name: "scene",
             about: "arbitrary text and mutated sim-scenes/ files → Scene::from_toml_str, describe",
-            run: |cases, seed| {
+            run: |cases, seed, on_input| {
                 let corpus = targets::SceneCorpus::load();
-                draw(
+                draw_with_progress(
                     "scene",
                     strategies::scene_input(corpus.len()),
                     cases,
                     seed,
+                    on_input,
                     |i| corpus.check(i),
                 )
             },
@@ -183,6 +199,18 @@ pub fn draw<S: Strategy>(
     strategy: S,
     cases: u64,
     seed: u64,
+    check: impl FnMut(&S::Value) -> Outcome,
+) -> Figures {
+    draw_with_progress(target, strategy, cases, seed, &|_| {}, check)
+}
+
+/// [`draw`], calling `on_input(inputs_done)` after each input.
+pub fn draw_with_progress<S: Strategy>(
+    target: &'static str,
+    strategy: S,
+    cases: u64,
+    seed: u64,
+    on_input: &dyn Fn(u64),
     mut check: impl FnMut(&S::Value) -> Outcome,
 ) -> Figures {
     let mut key = [0u8; 32];
@@ -218,6 +246,7 @@ pub fn draw<S: Strategy>(
             let shown: String = format!("{input:?}").chars().take(2_000).collect();
             figures.first_failure = Some(shown);
         }
+        on_input(figures.inputs);
     }
     figures.elapsed = started.elapsed();
     figures

@@ -50,8 +50,23 @@ pub fn rerender(
     output: &Path,
     options: &RenderOptions,
 ) -> Result<RenderReport, RerenderError> {
+    rerender_with_progress(input, cameras, appearance, output, options, &|_, _| {})
+}
+
+/// [`rerender`], calling `on_progress(frames_done, frames_total)` on the caller's thread each
+/// time a chunk's frames are kept (`mate render`'s progress bar).
+pub fn rerender_with_progress(
+    input: &Path,
+    cameras: &CamerasFile,
+    appearance: &Appearance,
+    output: &Path,
+    options: &RenderOptions,
+    on_progress: &dyn Fn(u64, u64),
+) -> Result<RenderReport, RerenderError> {
     let start = Instant::now();
     let job = prepare(input, cameras, appearance, options)?;
+    let frames_total: u64 = job.chunks.iter().map(|c| c.len() as u64).sum();
+    on_progress(0, frames_total);
     let book = Arc::new(Mutex::new(LeaseBook::new(
         job.chunks.len(),
         Duration::from_secs_f64(options.lease_secs),
@@ -105,6 +120,7 @@ pub fn rerender(
                             .iter()
                             .map(|f| (f.job, camera_frame_bytes(f, cameras))),
                     );
+                    on_progress(frames.len() as u64, frames_total);
                 }
             }
             WorkerMessage::Gone(worker, error) => {
