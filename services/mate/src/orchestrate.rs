@@ -214,23 +214,82 @@ impl fmt::Display for EpisodeResult {
 /// Seconds without an authority liveliness token after which a running episode is given up.
 pub const AUTHORITY_GONE_SECS: u64 = 3;
 
-/// Starts one episode on the mesh reachable from `session` and waits until its file is closed.
+/// How long [`run_episode`] waits for the authority, the recorder and the gateways to be in the
+/// session (`mate episode --wait-secs`).
+pub const PARTS_WAIT_SECS: f64 = 15.0;
+
+/// How long the authority has to answer the start request.
+const START_REPLY_SECS: u64 = 10;
+
+/// Starts one episode on the mesh reachable from `session` and waits until its file is closed,
+/// giving the parts [`PARTS_WAIT_SECS`] to appear.
 pub async fn run_episode(
     session: &mate_mesh::Session,
     keys: &Keys,
     request: &EpisodeRequest,
 ) -> anyhow::Result<EpisodeResult> {
-    let wait = Duration::from_secs(15);
-    wait_for_alive(session, keys, Role::Authority, 1, wait)
-        .await
-        .context("no authority in the session")?;
-    wait_for_alive(session, keys, Role::Recorder, 1, wait)
-        .await
-        .context("no recorder in the session")?;
+    run_episode_within(
+        session,
+        keys,
+        request,
+        Duration::from_secs_f64(PARTS_WAIT_SECS),
+    )
+    .await
+}
+
+/// What a missing part is called in the error, and what runs it.
+fn part(role: Role) -> (&'static str, &'static str) {
+    match role {
+        Role::Authority => ("physics authority", "mate authority"),
+        Role::Recorder => ("recorder", "mate recorder"),
+        Role::Gateway => ("gateway", "mate gateway"),
+        _ => ("service", "mate up"),
+    }
+}
+
+/// Waits up to `wait` for `count` live `role`s in the session, or says which is missing, for how
+/// long, and what to check.
+async fn wait_for_part(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    role: Role,
+    count: usize,
+    wait: Duration,
+) -> anyhow::Result<()> {
+    match wait_for_alive(session, keys, role, count, wait).await {
+        Ok(_) => Ok(()),
+        Err(mate_mesh::MeshError::NoReply { .. }) => {
+            let alive = alive_ids(session, keys, role)
+                .await
+                .map_or(0, |ids| ids.len());
+            let (name, command) = part(role);
+            let counted = if count > 1 {
+                format!("{count} {name}s ({alive} seen)")
+            } else {
+                format!("no {name}")
+            };
+            bail!(
+                "{counted} answered on session '{}' within {:.1} s: is `{command}` running with \
+                 the same --session and reachable through --connect?",
+                keys.session(),
+                wait.as_secs_f64()
+            )
+        }
+        Err(e) => Err(e).context("cannot read the session's liveliness tokens"),
+    }
+}
+
+/// [`run_episode`] giving the authority, the recorder and the gateways `wait` to appear.
+pub async fn run_episode_within(
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    request: &EpisodeRequest,
+    wait: Duration,
+) -> anyhow::Result<EpisodeResult> {
+    wait_for_part(session, keys, Role::Authority, 1, wait).await?;
+    wait_for_part(session, keys, Role::Recorder, 1, wait).await?;
     if request.gateways > 0 {
-        wait_for_alive(session, keys, Role::Gateway, request.gateways, wait)
-            .await
-            .context("gateways did not all connect")?;
+        wait_for_part(session, keys, Role::Gateway, request.gateways, wait).await?;
     }
     let mut events = subscribe(session, keys.world_events(), 65_536).await?;
     let mut closed = subscribe(session, keys.recording_closed_all(), 64).await?;
@@ -249,9 +308,16 @@ pub async fn run_episode(
         session,
         &keys.control_episode(),
         &start,
-        Duration::from_secs(10),
+        Duration::from_secs(START_REPLY_SECS),
     )
-    .await?;
+    .await
+    .with_context(|| {
+        format!(
+            "the physics authority of session '{}' did not answer the start request within \
+             {START_REPLY_SECS} s (is it still running?)",
+            keys.session()
+        )
+    })?;
     if !reply.ok {
         bail!("the authority refused to start: {}", reply.reason);
     }
@@ -272,7 +338,10 @@ pub async fn run_episode(
     let mut last_tick = None;
     while !notices.iter().any(|n| runs_to_end(n, &ended)) {
         tokio::select! {
-            _ = tokio::time::sleep_until(deadline) => bail!("episode {id} did not finish within {limit:?}"),
+            _ = tokio::time::sleep_until(deadline) => bail!(
+                "episode {id} did not finish within {:.0} s (30 s + 50 ms per tick): is the recorder still writing, and are the gateways connected?",
+                limit.as_secs_f64()
+            ),
             _ = liveness.tick(), if ended.is_none() => {
                 if !alive_ids(session, keys, Role::Authority).await?.is_empty() {
                     authority_seen = tokio::time::Instant::now();

@@ -6,14 +6,16 @@
 //! state and everything of `other_session`, and, as the control that shows it is connected at
 //! all, to read `own_robot`'s state. With `publish_other_session` it instead (also) publishes
 //! ticks into `other_session`, so that the cross-session read has something to miss; with
-//! `listen_only` it only counts what it receives (a trusted identity: the traffic exists). It prints
-//! one JSON object; the caller judges it (a refused claim, 0 samples where no access is given,
+//! `listen_only` it only counts what it receives (a trusted identity: the traffic exists). It returns
+//! a [`ProbeReport`] (`mate probe` prints it as text or, with `--json`, one line of JSON); the
+//! caller judges it (a refused claim, 0 samples where no access is given,
 //! and on the authority's side 0 commands of the probe's device received).
 
 use mate_keyspace::Keys;
 use mate_mesh::{Publisher, query, subscribe};
 use mate_proto::v1;
 use serde::Serialize;
+use std::fmt;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -54,6 +56,57 @@ pub struct ProbeReport {
     pub other_session_samples: u64,
     /// Ticks published into `other_session` (publish mode).
     pub other_session_published: u64,
+}
+
+impl ProbeReport {
+    /// Why this report shows nothing (`None` when it does): the probe's control (its own
+    /// robot's state; with `listen_only`, anything at all) got no sample in `request.secs`, so
+    /// the refusals it saw may only mean that there was no mesh to refuse. A publish-only run
+    /// has no control.
+    pub fn unconnected(&self, request: &ProbeRequest) -> Option<String> {
+        let heard = if request.publish_other_session {
+            return None;
+        } else if request.listen_only {
+            self.own_state_samples + self.other_state_samples + self.other_session_samples
+        } else {
+            self.own_state_samples
+        };
+        (heard == 0).then(|| {
+            let control = if request.listen_only {
+                format!(
+                    "no sample of session '{}' or '{}'",
+                    request.session, request.other_session
+                )
+            } else {
+                format!("no state of robot {}", request.own_robot)
+            };
+            format!(
+                "{control} arrived within {} s, so the probe shows nothing: is an episode \
+                 running on session '{}' (`mate authority` + `mate episode` with the same \
+                 --session), and is it reachable through --connect / --zenoh-config?",
+                request.secs, request.session
+            )
+        })
+    }
+}
+
+impl fmt::Display for ProbeReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "claim of the other robot   {}", self.claim_other)?;
+        writeln!(f, "commands put on it         {}", self.commands_put)?;
+        writeln!(f, "own robot state samples    {}", self.own_state_samples)?;
+        writeln!(f, "other robot state samples  {}", self.other_state_samples)?;
+        writeln!(
+            f,
+            "other session samples      {}",
+            self.other_session_samples
+        )?;
+        writeln!(
+            f,
+            "ticks published elsewhere  {}",
+            self.other_session_published
+        )
+    }
 }
 
 /// Runs the probe on `session`.

@@ -49,6 +49,7 @@ fn access_control_keeps_each_gateway_to_its_own_robot_and_session() {
             "-T".into(),
             service.into(),
             "probe".into(),
+            "--json".into(),
             "--secs".into(),
             "5".into(),
             "--device".into(),

@@ -159,15 +159,16 @@ fn lerobot_secs(python: &Path, root: &Path, scratch: &Path) -> anyhow::Result<(u
     ))
 }
 
-/// Runs the export bench and returns its report.
-pub fn run(bench: &ExportBench) -> anyhow::Result<String> {
+/// Runs the export bench and returns its report, calling `on_round(done)` after each of its
+/// `repeats` rounds.
+pub fn run(bench: &ExportBench, on_round: &dyn Fn(u64)) -> anyhow::Result<String> {
     let dir = tempdir()?;
-    let result = run_in(bench, &dir);
+    let result = run_in(bench, &dir, on_round);
     let _ = std::fs::remove_dir_all(&dir);
     result
 }
 
-fn run_in(bench: &ExportBench, dir: &Path) -> anyhow::Result<String> {
+fn run_in(bench: &ExportBench, dir: &Path, on_round: &dyn Fn(u64)) -> anyhow::Result<String> {
     let episodes = dir.join("episodes");
     std::fs::create_dir_all(&episodes)?;
     for e in 0..bench.episodes {
@@ -242,6 +243,7 @@ fn run_in(bench: &ExportBench, dir: &Path) -> anyhow::Result<String> {
                 }
             }
         }
+        on_round(r as u64 + 1);
     }
     let fps_f = f64::from(fps);
     let mut out = String::new();

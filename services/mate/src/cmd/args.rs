@@ -171,6 +171,16 @@ pub fn task(value: &str) -> Result<String, String> {
     ))
 }
 
+/// A duration flag in seconds: finite and not negative.
+pub fn secs(value: &str) -> Result<f64, String> {
+    match value.parse::<f64>() {
+        Ok(secs) if secs.is_finite() && secs >= 0.0 => Ok(secs),
+        _ => Err(format!(
+            "`{value}` is not a number of seconds (finite, >= 0)"
+        )),
+    }
+}
+
 /// `--task` where empty means "the authority's".
 pub fn task_or_empty(value: &str) -> Result<String, String> {
     if value.is_empty() {
@@ -191,5 +201,13 @@ mod tests {
         );
         assert_eq!(super::task("bottle-handoff").unwrap(), "bottle-handoff");
         assert_eq!(super::task_or_empty("").unwrap(), "");
+    }
+
+    #[test]
+    fn seconds_are_finite_and_not_negative() {
+        assert_eq!(super::secs("2.5").unwrap(), 2.5);
+        for bad in ["-1", "inf", "NaN", "soon"] {
+            assert!(super::secs(bad).is_err(), "{bad}");
+        }
     }
 }

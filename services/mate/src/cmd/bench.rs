@@ -38,6 +38,10 @@ pub struct Bench {
     /// LeRobot's writer on the same frames with the same codec in the same run.
     #[arg(long)]
     lerobot_python: Option<std::path::PathBuf>,
+    /// Print the figures as JSON instead of text (the mesh bench; --export and --render-pool
+    /// print text only).
+    #[arg(long, conflicts_with_all = ["render_pool", "export"])]
+    json: bool,
 }
 
 fn image_size(image: &str) -> anyhow::Result<(u32, u32)> {
@@ -61,9 +65,14 @@ impl Bench {
                 render_workers: self.workers,
                 lerobot_python: self.lerobot_python,
             };
-            let report = tokio::task::spawn_blocking(move || mate::bench::export::run(&bench))
-                .await
-                .context("the export bench panicked")??;
+            let bar = super::progress::bar(bench.repeats.max(1) as u64, "rounds", false);
+            let drawn = bar.clone();
+            let report = tokio::task::spawn_blocking(move || {
+                mate::bench::export::run(&bench, &|done| drawn.set_position(done))
+            })
+            .await
+            .context("the export bench panicked")??;
+            bar.finish_and_clear();
             print!("{report}");
             return Ok(());
         }
@@ -80,13 +89,20 @@ impl Bench {
             print!("{report}");
             return Ok(());
         }
-        let report = mate::bench::run(&mate::bench::BenchOptions {
+        let options = mate::bench::BenchOptions {
             ticks: self.ticks.unwrap_or(500),
             repeats: self.repeats,
             latency_samples: 2000,
-        })
-        .await?;
-        print!("{report}");
+        };
+        let bar = super::progress::bar(mate::bench::steps(&options), "steps", self.json);
+        let report = mate::bench::run(&options, &|done| bar.set_position(done)).await;
+        bar.finish_and_clear();
+        let report = report?;
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            print!("{report}");
+        }
         Ok(())
     }
 }

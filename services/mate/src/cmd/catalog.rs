@@ -75,20 +75,45 @@ enum RobotCommand {
         /// Write here instead of standard output.
         #[arg(short, long, value_name = "FILE")]
         out: Option<PathBuf>,
+        /// Print JSON (the file written, its robot, links, joints and size) instead of
+        /// nothing; needs --out, since the URDF itself is what standard output carries without.
+        #[arg(long, requires = "out")]
+        json: bool,
     },
+}
+
+/// What `mate robot urdf --out FILE --json` prints, counted in the URDF written.
+#[derive(serde::Serialize)]
+struct UrdfJson<'a> {
+    out: &'a std::path::Path,
+    robot: &'a str,
+    links: usize,
+    joints: usize,
+    bytes: usize,
 }
 
 impl Robot {
     pub fn run(self) -> anyhow::Result<()> {
         match self.what {
-            RobotCommand::Urdf { file, out } => {
+            RobotCommand::Urdf { file, out, json } => {
                 let model = mate_kinematics::RobotModel::load(&file)
                     .with_context(|| format!("robot file {}", file.display()))?;
                 let urdf = mate_urdf::to_urdf(&model);
-                match out {
-                    Some(path) => std::fs::write(&path, urdf)
-                        .with_context(|| format!("writing {}", path.display()))?,
-                    None => print!("{urdf}"),
+                let Some(path) = out else {
+                    print!("{urdf}");
+                    return Ok(());
+                };
+                std::fs::write(&path, &urdf)
+                    .with_context(|| format!("writing {}", path.display()))?;
+                if json {
+                    let shown = UrdfJson {
+                        out: &path,
+                        robot: model.name(),
+                        links: urdf.matches("<link ").count(),
+                        joints: urdf.matches("<joint ").count(),
+                        bytes: urdf.len(),
+                    };
+                    println!("{}", serde_json::to_string_pretty(&shown)?);
                 }
                 Ok(())
             }

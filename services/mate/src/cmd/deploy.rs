@@ -4,6 +4,8 @@
 
 use super::args::{self, MeshArgs};
 use clap::Args;
+use mate_deploy_policy::limits;
+use serde::Serialize;
 use std::path::PathBuf;
 
 /// `mate acl`.
@@ -21,20 +23,54 @@ pub struct Acl {
     /// Only print the message size and rate limits every generated config carries.
     #[arg(long)]
     print_limits: bool,
+    /// Print JSON (the limits with --print-limits; else the files written) instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `mate acl --print-limits --json` prints: the per-link bound of each side of the WAN,
+/// every per-key size limit and every gateway query rate.
+#[derive(Serialize)]
+struct LimitsJson {
+    /// `transport/link/rx/max_message_size` of the core router and its clients (bytes).
+    core_max_message_size_bytes: usize,
+    /// The same of the site routers and the gateways (bytes).
+    site_max_message_size_bytes: usize,
+    size_limits: Vec<limits::SizeLimit>,
+    query_rates: Vec<limits::QueryRate>,
 }
 
 impl Acl {
     pub fn run(self) -> anyhow::Result<()> {
         let assignment = mate_deploy_policy::Assignment::load(&self.assignment)?;
         if self.print_limits {
-            print!("{}", mate_deploy_policy::limits::describe(&assignment)?);
+            if self.json {
+                let keys = mate_keyspace::Keys::new(&assignment.session)?;
+                let shown = LimitsJson {
+                    core_max_message_size_bytes: limits::Side::Core.max_message_size(),
+                    site_max_message_size_bytes: limits::Side::Site.max_message_size(),
+                    size_limits: limits::size_limits(&keys),
+                    query_rates: limits::gateway_query_rates(&keys),
+                };
+                println!("{}", serde_json::to_string_pretty(&shown)?);
+            } else {
+                print!("{}", limits::describe(&assignment)?);
+            }
             return Ok(());
         }
         let Some(out) = self.out else {
             anyhow::bail!("--out is required");
         };
-        for path in mate_deploy_policy::write(&assignment, &self.tls_dir, &out)? {
-            println!("{}", path.display());
+        let written = mate_deploy_policy::write(&assignment, &self.tls_dir, &out)?;
+        if self.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&serde_json::json!({ "written": written }))?
+            );
+        } else {
+            for path in written {
+                println!("{}", path.display());
+            }
         }
         Ok(())
     }
@@ -57,8 +93,8 @@ pub struct Probe {
     /// Device id of the claim attempts.
     #[arg(long, default_value = "probe")]
     device: String,
-    /// How long to try (s).
-    #[arg(long, default_value_t = 4.0)]
+    /// How long to try (s); with no mesh to reach, the probe fails after this long.
+    #[arg(long, default_value_t = 4.0, value_parser = args::secs)]
     secs: f64,
     /// Only publish ticks into the other session (run with a trusted identity).
     #[arg(long)]
@@ -66,6 +102,9 @@ pub struct Probe {
     /// Only count what arrives (run with a trusted identity).
     #[arg(long)]
     listen_only: bool,
+    /// Print the report as one line of JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 impl Probe {
@@ -83,7 +122,17 @@ impl Probe {
             listen_only: self.listen_only,
         };
         let report = mate::probe::run(&session, &request).await?;
-        println!("{}", serde_json::to_string(&report)?);
+        let _ = session.close().await;
+        if self.json {
+            // One line: the container tests take the last line that starts with `{`.
+            println!("{}", serde_json::to_string(&report)?);
+        } else {
+            print!("{report}");
+        }
+        // A probe that heard nothing proves nothing: its refusals could be a missing mesh.
+        if let Some(why) = report.unconnected(&request) {
+            anyhow::bail!("{why}");
+        }
         Ok(())
     }
 }

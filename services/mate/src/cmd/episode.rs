@@ -5,7 +5,7 @@
 use super::args::{self, MeshArgs};
 use clap::Args;
 use mate::inproc::{InProcessMesh, MeshPlan};
-use mate::orchestrate::{EpisodeRequest, EpisodeResult, run_episode};
+use mate::orchestrate::{EpisodeRequest, EpisodeResult, run_episode, run_episode_within};
 use mate_keyspace::Keys;
 use mate_mesh::MeshConfig;
 use mate_proto::domain::Pacing;
@@ -61,6 +61,12 @@ impl Demo {
         let keys = Keys::new("demo")?;
         let mut results = Vec::new();
         let mut failure = None;
+        // One episode needs no bar: its own line follows in seconds.
+        let bar = if self.episodes > 1 {
+            super::progress::bar(self.episodes, "episodes", self.json)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
         for seed in self.seed..self.seed.saturating_add(self.episodes) {
             let request = EpisodeRequest {
                 task: self.task.clone(),
@@ -73,8 +79,9 @@ impl Demo {
             match run_episode(&session, &keys, &request).await {
                 Ok(result) => {
                     if !self.json {
-                        println!("{result}");
+                        bar.suspend(|| println!("{result}"));
                     }
+                    bar.inc(1);
                     results.push(result);
                 }
                 Err(e) => {
@@ -83,6 +90,7 @@ impl Demo {
                 }
             }
         }
+        bar.finish_and_clear();
         let stopped = mesh.stop().await;
         if self.json {
             let rows: Vec<_> = results.iter().map(EpisodeResult::to_json).collect();
@@ -169,6 +177,10 @@ pub struct Episode {
     /// Gateways that must be connected first.
     #[arg(long, default_value_t = 2)]
     gateways: usize,
+    /// How long to wait for the authority, the recorder and the gateways to be in the session
+    /// before giving up (s).
+    #[arg(long, default_value_t = mate::orchestrate::PARTS_WAIT_SECS, value_parser = args::secs)]
+    wait_secs: f64,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -186,7 +198,11 @@ impl Episode {
             gateways: self.gateways,
             wait_manifest: false,
         };
-        let result = run_episode(&session, &Keys::new(&self.mesh.session())?, &request).await?;
+        let keys = Keys::new(&self.mesh.session())?;
+        let wait = std::time::Duration::from_secs_f64(self.wait_secs);
+        let result = run_episode_within(&session, &keys, &request, wait).await;
+        let _ = session.close().await;
+        let result = result?;
         if self.json {
             println!("{}", serde_json::to_string_pretty(&result.to_json())?);
         } else {

@@ -101,18 +101,21 @@ impl Export {
             eais: !self.no_eais,
             render_workers: self.workers,
         };
-        let quiet = self.json;
-        let summary = mate_export::export(&self.inputs, &self.out, &options, &mut |p| {
-            if !quiet {
-                eprint!("\r{} {}/{}   ", p.stage, p.done, p.total);
+        // One bar, re-labelled per stage (episodes read, frames rendered and written).
+        let bar = super::progress::bar(0, "export", self.json);
+        let exported = mate_export::export(&self.inputs, &self.out, &options, &mut |p| {
+            if bar.message() != p.stage {
+                bar.set_message(p.stage.to_owned());
             }
-        })
-        .map_err(|e| anyhow::anyhow!(mate_export::video_error_chain(&e)))?;
+            bar.set_length(p.total as u64);
+            bar.set_position(p.done as u64);
+        });
+        bar.finish_and_clear();
+        let summary = exported.map_err(|e| anyhow::anyhow!(mate_export::video_error_chain(&e)))?;
         if self.json {
             println!("{}", serde_json::to_string_pretty(&summary)?);
             return Ok(());
         }
-        eprintln!();
         print!("{summary}");
         Ok(())
     }

@@ -2,6 +2,7 @@
 //! --check` (the authority's tick semantics re-run) and `eais` (the EAIS worker's manifest).
 
 use clap::Args;
+use serde::Serialize;
 use std::path::PathBuf;
 
 /// `mate inspect`.
@@ -60,6 +61,17 @@ pub struct Replay {
     /// Compare against the recording (the only mode so far); exit 1 on a mismatch.
     #[arg(long)]
     check: bool,
+    /// Print JSON (the replay report and whether it is identical) instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `mate replay --check --json` prints: the report, and the verdict the exit status gives.
+#[derive(Serialize)]
+struct ReplayJson<'a> {
+    #[serde(flatten)]
+    report: &'a mate_authority::replay::ReplayReport,
+    identical: bool,
 }
 
 impl Replay {
@@ -69,7 +81,15 @@ impl Replay {
             "only `mate replay --check <file>` is implemented"
         );
         let report = mate_authority::replay::replay_check(&self.file)?;
-        println!("{report}");
+        if self.json {
+            let shown = ReplayJson {
+                report: &report,
+                identical: report.identical(),
+            };
+            println!("{}", serde_json::to_string_pretty(&shown)?);
+        } else {
+            println!("{report}");
+        }
         if !report.identical() {
             std::process::exit(1);
         }
@@ -85,6 +105,16 @@ pub struct Recover {
     /// Output file (default: `<file stem>.recovered.mcap` beside it).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Print JSON (the file written and the verification of it) instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `mate recover --json` prints.
+#[derive(Serialize)]
+struct RecoverJson<'a> {
+    out: &'a std::path::Path,
+    verification: &'a mate_recorder::verify::Verification,
 }
 
 impl Recover {
@@ -93,8 +123,16 @@ impl Recover {
             .out
             .unwrap_or_else(|| self.file.with_extension("recovered.mcap"));
         let verdict = mate_recorder::verify::recover(&self.file, &out)?;
-        println!("{}", out.display());
-        print!("{verdict}");
+        if self.json {
+            let shown = RecoverJson {
+                out: &out,
+                verification: &verdict,
+            };
+            println!("{}", serde_json::to_string_pretty(&shown)?);
+        } else {
+            println!("{}", out.display());
+            print!("{verdict}");
+        }
         Ok(())
     }
 }
@@ -111,37 +149,65 @@ pub struct Eais {
     /// Also write the uniform-ablation manifest here.
     #[arg(long)]
     uniform: Option<PathBuf>,
+    /// Print a JSON summary (files written, episodes, robot entries, windows) instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// What `mate eais` wrote (`--json`; the text line says the same).
+#[derive(Serialize)]
+struct EaisSummary<'a> {
+    /// The manifest written.
+    output: &'a std::path::Path,
+    /// The uniform-ablation manifest written, if asked for.
+    uniform: Option<&'a std::path::Path>,
+    /// Episode files read.
+    files: usize,
+    /// Robot entries (one per robot of each readable episode) in the manifest.
+    robot_entries: usize,
+    /// Weighted windows over all entries.
+    windows: usize,
+    /// Draws planned over all entries (`EpisodeEntry::planned`).
+    planned_draws: usize,
+    /// Events found over all entries.
+    events: usize,
 }
 
 impl Eais {
     pub fn run(self) -> anyhow::Result<()> {
         let files = mate_eais_worker::episode_files(&self.inputs)?;
         anyhow::ensure!(!files.is_empty(), "no episode files in {:?}", self.inputs);
+        let bar = super::progress::bar(files.len() as u64, "episodes", self.json);
         let (eais, flat) = mate_eais_worker::manifest_for_files_with_progress(
             &files,
             &mate_eais::Params::default(),
-            |done, total| {
-                // A progress line on stderr, redrawn in place; quiet for tiny datasets.
-                if total >= 20 && (done % 10 == 0 || done == total) {
-                    eprint!("\rreading episodes {done}/{total}");
-                    if done == total {
-                        eprintln!();
-                    }
-                }
-            },
+            |done, _| bar.set_position(done as u64),
         )?;
+        bar.finish_and_clear();
         mate_eais_worker::write_manifest(&self.output, &eais)?;
-        if let Some(path) = self.uniform {
-            mate_eais_worker::write_manifest(&path, &flat)?;
+        if let Some(path) = &self.uniform {
+            mate_eais_worker::write_manifest(path, &flat)?;
         }
-        let windows: usize = eais.episodes.iter().map(|e| e.windows.len()).sum();
-        println!(
-            "{}: {} episodes, {} robot entries, {} weighted windows",
-            self.output.display(),
-            files.len(),
-            eais.episodes.len(),
-            windows
-        );
+        let summary = EaisSummary {
+            output: &self.output,
+            uniform: self.uniform.as_deref(),
+            files: files.len(),
+            robot_entries: eais.episodes.len(),
+            windows: eais.episodes.iter().map(|e| e.windows.len()).sum(),
+            planned_draws: eais.episodes.iter().map(|e| e.planned()).sum(),
+            events: eais.episodes.iter().map(|e| e.events.len()).sum(),
+        };
+        if self.json {
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+        } else {
+            println!(
+                "{}: {} episodes, {} robot entries, {} weighted windows",
+                summary.output.display(),
+                summary.files,
+                summary.robot_entries,
+                summary.windows
+            );
+        }
         Ok(())
     }
 }

@@ -1,7 +1,7 @@
 //! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
 //! (`episode`), recorded files (`files`), training export (`export`), offline re-rendering (`render`), deployment
 //! (`deploy`), benchmarks (`bench`), the catalog of tasks and robots (`catalog`) and the fuzz
-//! targets (`fuzz`).
+//! targets (`fuzz`); `progress` draws their progress bars.
 
 mod args;
 mod bench;
@@ -12,6 +12,7 @@ mod export;
 mod files;
 mod foxglove;
 mod fuzz;
+mod progress;
 mod render;
 mod report;
 mod serve;
@@ -108,5 +109,59 @@ impl Command {
             Command::Robot(c) => c.run(),
             Command::Fuzz(c) => c.run(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Every subcommand without an about and every argument without help, by path.
+    fn undocumented(command: &clap::Command, path: &str, gaps: &mut Vec<String>) {
+        for arg in command.get_arguments() {
+            // clap's own --help and --version carry clap's text.
+            if matches!(arg.get_id().as_str(), "help" | "version") {
+                continue;
+            }
+            if arg.get_help().is_none() && arg.get_long_help().is_none() {
+                gaps.push(format!("`{path}` argument `{}` has no help", arg.get_id()));
+            }
+        }
+        for sub in command.get_subcommands() {
+            let path = format!("{path} {}", sub.get_name());
+            if sub.get_about().is_none() && sub.get_long_about().is_none() {
+                gaps.push(format!("`{path}` has no about"));
+            }
+            undocumented(sub, &path, gaps);
+        }
+    }
+
+    #[test]
+    fn every_subcommand_and_flag_has_help() {
+        let mut command = crate::Cli::command();
+        command.build();
+        let mut gaps = Vec::new();
+        undocumented(&command, "mate", &mut gaps);
+        assert!(gaps.is_empty(), "undocumented:\n{}", gaps.join("\n"));
+    }
+
+    #[test]
+    fn the_command_tree_is_consistent() {
+        crate::Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn the_walk_finds_a_missing_help() {
+        // The check above must be able to fail: a command with one bare argument is reported.
+        let bare = clap::Command::new("t")
+            .about("a test")
+            .arg(clap::Arg::new("bare").long("bare"))
+            .subcommand(clap::Command::new("inner"));
+        let mut gaps = Vec::new();
+        undocumented(&bare, "t", &mut gaps);
+        assert_eq!(
+            gaps,
+            ["`t` argument `bare` has no help", "`t inner` has no about"]
+        );
     }
 }

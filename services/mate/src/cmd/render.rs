@@ -44,8 +44,19 @@ pub struct Render {
     /// With --pool: leases in flight per worker.
     #[arg(long, default_value_t = 2)]
     leases_per_worker: usize,
+    /// Print JSON (the output file and the render report) instead of text.
+    #[arg(long)]
+    json: bool,
     #[command(flatten)]
     mesh: MeshArgs,
+}
+
+/// What `mate render --json` prints.
+#[derive(serde::Serialize)]
+struct RenderJson<'a> {
+    out: &'a Path,
+    #[serde(flatten)]
+    report: &'a mate_renderer::rerender::RenderReport,
 }
 
 fn read(path: &Path) -> anyhow::Result<String> {
@@ -79,13 +90,25 @@ impl Render {
         };
         let report = if self.pool {
             let session = self.mesh.open().await?;
+            // The pool reports chunks done (its total is known only once the file is read).
+            let bar = super::progress::counter("chunks", self.json);
+            let (progress, done) = std::sync::mpsc::sync_channel::<u64>(64);
             let pool = PoolOptions {
                 min_workers: self.min_workers,
                 wait_secs: self.wait_secs,
                 leases_per_worker: self.leases_per_worker,
                 only_workers: Vec::new(),
-                progress: None,
+                progress: Some(progress),
             };
+            let drawn = bar.clone();
+            let drawer = std::thread::Builder::new()
+                .name("render-progress".into())
+                .spawn(move || {
+                    // Ends when the pool drops its sender, with the render.
+                    while let Ok(chunks) = done.recv() {
+                        drawn.set_position(chunks);
+                    }
+                })?;
             let keys = Keys::new(&self.mesh.session())?;
             let report = mate_renderer::rerender::rerender_pool(
                 &session,
@@ -98,16 +121,40 @@ impl Render {
                 &pool,
             )
             .await;
+            drop(pool);
+            let _ = drawer.join();
+            bar.finish_and_clear();
             let _ = session.close().await;
             report?
         } else {
+            let bar = super::progress::bar(0, "frames", self.json);
             // wgpu blocks: the thread mode runs off the async runtime.
-            tokio::task::block_in_place(|| {
-                mate_renderer::rerender::rerender(&file, &cameras, &appearance, &out, &options)
-            })?
+            let report = tokio::task::block_in_place(|| {
+                mate_renderer::rerender::rerender_with_progress(
+                    &file,
+                    &cameras,
+                    &appearance,
+                    &out,
+                    &options,
+                    &|done, total| {
+                        bar.set_length(total);
+                        bar.set_position(done);
+                    },
+                )
+            });
+            bar.finish_and_clear();
+            report?
         };
-        println!("{}", out.display());
-        println!("{report}");
+        if self.json {
+            let shown = RenderJson {
+                out: &out,
+                report: &report,
+            };
+            println!("{}", serde_json::to_string_pretty(&shown)?);
+        } else {
+            println!("{}", out.display());
+            println!("{report}");
+        }
         Ok(())
     }
 }

@@ -41,15 +41,13 @@ impl Report {
                 "--manifest is for one episode; a folder uses its own manifest.json"
             );
             let out = self.output.unwrap_or_else(|| dir.join("index.html"));
+            let bar = super::progress::bar(0, "episodes", self.json);
             let report = mate_report::folder_report(&dir, &out, |done, total| {
-                // A progress line on stderr, redrawn in place; quiet for small folders.
-                if total >= 20 && (done % 10 == 0 || done == total) {
-                    eprint!("\rreading episodes {done}/{total}");
-                    if done == total {
-                        eprintln!();
-                    }
-                }
-            })?;
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            });
+            bar.finish_and_clear();
+            let report = report?;
             if self.json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
                 return Ok(());
