@@ -21,11 +21,26 @@ spec:
         - name: authority
           image: mate-authority:release
           args: ["--session", "compose", "--mode", "client",
-                 "--zenoh-config", "/tls/client-authority.json5"]
+                 "--zenoh-config", "/tls/client-authority.json5",
+                 "--health-listen", "0.0.0.0:8081"]
+          ports:
+            - { name: health, containerPort: 8081, protocol: TCP }
+          # Ready once its control queryables and liveliness token are declared; alive while
+          # its tick loop turns (each tick, or every second between episodes; mate_mesh::health:
+          # stale after 30 s).
+          readinessProbe:
+            httpGet: { path: /readyz, port: health }
+            periodSeconds: 5
+          livenessProbe:
+            httpGet: { path: /livez, port: health }
+            periodSeconds: 10
+            failureThreshold: 3
           resources:
-            # The tick loop needs a whole core to hold 50 Hz with 8 robots.
+            # The tick loop needs a whole core to hold 50 Hz with 8 robots. The CPU limit is
+            # above the request so that CFS throttling (which stalls a whole quota period,
+            # 100 ms by default: five ticks) starts only beyond two cores.
             requests: { cpu: "1", memory: 256Mi }
-            limits: { memory: 1Gi }
+            limits: { cpu: "2", memory: 1Gi }
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:

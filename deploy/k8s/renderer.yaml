@@ -18,14 +18,27 @@ spec:
         - name: renderer
           image: mate-renderer:release
           args: ["--session", "compose", "--mode", "client",
-                 "--zenoh-config", "/tls/client-renderer.json5", "--id", "$(POD_NAME)"]
+                 "--zenoh-config", "/tls/client-renderer.json5", "--id", "$(POD_NAME)",
+                 "--health-listen", "0.0.0.0:8081"]
           env:
             - name: POD_NAME
               valueFrom:
                 fieldRef: { fieldPath: metadata.name }
+          ports:
+            - { name: health, containerPort: 8081, protocol: TCP }
+          # Ready once a Vulkan device opens (the node's GPU, else lavapipe on the CPU); alive
+          # while its frame loop turns (mate_mesh::health: stale after 30 s).
+          readinessProbe:
+            httpGet: { path: /readyz, port: health }
+            periodSeconds: 5
+          livenessProbe:
+            httpGet: { path: /livez, port: health }
+            periodSeconds: 10
+            failureThreshold: 3
           resources:
+            # The autoscaler's utilization is of the CPU request; lavapipe renders on the CPU.
             requests: { cpu: 500m, memory: 256Mi }
-            limits: { memory: 1Gi }
+            limits: { cpu: "2", memory: 1Gi }
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:

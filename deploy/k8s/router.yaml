@@ -22,12 +22,19 @@ spec:
           args: ["--zenoh-config", "/tls/router-core.json5"]
           ports:
             - { name: zenoh-tls, containerPort: 7447, protocol: TCP }
+          # `mate router` is a Zenoh session in router mode, with no REST or admin plugin
+          # enabled (and no health endpoint of a MATE service): the probes check that its TLS
+          # listener accepts connections.
           readinessProbe:
             tcpSocket: { port: zenoh-tls }
             periodSeconds: 5
+          livenessProbe:
+            tcpSocket: { port: zenoh-tls }
+            periodSeconds: 10
+            failureThreshold: 3
           resources:
             requests: { cpu: 250m, memory: 128Mi }
-            limits: { memory: 512Mi }
+            limits: { cpu: "1", memory: 512Mi }
           volumeMounts:
             - { name: tls, mountPath: /tls, readOnly: true }
       volumes:

@@ -16,6 +16,8 @@ kubectl=(${KUBECTL:-kubectl})
 declare -A config=(
   [router-core]=router-core.json5
   [authority]=client-authority.json5
+  [recorder]=client-recorder.json5
+  [eais-worker]=client-eais-worker.json5
   [renderer]=client-renderer.json5
 )
 for id in "${!config[@]}"; do

@@ -1,11 +1,15 @@
 //! Every deploy file is loaded by a test: Zenoh JSON5 configs by Zenoh itself, service configs
 //! by the loader `mate <service> --config` uses into their typed (deny_unknown_fields) configs,
-//! the Compose file and the Kubernetes manifests as YAML checked against what they must
-//! reference.
+//! the Compose file and the Kubernetes manifests ([`kubernetes`]) as YAML checked against what
+//! they must reference.
 
 use mate_deploy_policy::Assignment;
 use mate_tests::repo_root;
 use std::path::{Path, PathBuf};
+
+/// The Kubernetes manifests: images, flags, secrets, probes, the recorder's volume.
+#[path = "deploy_configs/kubernetes.rs"]
+mod kubernetes;
 
 #[test]
 fn every_zenoh_config_parses() {
@@ -275,80 +279,6 @@ fn the_compose_file_runs_the_whole_mesh_on_generated_configs() {
     }
 }
 
-#[test]
-fn every_kubernetes_manifest_parses_and_references_what_exists() {
-    let dir = repo_root().join("deploy/k8s");
-    let generated = generated_zenoh_configs();
-    let mut kinds = Vec::new();
-    let mut deployments = Vec::new();
-    for entry in std::fs::read_dir(&dir).expect("deploy/k8s") {
-        let path = entry.expect("entry").path();
-        if path.extension().is_none_or(|e| e != "yaml") {
-            continue;
-        }
-        for doc in yaml_docs(&path) {
-            let kind = doc["kind"]
-                .as_str()
-                .unwrap_or_else(|| panic!("{}: no kind", path.display()));
-            assert!(
-                doc["apiVersion"].as_str().is_some(),
-                "{}: no apiVersion",
-                path.display()
-            );
-            let name = doc["metadata"]["name"]
-                .as_str()
-                .expect("metadata.name")
-                .to_owned();
-            let mut named = Vec::new();
-            tls_configs_named(&doc, &mut named);
-            for config in named {
-                assert!(
-                    generated.contains(&config),
-                    "{}: /tls/{config} is not generated",
-                    path.display()
-                );
-            }
-            if kind == "Deployment" {
-                let selector = &doc["spec"]["selector"]["matchLabels"];
-                let labels = &doc["spec"]["template"]["metadata"]["labels"];
-                for (k, v) in selector.as_mapping().expect("selector") {
-                    assert_eq!(
-                        &labels[k], v,
-                        "{name}: the selector must match the pod labels"
-                    );
-                }
-                deployments.push(name.clone());
-            }
-            if kind == "HorizontalPodAutoscaler" {
-                let target = doc["spec"]["scaleTargetRef"]["name"]
-                    .as_str()
-                    .expect("target")
-                    .to_owned();
-                kinds.push(format!("hpa->{target}"));
-            }
-            kinds.push(format!("{kind}/{name}"));
-        }
-    }
-    for needed in [
-        "Deployment/router-core",
-        "Service/router-core",
-        "Deployment/authority",
-        "Deployment/renderer",
-        "HorizontalPodAutoscaler/renderer",
-    ] {
-        assert!(
-            kinds.iter().any(|k| k == needed),
-            "deploy/k8s lacks {needed}: {kinds:?}"
-        );
-    }
-    for k in kinds.iter().filter_map(|k| k.strip_prefix("hpa->")) {
-        assert!(
-            deployments.iter().any(|d| d == k),
-            "the autoscaler targets a missing Deployment {k}"
-        );
-    }
-}
-
 /// `${NAME:-default}` → `default`, as Compose reads it with `NAME` unset.
 fn compose_defaults(text: &str) -> String {
     let mut out = String::new();
@@ -447,105 +377,6 @@ fn every_container_mounts_only_its_own_key_and_the_ca_certificate() {
             "site-probe=gateway-alice",
         ]
     );
-}
-
-/// Each pod mounts its own identity's secret, read-only with mode 0400, and of it only the CA
-/// certificate, its key and certificate and its config; the images are the release ones.
-#[test]
-fn every_pod_mounts_only_its_own_secret_and_runs_a_release_image() {
-    let dir = repo_root().join("deploy/k8s");
-    let mut pods = Vec::new();
-    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .expect("deploy/k8s")
-        .map(|e| e.expect("entry").path())
-        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
-        .collect();
-    paths.sort();
-    for path in paths {
-        for doc in yaml_docs(&path) {
-            if doc["kind"].as_str() != Some("Deployment") {
-                continue;
-            }
-            let name = doc["metadata"]["name"].as_str().expect("name").to_owned();
-            let pod = &doc["spec"]["template"]["spec"];
-            let containers = pod["containers"].as_sequence().expect("containers");
-            assert_eq!(containers.len(), 1, "{name}");
-            let container = &containers[0];
-            let image = container["image"].as_str().expect("image");
-            assert!(
-                image.ends_with(":release"),
-                "{name} runs {image}: pods run the release build (build-images.sh --release)"
-            );
-            let args: Vec<&str> = container["args"]
-                .as_sequence()
-                .expect("args")
-                .iter()
-                .filter_map(|a| a.as_str())
-                .collect();
-            let at = args
-                .iter()
-                .position(|a| *a == "--zenoh-config")
-                .expect("--zenoh-config");
-            let config = args[at + 1]
-                .strip_prefix("/tls/")
-                .expect("a config under /tls");
-            let id = identity_of(config);
-            let volumes = pod["volumes"].as_sequence().expect("volumes");
-            assert_eq!(volumes.len(), 1, "{name}: the TLS volume only");
-            let secret = &volumes[0]["secret"];
-            assert_eq!(
-                secret["secretName"].as_str(),
-                Some(&*format!("mate-tls-{id}")),
-                "{name}"
-            );
-            assert_eq!(secret["defaultMode"].as_u64(), Some(0o400), "{name}");
-            let mut items: Vec<(String, String)> = secret["items"]
-                .as_sequence()
-                .unwrap_or_else(|| panic!("{name}: the secret's files are listed"))
-                .iter()
-                .map(|i| {
-                    let key = i["key"].as_str().expect("key").to_owned();
-                    let path = i["path"].as_str().expect("path").to_owned();
-                    (key, path)
-                })
-                .collect();
-            items.sort();
-            let mut expected: Vec<(String, String)> = [
-                "ca.crt".to_owned(),
-                format!("{id}.crt"),
-                format!("{id}.key"),
-                config.to_owned(),
-            ]
-            .into_iter()
-            .map(|f| (f.clone(), f))
-            .collect();
-            expected.sort();
-            assert_eq!(items, expected, "{name}");
-            let mounts = container["volumeMounts"]
-                .as_sequence()
-                .expect("volumeMounts");
-            assert_eq!(mounts.len(), 1, "{name}");
-            assert_eq!(mounts[0]["mountPath"].as_str(), Some("/tls"), "{name}");
-            assert_eq!(mounts[0]["readOnly"].as_bool(), Some(true), "{name}");
-            pods.push(format!("{name}={id}"));
-        }
-    }
-    assert_eq!(
-        pods,
-        [
-            "authority=authority",
-            "renderer=renderer",
-            "router-core=router-core"
-        ]
-    );
-    // secrets.sh makes exactly these secrets, from the same files.
-    let script = std::fs::read_to_string(dir.join("secrets.sh")).expect("secrets.sh");
-    for id in ["router-core", "authority", "renderer"] {
-        assert!(
-            script.contains(&format!("[{id}]=")),
-            "secrets.sh lacks {id}"
-        );
-    }
 }
 
 /// `gen-certs.sh`: the CA's key is written only to its own folder (mode 700, the key 600),
