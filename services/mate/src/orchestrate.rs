@@ -264,7 +264,7 @@ async fn wait_for_part(
                 .map_or(0, |ids| ids.len());
             let (name, command) = part(role);
             let counted = if count > 1 {
-                format!("{count} {name}s ({alive} seen)")
+                format!("only {alive} of {count} {name}s")
             } else {
                 format!("no {name}")
             };
