@@ -11,9 +11,10 @@
 //! One stride of [`GaitConfig::stride_secs`] is one step of each foot. With a stance fraction β
 //! (≥ 0.5), each half stride starts with a double-support interval of `β − 0.5` strides, then one
 //! foot swings for `1 − β` strides: `[0, d)` both feet down, `[d, ½)` the leading foot swings,
-//! `[½, ½ + d)` both down, `[½ + d, 1)` the other foot swings. A walk starts in double support
-//! and ends in it: the gait stops once both feet have been put down with an idle command (placed
-//! under the hips), so starting and stopping never drag a foot.
+//! `[½, ½ + d)` both down, `[½ + d, 1)` the other foot swings. A walk starts from standing
+//! (both feet down) with a shortened first step (see [`WALK_START_PHASE`]) and ends in double
+//! support: the gait stops once both feet have been put down with an idle command (placed under
+//! the hips), so starting and stopping never drag a foot.
 //!
 //! # Feet
 //! A stance foot is held where it was put down, in the world frame: every tick the leg IK runs
@@ -54,6 +55,11 @@ const IK_MAX_ITERATIONS: usize = 30;
 const IK_TOLERANCE: f64 = 1e-9;
 /// Levenberg damping of the IK (squared), so that a straight knee (a singular leg) stays finite.
 const IK_DAMPING_SQ: f64 = 1e-8;
+/// The stride phase a walk starts at: the leading foot lifts at once and the trailing foot, which
+/// stays down while the base goes from a standstill to full speed, is down for 0.38 strides, not
+/// 0.6 (its foot would run out of reach: measured 10 cm of slide at 0.4 m/s). The first step
+/// is half a step, and its swing that much shorter.
+const WALK_START_PHASE: f64 = 0.22;
 /// Largest joint change of one Newton iteration (rad): a far target is approached in steps.
 const IK_MAX_STEP_RAD: f64 = 0.3;
 /// The knee index in a leg chain, and the least bend the IK gives it (rad). A straight knee is
@@ -347,6 +353,8 @@ struct Foot {
     world_from_sole: Isometry3<f64>,
     /// The sole's pose at lift-off.
     liftoff: Isometry3<f64>,
+    /// The stride phase the swing started from.
+    swing_from: f64,
     swinging: bool,
     q: [f64; LEG_JOINTS],
 }
@@ -399,6 +407,7 @@ impl Gait {
         let feet = [0, 1].map(|s| Foot {
             world_from_sole: world_from_base * base_from_standing_sole[s],
             liftoff: world_from_base * base_from_standing_sole[s],
+            swing_from: 0.0,
             swinging: false,
             q: legs[s].default_rad,
         });
@@ -506,7 +515,7 @@ impl Gait {
         let idle = self.is_idle(cmd);
         if !self.walking && (!idle || self.needs_restep(world_from_base)) {
             self.walking = true;
-            self.phase = 0.0;
+            self.phase = WALK_START_PHASE;
             self.idle_touchdowns = 0;
             // Step first with the foot on the side the robot moves or turns towards.
             self.first = usize::from(
@@ -541,6 +550,8 @@ impl Gait {
                     let (a, b) = self.swing_window(s);
                     if !self.feet[s].swinging && (a..b).contains(&phase) {
                         self.feet[s].liftoff = self.feet[s].world_from_sole;
+                        self.feet[s].swing_from =
+                            (phase - dt_secs / self.config.stride_secs).max(a);
                         self.feet[s].swinging = true;
                     }
                 }
@@ -550,10 +561,10 @@ impl Gait {
             if !self.feet[s].swinging {
                 continue;
             }
-            let (a, _) = self.swing_window(s);
-            let swing_secs = (1.0 - self.config.stance_fraction) * self.config.stride_secs;
-            let progress =
-                ((self.phase - a) * self.config.stride_secs / swing_secs).clamp(0.0, 1.0);
+            let (_, b) = self.swing_window(s);
+            let from = self.feet[s].swing_from;
+            let swing_secs = (b - from) * self.config.stride_secs;
+            let progress = ((self.phase - from) / (b - from).max(1e-9)).clamp(0.0, 1.0);
             let target =
                 self.touchdown_target(s, world_from_base, cmd, (1.0 - progress) * swing_secs);
             self.feet[s].world_from_sole = swing_pose(
@@ -862,7 +873,7 @@ mod tests {
         starts.sort();
         assert!(starts.windows(2).all(|w| w[0].1 != w[1].1), "{starts:?}");
         // Each swing takes 40 % of the 1 s stride: 20 ticks, give or take the tick grid.
-        for w in left.iter().chain(&right) {
+        for w in left.iter().skip(1).chain(&right) {
             assert!((19..=21).contains(&(w.1 - w.0 + 1)), "{w:?}");
         }
         let standing = gait.standing_legs_rad();
