@@ -44,6 +44,19 @@ pub async fn task_episode(
     ticks: u64,
     mode: v1::TickMode,
 ) -> anyhow::Result<EpisodeResult> {
+    let mut results = task_episodes(task, out, &[(seed, ticks)], mode).await?;
+    Ok(results.remove(0))
+}
+
+/// Runs scripted episodes of `task` one after the other on one mesh (one authority session, as
+/// an operator collecting several episodes), each `(seed, ticks)`, with a scripted gateway per
+/// robot of its scene.
+pub async fn task_episodes(
+    task: &str,
+    out: &Path,
+    episodes: &[(u64, u64)],
+    mode: v1::TickMode,
+) -> anyhow::Result<Vec<EpisodeResult>> {
     let robots = mate_scene::load_scene(task)?.robots.len() as u32;
     let session = MeshConfig::embedded().open().await?;
     let plan = MeshPlan {
@@ -51,23 +64,37 @@ pub async fn task_episode(
         task: task.into(),
         out_dir: Some(out.to_owned()),
         gateways: (0..robots).collect(),
-        seed,
+        seed: episodes.first().map_or(0, |e| e.0),
         renderers: 1,
         eais: false,
     };
     let mesh = InProcessMesh::start(&session, &plan);
-    let request = EpisodeRequest {
-        task: String::new(),
-        seed,
-        ticks,
-        mode,
-        gateways: robots as usize,
-        wait_manifest: false,
-    };
-    let result = run_episode(&session, &Keys::new("e2e")?, &request).await;
+    let keys = Keys::new("e2e")?;
+    let mut results = Vec::new();
+    let mut failure = None;
+    for &(seed, ticks) in episodes {
+        let request = EpisodeRequest {
+            task: String::new(),
+            seed,
+            ticks,
+            mode,
+            gateways: robots as usize,
+            wait_manifest: false,
+        };
+        match run_episode(&session, &keys, &request).await {
+            Ok(result) => results.push(result),
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+    }
     mesh.stop().await?;
     let _ = session.close().await;
-    result
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(results),
+    }
 }
 
 /// Every message of `schema` in an episode file, as (log time, payload), in file order.

@@ -5,6 +5,7 @@
 //! subscription), and the loop takes them round robin, [`COMMAND_BURST`] per robot at a time:
 //! however much one gateway sends, every other robot's commands are taken within one round.
 
+use crate::collection::CollectionClock;
 use crate::control::{ControlRequest, Shared};
 use crate::inbox::{Inbox, Offered, history_copy};
 use crate::names::{check_name, check_start};
@@ -34,6 +35,8 @@ struct Running {
     started: Instant,
     /// `started` on the authority's wall clock (UNIX ns): where realtime slots are counted from.
     started_wall_nanos: u64,
+    /// Where this attempt's reset is counted from (`collection`), UNIX ns.
+    reset_from_wall_nanos: u64,
     stop: Option<(v1::EpisodeOutcome, String)>,
 }
 
@@ -71,6 +74,7 @@ pub(crate) struct Ticker {
     robot_pubs: Vec<Publisher<v1::RobotState>>,
     episode: Option<Running>,
     episode_counter: u64,
+    collection: CollectionClock,
 }
 
 impl Ticker {
@@ -115,6 +119,7 @@ impl Ticker {
             robot_pubs,
             episode: None,
             episode_counter: 0,
+            collection: CollectionClock::default(),
         })
     }
 
@@ -282,6 +287,7 @@ impl Ticker {
         if let Some(ep) = &self.episode {
             return Err(format!("episode {} is running", ep.episode_id));
         }
+        let reset_from_wall_nanos = self.collection.reset_from(wall_nanos());
         // The configured task may be a path (the operator's own file); one asked for over the
         // network is a name under `sim-scenes/`, never a path; the ticks are bounded.
         check_start(&start, &self.task)?;
@@ -374,6 +380,7 @@ impl Ticker {
             tick: 0,
             started: Instant::now(),
             started_wall_nanos: wall_nanos(),
+            reset_from_wall_nanos,
             stop: None,
         });
         tracing::info!(episode = %episode_id, ?mode, planned_ticks, "episode started");
@@ -600,13 +607,24 @@ impl Ticker {
                     .unwrap_or_default()
             })
             .collect();
+        let end_wall_nanos = wall_nanos();
+        let attempt = self.collection.close(
+            ep.reset_from_wall_nanos,
+            ep.started_wall_nanos,
+            end_wall_nanos,
+            outcome == v1::EpisodeOutcome::Success,
+        );
         let ended = v1::EpisodeEnded {
             episode_id: ep.episode_id.clone(),
             outcome: outcome as i32,
             reason,
             last_tick: ep.tick,
             command_stats,
-            end_wall_nanos: wall_nanos(),
+            end_wall_nanos,
+            reset_nanos: attempt.reset_nanos,
+            collection_nanos: attempt.collection_nanos,
+            session_successes: attempt.session_successes,
+            session_success_collection_nanos: attempt.session_success_collection_nanos,
         };
         let tick = ep.tick;
         tracing::info!(episode = %ended.episode_id, last_tick = tick, ?outcome, rejected = ?self.inbox.rejections(), "episode ended");

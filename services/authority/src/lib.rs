@@ -9,6 +9,7 @@
 //! fast as possible).
 
 pub mod claims;
+pub mod collection;
 mod control;
 mod episode;
 pub mod inbox;

@@ -21,6 +21,40 @@ pub struct Inspection {
     pub attachments: Vec<String>,
     /// First and last log time (ns of sim time).
     pub log_time_range_nanos: Option<(u64, u64)>,
+    /// The operators' collection efficiency, from the manifest (absent in files recorded before
+    /// the authority measured it, and in files cut short).
+    pub collection: Option<Collection>,
+}
+
+/// What an episode cost its operators on the authority's wall clock (manifest keys
+/// `collection_*` and `session_*`): the paper's amortized collection time per successful
+/// episode counts the reset before each success and leaves failed attempts out.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Collection {
+    /// Reset and set-up before the episode (s).
+    pub reset_secs: f64,
+    /// Reset plus run (s).
+    pub collection_secs: f64,
+    /// Whether the attempt counts (it succeeded).
+    pub counted: bool,
+    /// Successful episodes of the authority's session so far, this one included.
+    pub session_successes: u64,
+    /// The session's amortized wall time per successful episode so far (s).
+    pub session_wall_per_success_secs: Option<f64>,
+}
+
+impl Collection {
+    /// The figures of a `mate.episode` manifest, if it has them.
+    pub fn from_manifest(manifest: &BTreeMap<String, String>) -> Option<Self> {
+        let number = |key: &str| manifest.get(key)?.parse::<f64>().ok();
+        Some(Self {
+            reset_secs: number("collection_reset_secs")?,
+            collection_secs: number("collection_secs")?,
+            counted: manifest.get("collection_counted")?.parse().ok()?,
+            session_successes: manifest.get("session_successes")?.parse().ok()?,
+            session_wall_per_success_secs: number("session_wall_per_success_secs"),
+        })
+    }
 }
 
 /// One channel.
@@ -100,7 +134,11 @@ fn inspect_prefix(
             attachments.push(index.name.clone());
         }
     }
+    let collection = metadata
+        .get("mate.episode")
+        .and_then(Collection::from_manifest);
     Ok(Inspection {
+        collection,
         path: path.display().to_string(),
         finalized: summary.is_some(),
         channels,
@@ -142,6 +180,25 @@ impl std::fmt::Display for Inspection {
         }
         for a in &self.attachments {
             writeln!(f, "attachment {a}")?;
+        }
+        if let Some(c) = &self.collection {
+            write!(
+                f,
+                "collection {:.1} s for this attempt (reset {:.1} s + run {:.1} s), {}; session: {} successful",
+                c.collection_secs,
+                c.reset_secs,
+                c.collection_secs - c.reset_secs,
+                if c.counted {
+                    "counted"
+                } else {
+                    "not counted (not a success)"
+                },
+                c.session_successes,
+            )?;
+            match c.session_wall_per_success_secs {
+                Some(s) => writeln!(f, ", {s:.1} s of wall time per success")?,
+                None => writeln!(f)?,
+            }
         }
         Ok(())
     }

@@ -164,6 +164,33 @@ impl EpisodeFacts<'_> {
             ),
             ("complete".into(), self.complete().to_string()),
         ])
+        .into_iter()
+        .chain(self.collection_metadata())
+        .collect()
+    }
+
+    /// The collection-efficiency keys (`collection_*`, `session_*`; the authority's figures,
+    /// `mate_authority::collection`), present once the episode has ended.
+    fn collection_metadata(&self) -> Vec<(String, String)> {
+        let Some(e) = self.ended else {
+            return Vec::new();
+        };
+        let secs = |nanos: u64| format!("{:.3}", nanos as f64 / 1e9);
+        let per_success = (e.session_successes > 0)
+            .then(|| secs(e.session_success_collection_nanos / e.session_successes));
+        vec![
+            ("collection_reset_secs".into(), secs(e.reset_nanos)),
+            ("collection_secs".into(), secs(e.collection_nanos)),
+            (
+                "collection_counted".into(),
+                (e.outcome == v1::EpisodeOutcome::Success as i32).to_string(),
+            ),
+            ("session_successes".into(), e.session_successes.to_string()),
+            (
+                "session_wall_per_success_secs".into(),
+                per_success.unwrap_or_default(),
+            ),
+        ]
     }
 }
 

@@ -8,7 +8,9 @@
 //! - **wall per success**: the paper's amortized collection time per successful episode — per
 //!   successful episode, the authority wall time from the end of the episode before it (reset
 //!   and set-up included) to its own end, failed attempts' own run time excluded; an episode with
-//!   no episode before it within [`SAME_SESSION_GAP_SECS`] counts its own run only;
+//!   no episode before it within [`SAME_SESSION_GAP_SECS`] counts its own run only; where the
+//!   recording carries the authority's own measure (`EpisodeEnded.collection_nanos`, counted
+//!   from the previous episode's end in the same authority session) that is used instead;
 //! - **efficiency**: successful episodes' sim time / the wall time of every episode with the
 //!   reset before it (sim seconds of successful data per wall second).
 
@@ -54,8 +56,9 @@ pub struct Efficiency {
     pub wall_secs: f64,
 }
 
-/// Per episode (in start order), the wall time it accounts for: from the previous episode's end
-/// when that is within [`SAME_SESSION_GAP_SECS`] of its start, else its own run.
+/// Per episode (in start order), the wall time it accounts for: the authority's own measure
+/// where the recording has it (`collection_secs`), else from the previous episode's end when that
+/// is within [`SAME_SESSION_GAP_SECS`] of its start, else its own run.
 fn wall_costs(views: &[&EpisodeView]) -> Vec<Option<f64>> {
     let mut order: Vec<usize> = (0..views.len()).collect();
     order.sort_by_key(|&i| views[i].start_wall_nanos.unwrap_or(u64::MAX));
@@ -68,9 +71,10 @@ fn wall_costs(views: &[&EpisodeView]) -> Vec<Option<f64>> {
         };
         let start = start as f64 / 1e9;
         let end = start + run;
-        let cost = match prev_end {
-            Some(p) if start >= p && start - p <= SAME_SESSION_GAP_SECS => end - p,
-            _ => run,
+        let cost = match (v.collection_secs, prev_end) {
+            (Some(measured), _) => measured,
+            (None, Some(p)) if start >= p && start - p <= SAME_SESSION_GAP_SECS => end - p,
+            (None, _) => run,
         };
         costs[i] = Some(cost);
         prev_end = Some(prev_end.map_or(end, |p: f64| p.max(end)));
@@ -334,6 +338,7 @@ mod tests {
             period_nanos: 20_000_000,
             wall_secs: Some(run_secs),
             start_wall_nanos: Some((start_secs * 1e9) as u64),
+            collection_secs: None,
             robots: Vec::new(),
             stage_plan: Vec::new(),
             stages: Vec::new(),
@@ -365,6 +370,19 @@ mod tests {
         assert!((eff.wall_secs - 39.0).abs() < 1e-9);
         let e = eff.success_sim_per_wall.expect("efficiency");
         assert!((e - 60.0 / 39.0).abs() < 1e-9, "{e}");
+    }
+
+    #[test]
+    fn the_authoritys_measured_collection_time_wins_over_the_gap_heuristic() {
+        // The authority measured 12 s for c (its start request came 2 s after b's end); the
+        // folder's gap heuristic would say 15 s.
+        let a = view("t", "success", 1001, 100.0, 10.0);
+        let b = view("t", "failure", 1001, 112.0, 8.0);
+        let mut c = view("t", "success", 1001, 125.0, 10.0);
+        c.collection_secs = Some(12.0);
+        let (_, eff) = summarise(&[&a, &b, &c]);
+        let per = eff.wall_per_success_secs.expect("wall");
+        assert!((per - (10.0 + 12.0) / 2.0).abs() < 1e-9, "{per}");
     }
 
     #[test]

@@ -297,6 +297,10 @@ pub struct EpisodeView {
     pub wall_secs: Option<f64>,
     /// Start wall time (UNIX ns), if recorded.
     pub start_wall_nanos: Option<u64>,
+    /// What the attempt cost its operators, as the authority measured it (s): the reset since
+    /// the session's previous episode plus the run (`EpisodeEnded.collection_nanos`); `None` in
+    /// recordings made before the authority measured it.
+    pub collection_secs: Option<f64>,
     /// The robots.
     pub robots: Vec<RobotView>,
     /// The scene's stages in order, with their roles (empty when the scene is unknown).

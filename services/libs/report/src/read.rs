@@ -500,6 +500,11 @@ pub fn view_of(episode: &Episode, manifest: Option<&Path>) -> EpisodeView {
             .as_ref()
             .map(|s| s.start_wall_nanos)
             .filter(|n| *n > 0),
+        collection_secs: ended
+            .as_ref()
+            .map(|e| e.collection_nanos)
+            .filter(|n| *n > 0)
+            .map(|n| n as f64 / 1e9),
         robots,
         stage_plan,
         stages,
