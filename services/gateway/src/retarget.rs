@@ -192,20 +192,10 @@ impl Retargeter {
             *poses.base_from_left_wrist(),
             *poses.base_from_right_wrist(),
         ];
-        // Closed = 80 % of the way to the limit farthest from the open posture (the Dex3-1
-        // fingers close toward negative angles, the thumb's distal joint toward positive ones).
-        let hand_closed = std::array::from_fn(|i| {
-            let joint = model.hand_joint(i);
-            joint.map_or(hand_open[i], |j| {
-                let far =
-                    if (j.upper_rad - j.default_rad).abs() > (j.lower_rad - j.default_rad).abs() {
-                        j.upper_rad
-                    } else {
-                        j.lower_rad
-                    };
-                j.default_rad + 0.8 * (far - j.default_rad)
-            })
-        });
+        // The robot file's closure synergy: each Dex3 joint closes towards its own
+        // `closed_rad` (the fingers towards negative angles, the thumb's distal joint towards
+        // positive ones, each by its own amount), as the pilots and the world's grasp read it.
+        let hand_closed = model.closed_hands();
         let base_height_m = config
             .base_height_m
             .filter(|h| h.is_finite())
@@ -449,6 +439,38 @@ mod tests {
         // The right hand is closed, the left open.
         assert_ne!(cmd.hand_target_rad[7..], rt.hand_open[7..]);
         assert_eq!(cmd.hand_target_rad[..7], rt.hand_open[..7]);
+    }
+
+    #[test]
+    fn hand_closure_follows_the_robot_files_per_joint_synergy() {
+        let model = RobotModel::builtin_g1().expect("g1");
+        let (open, closed) = (model.default_hands(), model.closed_hands());
+        let mut rt = Retargeter::new(RetargetConfig::default(), mate_proto::DEFAULT_PERIOD_SECS)
+            .expect("retargeter");
+        let (cmd, _) = rt.desktop(&DesktopInput {
+            left_grip: 0.5,
+            right_grip: 1.0,
+            ..DesktopInput::default()
+        });
+        for j in 0..HAND_JOINTS {
+            let expected = if j < HAND_JOINTS / 2 {
+                open[j] + 0.5 * (closed[j] - open[j])
+            } else {
+                closed[j]
+            };
+            assert!(
+                (cmd.hand_target_rad[j] - expected).abs() < 1e-12,
+                "joint {j}: {} vs {expected}",
+                cmd.hand_target_rad[j]
+            );
+        }
+        // A synergy, not one value for all: the fully closed joints differ from one another
+        // (the thumb's distal joint closes the other way from the fingers).
+        let right = &cmd.hand_target_rad[HAND_JOINTS / 2..];
+        assert!(right.iter().any(|&q| q > 0.1) && right.iter().any(|&q| q < -0.1));
+        let distinct: std::collections::BTreeSet<i64> =
+            right.iter().map(|q| (q * 1e6).round() as i64).collect();
+        assert!(distinct.len() >= 4, "{right:?}");
     }
 
     #[test]

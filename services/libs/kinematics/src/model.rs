@@ -108,6 +108,9 @@ pub enum ModelError {
     /// A joint's default position is outside its limits.
     #[error("joint {0:?} has its default position outside its limits")]
     DefaultOutsideLimits(String),
+    /// A hand joint's closed position is outside its limits or not finite.
+    #[error("joint {0:?} has its closed position outside its limits")]
+    ClosedOutsideLimits(String),
     /// A velocity or effort limit is not positive, or a gain is negative.
     #[error("joint {joint:?} has a non-positive {what}")]
     NonPositiveLimit {
@@ -225,6 +228,9 @@ pub struct Joint {
     pub effort_n_m: f64,
     /// Standing posture (rad).
     pub default_rad: f64,
+    /// Hand joints: the angle with the hand fully closed (rad), the far end of the closure
+    /// synergy; `None` for body joints.
+    pub closed_rad: Option<f64>,
     /// PD stiffness hint (N·m/rad).
     pub kp_n_m_per_rad: f64,
     /// PD damping hint (N·m·s/rad).
@@ -407,6 +413,14 @@ impl RobotModel {
     /// Default hand posture (open hands), Dex3-1 order.
     pub fn default_hands(&self) -> [f64; HAND_JOINTS] {
         std::array::from_fn(|i| self.joints[self.hand_joint[i]].default_rad)
+    }
+    /// Closed hand posture (the file's `closed_rad` of each hand joint, else its default),
+    /// Dex3-1 order: closure `c` in [0, 1] commands `open + c · (closed − open)` per joint.
+    pub fn closed_hands(&self) -> [f64; HAND_JOINTS] {
+        std::array::from_fn(|i| {
+            let j = &self.joints[self.hand_joint[i]];
+            j.closed_rad.unwrap_or(j.default_rad)
+        })
     }
     /// Body lower limits (rad), SDK order.
     pub fn body_lower_rad(&self) -> [f64; BODY_JOINTS] {

@@ -158,6 +158,11 @@ fn build_joints(
         if spec.default_rad < l.lower_rad || spec.default_rad > l.upper_rad {
             return Err(ModelError::DefaultOutsideLimits(name.clone()));
         }
+        if let Some(closed) = spec.closed_rad
+            && !(l.lower_rad..=l.upper_rad).contains(&closed)
+        {
+            return Err(ModelError::ClosedOutsideLimits(name.clone()));
+        }
         let non_positive = |what| ModelError::NonPositiveLimit {
             joint: name.clone(),
             what,
@@ -188,6 +193,7 @@ fn build_joints(
             velocity_rad_per_sec: l.velocity_rad_per_sec,
             effort_n_m: l.effort_n_m,
             default_rad: spec.default_rad,
+            closed_rad: spec.closed_rad,
             kp_n_m_per_rad: p.kp_n_m_per_rad,
             kd_n_m_s_per_rad: p.kd_n_m_s_per_rad,
             slot,
