@@ -156,6 +156,34 @@ pub fn state46(
     out
 }
 
+/// The 46-D state of a wire robot state (projected gravity `(0, 0, -1)` when absent); a state
+/// whose joint arrays are short is an error value, never a panic.
+pub fn state46_of(state: &crate::v1::RobotState) -> Result<[f64; STATE_DIM], DomainError> {
+    let body: &[f64; BODY_JOINTS] = state
+        .body_joint_position_rad
+        .get(..BODY_JOINTS)
+        .and_then(|s| s.try_into().ok())
+        .ok_or(DomainError::WrongLength {
+            field: "body_joint_position_rad",
+            got: state.body_joint_position_rad.len(),
+            expected: BODY_JOINTS,
+        })?;
+    let hands: &[f64; HAND_JOINTS] = state
+        .hand_joint_position_rad
+        .get(..HAND_JOINTS)
+        .and_then(|s| s.try_into().ok())
+        .ok_or(DomainError::WrongLength {
+            field: "hand_joint_position_rad",
+            got: state.hand_joint_position_rad.len(),
+            expected: HAND_JOINTS,
+        })?;
+    let g = state
+        .projected_gravity
+        .as_ref()
+        .map_or([0.0, 0.0, -1.0], |g| [g.x, g.y, g.z]);
+    Ok(state46(body, hands, g))
+}
+
 /// The 78-D action of a command.
 pub fn action78(cmd: &BodyCommand) -> [f64; ACTION_DIM] {
     let mut out = [0.0; ACTION_DIM];

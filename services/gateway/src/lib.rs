@@ -9,12 +9,14 @@
 //!
 //! The caller picks the source ([`operator::Operator`]): the operator console served over HTTP +
 //! WebSocket ([`console`], commands retargeted through the IK in [`retarget`]), the replay of a
-//! recorded robot's commands ([`replay::Replay`]), or a source it builds itself once the claim
-//! names the robot's role (the composition root's scripted pilots, a policy).
+//! recorded robot's commands ([`replay::Replay`]), a learned policy over the policy protocol
+//! ([`policy`]: observations out, actions and action chunks back, over Zenoh), or a source it
+//! builds itself once the claim names the robot's role (the composition root's scripted pilots).
 
 pub mod console;
 pub mod operator;
 pub mod pacer;
+pub mod policy;
 pub mod replay;
 pub mod retarget;
 
@@ -284,6 +286,18 @@ pub async fn run(
             tracing::info!(file = %file.display(), commands = replay.len(), last_tick = replay.last_tick(), "replaying");
             Box::new(replay)
         }
+        Operator::Policy(policy, counters) => Box::new(
+            policy::PolicySource::declare(
+                &session,
+                &keys,
+                config.robot,
+                &scene,
+                &claimed.role,
+                policy,
+                counters,
+            )
+            .await?,
+        ),
         Operator::Build(make) => make(&Claimed {
             scene: &scene,
             role: &claimed.role,
@@ -655,6 +669,12 @@ pub async fn drive(
             .as_ref()
             .filter(|s| s.tick < target_tick && state_handed.is_none_or(|h| s.tick > h));
         state_handed = fresh.map(|s| s.tick).or(state_handed);
+        if let Some(preparing) = source.prepare(target_tick, fresh, tick) {
+            tokio::select! {
+                _ = shutdown.wait() => break,
+                () = preparing => {}
+            }
+        }
         let body = source.command(target_tick, fresh);
         let lead = target_tick.saturating_sub(tick.seq + 1);
         let estimate = *clock_rx.borrow();

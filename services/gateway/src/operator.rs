@@ -8,7 +8,12 @@
 
 use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
+use std::future::Future;
 use std::path::PathBuf;
+use std::pin::Pin;
+
+/// What [`OperatorSource::prepare`] may ask the gateway to await.
+pub type Preparing<'a> = Pin<Box<dyn Future<Output = ()> + Send + 'a>>;
 
 /// Produces one whole-body command per tick.
 pub trait OperatorSource: Send {
@@ -23,6 +28,19 @@ pub trait OperatorSource: Send {
     /// The world state of the latest tick, given before [`OperatorSource::command`] is asked
     /// for the command answering that tick.
     fn observe_world(&mut self, _world: &v1::WorldState) {}
+
+    /// Called before [`OperatorSource::command`] for `target_tick` with the same state and the
+    /// tick being answered: a source that must wait for something first (a policy awaiting its
+    /// action) returns the wait, bounded by its own timeout, and the gateway awaits it (or its
+    /// shutdown). Sources that answer at once return `None`, the default.
+    fn prepare<'a>(
+        &'a mut self,
+        _target_tick: u64,
+        _state: Option<&'a v1::RobotState>,
+        _tick: &'a v1::Tick,
+    ) -> Option<Preparing<'a>> {
+        None
+    }
 }
 
 /// What a [`SourceFactory`] is told once the robot is claimed.
@@ -60,16 +78,23 @@ pub enum Operator {
     },
     /// The commands robot `GatewayConfig::robot` received in this episode file.
     Replay(PathBuf),
+    /// A policy over the policy protocol ([`crate::policy`]); what it did is counted in the
+    /// counters given.
+    Policy(
+        crate::policy::PolicyConfig,
+        std::sync::Arc<crate::policy::PolicyCounters>,
+    ),
     /// A source the caller builds once the claim is known.
     Build(SourceFactory),
 }
 
 impl Operator {
-    /// The source's kind, for device ids and logs: `console`, `replay` or `scripted`.
+    /// The source's kind, for device ids and logs: `console`, `replay`, `policy` or `scripted`.
     pub fn kind(&self) -> &'static str {
         match self {
             Operator::Console { .. } => "console",
             Operator::Replay(_) => "replay",
+            Operator::Policy(..) => "policy",
             Operator::Build(_) => "scripted",
         }
     }
@@ -87,6 +112,7 @@ impl std::fmt::Debug for Operator {
                 .field("token", token)
                 .finish_non_exhaustive(),
             Operator::Replay(path) => f.debug_tuple("Replay").field(path).finish(),
+            Operator::Policy(config, _) => f.debug_tuple("Policy").field(config).finish(),
             Operator::Build(_) => f.write_str("Build(..)"),
         }
     }

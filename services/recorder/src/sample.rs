@@ -192,9 +192,13 @@ pub fn admit(key: &Key, tagged: Option<&str>, payload: &[u8]) -> Result<Admitted
             }
             (tick_within(event.tick)?, Message::Event(event))
         }
-        Key::RecordingClosed(_) | Key::RecordingStatus | Key::EaisManifest => {
-            (0, Message::NotRecorded)
-        }
+        // A policy's observations are derived from what is recorded (state, camera frame) and
+        // its answers reach the recording as the applied commands in the robot states.
+        Key::RecordingClosed(_)
+        | Key::RecordingStatus
+        | Key::EaisManifest
+        | Key::PolicyObservation(_)
+        | Key::PolicyAction(_) => (0, Message::NotRecorded),
         Key::Control(_) | Key::ControlRobot(..) | Key::Alive(..) | Key::RenderLease(_) => {
             return Err(Refusal::NoSchema);
         }

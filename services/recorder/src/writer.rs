@@ -229,7 +229,11 @@ impl Writer {
         if let Ok(parsed) = mate_keyspace::parse(&sample.key)
             && matches!(
                 parsed.key,
-                Key::RecordingClosed(_) | Key::EaisManifest | Key::RecordingStatus
+                Key::RecordingClosed(_)
+                    | Key::EaisManifest
+                    | Key::RecordingStatus
+                    | Key::PolicyObservation(_)
+                    | Key::PolicyAction(_)
             )
         {
             return;

@@ -67,17 +67,10 @@ impl Trajectory {
     }
 }
 
-/// The 46-D state of a robot state, in `layout` order.
+/// The 46-D state of a robot state, in `layout` order; a state with short joint arrays (which
+/// the recorder never admits) reads as zeros.
 pub fn state46_of(s: &v1::RobotState) -> [f64; layout::STATE_DIM] {
-    let mut body = [0.0; mate_proto::BODY_JOINTS];
-    body.copy_from_slice(&s.body_joint_position_rad[..mate_proto::BODY_JOINTS]);
-    let mut hands = [0.0; mate_proto::HAND_JOINTS];
-    hands.copy_from_slice(&s.hand_joint_position_rad[..mate_proto::HAND_JOINTS]);
-    let g = s
-        .projected_gravity
-        .as_ref()
-        .map_or([0.0, 0.0, -1.0], |g| [g.x, g.y, g.z]);
-    layout::state46(&body, &hands, g)
+    layout::state46_of(s).unwrap_or([0.0; layout::STATE_DIM])
 }
 
 /// The 78-D action of an applied command, in `layout` order (absent fields are zeros, as the

@@ -168,6 +168,18 @@ impl Keys {
         ))
     }
 
+    /// `robot/{r}/policy/obs` — `mate.v1.PolicyObservation`, gateway r → the policy driving
+    /// robot r, reliable, one per tick the gateway must answer (the policy protocol).
+    pub fn policy_observation(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/policy/obs", self.prefix)
+    }
+
+    /// `robot/{r}/policy/action` — `mate.v1.PolicyAction`, the policy driving robot r →
+    /// gateway r, reliable, one action or action chunk per observation.
+    pub fn policy_action(&self, robot: u32) -> String {
+        format!("{}/robot/{robot}/policy/action", self.prefix)
+    }
+
     /// `robot/*/camera/*`: every camera stream.
     pub fn camera_all(&self) -> String {
         format!("{}/robot/*/camera/*", self.prefix)
@@ -291,6 +303,10 @@ pub enum Key {
     Camera(u32, String),
     /// `robot/{r}/calibration/{name}`.
     CameraCalibration(u32, String),
+    /// `robot/{r}/policy/obs`.
+    PolicyObservation(u32),
+    /// `robot/{r}/policy/action`.
+    PolicyAction(u32),
     /// `world/state`.
     WorldState,
     /// `world/events`.
@@ -366,6 +382,8 @@ fn parse_tail(tail: &[&str]) -> Option<Key> {
         ["robot", r, "calibration", name] if valid_chunk(name) => {
             Key::CameraCalibration(robot_index(r)?, (*name).to_owned())
         }
+        ["robot", r, "policy", "obs"] => Key::PolicyObservation(robot_index(r)?),
+        ["robot", r, "policy", "action"] => Key::PolicyAction(robot_index(r)?),
         ["world", "state"] => Key::WorldState,
         ["world", "events"] => Key::WorldEvents,
         ["control", name] if valid_chunk(name) => Key::Control((*name).to_owned()),
@@ -397,6 +415,8 @@ impl Key {
             Key::RobotState(_) => "mate.v1.RobotState",
             Key::Camera(..) => "mate.v1.CameraFrame",
             Key::CameraCalibration(..) => "mate.v1.CameraCalibration",
+            Key::PolicyObservation(_) => "mate.v1.PolicyObservation",
+            Key::PolicyAction(_) => "mate.v1.PolicyAction",
             Key::WorldState => "mate.v1.WorldState",
             Key::WorldEvents => "mate.v1.Event",
             Key::RecordingClosed(_) => "mate.v1.EpisodeClosed",
@@ -434,6 +454,8 @@ mod tests {
                 k.camera_calibration(1, "head_stereo").unwrap(),
                 Key::CameraCalibration(1, "head_stereo".into()),
             ),
+            (k.policy_observation(2), Key::PolicyObservation(2)),
+            (k.policy_action(2), Key::PolicyAction(2)),
             (k.world_state(), Key::WorldState),
             (k.world_events(), Key::WorldEvents),
             (
@@ -483,6 +505,8 @@ mod tests {
                 k.camera_calibration(1, "head").unwrap(),
                 Some("mate.v1.CameraCalibration"),
             ),
+            (k.policy_observation(0), Some("mate.v1.PolicyObservation")),
+            (k.policy_action(0), Some("mate.v1.PolicyAction")),
             (k.world_state(), Some("mate.v1.WorldState")),
             (k.world_events(), Some("mate.v1.Event")),
             (
