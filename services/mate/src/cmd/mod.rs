@@ -1,6 +1,6 @@
 //! The subcommands, grouped by what they wire: the services (`serve`), episodes on a mesh
 //! (`episode`), recorded files (`files`), training export (`export`), offline re-rendering (`render`), deployment
-//! (`deploy`), benchmarks (`bench`), the catalog of tasks and robots (`catalog`) and the fuzz
+//! (`deploy`), policy evaluation (`eval`), benchmarks (`bench`), the catalog of tasks and robots (`catalog`) and the fuzz
 //! targets (`fuzz`); `progress` draws their progress bars.
 
 mod args;
@@ -8,6 +8,7 @@ mod bench;
 mod catalog;
 mod deploy;
 mod episode;
+mod eval;
 mod export;
 mod files;
 mod foxglove;
@@ -69,6 +70,10 @@ pub enum Command {
     /// contacts and grasps, command age and status, base paths, EAIS weights), or a folder's
     /// index (success per task, episode lengths, collection efficiency) with a page per episode.
     Report(report::Report),
+    /// Evaluate a policy by the paper's protocol: trials through the policy protocol, the
+    /// partner scripted or replaying recorded episodes; success per stage and full horizon,
+    /// time of successful trials, failure reasons (report.json, trials.csv, success.svg).
+    Eval(eval::Eval),
     /// Benchmarks of the mesh against raw baselines measured in the same run.
     Bench(bench::Bench),
     /// List the tasks (scene files): roles, instructions, objects, stages, success condition.
@@ -104,6 +109,7 @@ impl Command {
             Command::Eais(c) => c.run(),
             Command::Export(c) => c.run(),
             Command::Report(c) => c.run(),
+            Command::Eval(c) => c.run().await,
             Command::Bench(c) => c.run().await,
             Command::Tasks(c) => c.run(),
             Command::Robot(c) => c.run(),

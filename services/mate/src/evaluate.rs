@@ -1,0 +1,453 @@
+//! `mate eval`'s trials on the embedded mesh: per trial a fresh in-process mesh (authority,
+//! recorder, renderer), the evaluated robot behind a policy gateway (the policy protocol,
+//! `mate_gateway::policy`), the partner scripted or replaying a recorded episode's commands, and
+//! the policy itself: one of the built-in clients below, or an external program (a Python
+//! `mate-policy`) started per trial with the mesh's endpoint.
+//!
+//! Built-in policies, each a real client of the protocol over Zenoh:
+//! - `zero`: every action all zeros (the lower bound);
+//! - `hold`: hold the current posture at the standing height;
+//! - `scripted`: the task's scripted pilot answering observations (the harness's upper bound: it
+//!   must succeed as often as `mate demo` does on the same seeds). It reads the robot's full
+//!   state and the world state, privileged information no learned policy gets.
+
+use crate::inproc::{InProcessMesh, MeshPlan};
+use crate::orchestrate::{EpisodeRequest, EpisodeResult, run_episode};
+use anyhow::Context;
+use mate_eval::{Trial, TrialResult};
+use mate_gateway::GatewayConfig;
+use mate_gateway::operator::{Claimed, Operator, OperatorSource};
+use mate_gateway::policy::{PolicyConfig, PolicyCounters};
+use mate_keyspace::Keys;
+use mate_mesh::{MeshConfig, Publisher, Shutdown, subscribe};
+use mate_proto::v1;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+/// The policy evaluated.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PolicyChoice {
+    /// All-zero actions.
+    Zero,
+    /// Hold the current posture.
+    Hold,
+    /// The task's scripted pilot over the protocol.
+    Scripted,
+    /// An external program; `{endpoint}`, `{session}` and `{robot}` in its arguments are
+    /// replaced by the mesh's TCP endpoint, the session id and the evaluated robot.
+    Command(Vec<String>),
+}
+
+impl PolicyChoice {
+    /// `zero`, `hold`, `scripted`, or `cmd:<program> <args…>`.
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        Ok(match text {
+            "zero" => Self::Zero,
+            "hold" => Self::Hold,
+            "scripted" => Self::Scripted,
+            _ => match text.strip_prefix("cmd:") {
+                Some(cmd) if !cmd.trim().is_empty() => {
+                    Self::Command(cmd.split_whitespace().map(str::to_owned).collect())
+                }
+                _ => anyhow::bail!(
+                    "unknown policy `{text}`: use zero, hold, scripted, or cmd:<program> <args> (e.g. cmd:mate-policy my_policy.py:Policy --robot {{robot}} --session {{session}} --connect {{endpoint}})"
+                ),
+            },
+        })
+    }
+
+    /// A short name for reports.
+    pub fn name(&self) -> String {
+        match self {
+            Self::Zero => "zero".into(),
+            Self::Hold => "hold".into(),
+            Self::Scripted => "scripted".into(),
+            Self::Command(args) => args.first().cloned().unwrap_or_default(),
+        }
+    }
+}
+
+/// What every trial shares.
+#[derive(Debug, Clone)]
+pub struct TrialSetup {
+    /// Task (scene).
+    pub task: String,
+    /// The evaluated robot.
+    pub robot: u32,
+    /// Its role.
+    pub role: String,
+    /// The partner robots (scripted, or replaying the trial's partner episode).
+    pub partners: Vec<u32>,
+    /// Ticks per trial.
+    pub ticks: u64,
+    /// The policy.
+    pub policy: PolicyChoice,
+    /// How the gateway serves it.
+    pub policy_config: PolicyConfig,
+    /// Where the trials' recordings go.
+    pub out: PathBuf,
+}
+
+const SESSION: &str = "eval";
+
+fn free_port() -> anyhow::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
+}
+
+/// Runs one trial and says what happened.
+pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<TrialResult> {
+    // A replayed partner acted in the world of its recording's seed: the trial runs that world.
+    let mut trial = trial.clone();
+    if let Some(partner) = &trial.partner {
+        trial.seed = recorded_seed(partner)?;
+    }
+    let trial = &trial;
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let session = MeshConfig::loopback(&[&endpoint], &[]).open().await?;
+    let keys = Keys::new(SESSION)?;
+    // Partners replaying an episode get their own gateways; scripted ones come with the mesh.
+    let scripted_partners = if trial.partner.is_some() {
+        Vec::new()
+    } else {
+        setup.partners.clone()
+    };
+    let plan = MeshPlan {
+        session: SESSION.into(),
+        task: setup.task.clone(),
+        out_dir: Some(setup.out.clone()),
+        gateways: scripted_partners,
+        seed: trial.seed,
+        renderers: usize::from(setup.policy_config.camera.is_some()),
+        eais: false,
+    };
+    let mesh = InProcessMesh::start(&session, &plan);
+    let shutdown = Shutdown::new();
+    let mut gateways = Vec::new();
+    if let Some(partner_file) = &trial.partner {
+        for &robot in &setup.partners {
+            let config = GatewayConfig {
+                session: SESSION.into(),
+                robot,
+                device_id: format!("replay-{robot}"),
+                seed: trial.seed,
+                ..GatewayConfig::default()
+            };
+            let operator = Operator::Replay(partner_file.clone());
+            gateways.push(tokio::spawn(mate_gateway::run(
+                config,
+                operator,
+                session.clone(),
+                shutdown.clone(),
+            )));
+        }
+    }
+    let counters = Arc::new(PolicyCounters::default());
+    gateways.push(tokio::spawn(mate_gateway::run(
+        GatewayConfig {
+            session: SESSION.into(),
+            robot: setup.robot,
+            device_id: format!("policy-{}", setup.robot),
+            seed: trial.seed,
+            ..GatewayConfig::default()
+        },
+        Operator::Policy(setup.policy_config.clone(), counters.clone()),
+        session.clone(),
+        shutdown.clone(),
+    )));
+    let mut child = None;
+    let client = match &setup.policy {
+        PolicyChoice::Command(args) => {
+            child = Some(spawn_policy(args, &endpoint, setup.robot)?);
+            None
+        }
+        builtin => Some(tokio::spawn(log_error(builtin_client(
+            session.clone(),
+            keys.clone(),
+            setup.robot,
+            builtin.clone(),
+            trial.seed,
+            shutdown.clone(),
+        )))),
+    };
+    let mut events = subscribe(&session, keys.world_events(), 4096).await?;
+    let request = EpisodeRequest {
+        task: String::new(),
+        seed: trial.seed,
+        ticks: setup.ticks,
+        mode: v1::TickMode::Lockstep,
+        gateways: 1 + setup.partners.len(),
+        wait_manifest: false,
+    };
+    let result = run_episode(&session, &keys, &request).await;
+    shutdown.trigger();
+    for g in gateways {
+        match g.await {
+            Ok(Ok(_)) => {}
+            Ok(Err(e)) => {
+                tracing::warn!(error = %mate_mesh::error_chain(&e), "a trial gateway failed")
+            }
+            Err(e) => tracing::warn!(error = %e, "a trial gateway panicked"),
+        }
+    }
+    if let Some(client) = client {
+        client.abort();
+    }
+    if let Some(mut child) = child {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    mesh.stop().await?;
+    let _ = session.close().await;
+    let result = result.with_context(|| format!("trial {} (seed {})", trial.index, trial.seed))?;
+    let mut stages = Vec::new();
+    while let Ok(received) = events.rx.try_recv() {
+        if let Ok(event) = received.decode::<v1::Event>()
+            && event.episode_id == result.started.episode_id
+            && let Some(v1::event::Kind::Stage(stage)) = event.kind
+            && stage.role == setup.role
+        {
+            stages.push(stage.name);
+        }
+    }
+    tracing::info!(
+        trial = trial.index,
+        observations = counters.observations.load(Ordering::Relaxed),
+        rejected = counters.rejected(),
+        timeouts = counters.timeouts.load(Ordering::Relaxed),
+        "trial done"
+    );
+    Ok(to_trial_result(trial, &result, stages))
+}
+
+/// The seed of a recorded episode (its manifest's `seed`).
+fn recorded_seed(path: &Path) -> anyhow::Result<u64> {
+    let inspection = mate_recorder::inspect::inspect(path)
+        .with_context(|| format!("partner episode {}", path.display()))?;
+    inspection
+        .metadata
+        .get("mate.episode")
+        .and_then(|m| m.get("seed"))
+        .and_then(|s| s.parse().ok())
+        .with_context(|| {
+            format!(
+                "partner episode {} has no seed in its manifest",
+                path.display()
+            )
+        })
+}
+
+fn to_trial_result(trial: &Trial, result: &EpisodeResult, stages: Vec<String>) -> TrialResult {
+    let outcome = match v1::EpisodeOutcome::try_from(result.ended.outcome) {
+        Ok(v1::EpisodeOutcome::Success) => "success",
+        Ok(v1::EpisodeOutcome::Completed) => "completed",
+        Ok(v1::EpisodeOutcome::Stopped) => "stopped",
+        Ok(v1::EpisodeOutcome::Failure) => "failure",
+        _ => "unknown",
+    };
+    TrialResult {
+        trial: trial.clone(),
+        outcome: outcome.into(),
+        reason: result.ended.reason.clone(),
+        stages_reached: stages,
+        sim_secs: result.ended.last_tick as f64 * result.started.period_nanos as f64 / 1e9,
+        episode: result.started.episode_id.clone(),
+    }
+}
+
+fn spawn_policy(
+    args: &[String],
+    endpoint: &str,
+    robot: u32,
+) -> anyhow::Result<std::process::Child> {
+    let args: Vec<String> = args
+        .iter()
+        .map(|a| {
+            a.replace("{endpoint}", endpoint)
+                .replace("{session}", SESSION)
+                .replace("{robot}", &robot.to_string())
+        })
+        .collect();
+    let (program, rest) = args.split_first().context("an empty policy command")?;
+    std::process::Command::new(program)
+        .args(rest)
+        .spawn()
+        .with_context(|| format!("cannot start the policy `{}`", args.join(" ")))
+}
+
+/// Runs the built-in policy client, logging why it stopped if it failed (the trial then ends
+/// as a policy timeout, which the report shows).
+async fn log_error(client: impl std::future::Future<Output = anyhow::Result<()>>) {
+    if let Err(e) = client.await {
+        tracing::error!(error = format!("{e:#}"), "the built-in policy stopped");
+    }
+}
+
+/// A built-in policy answering robot `robot`'s observations until `shutdown`.
+async fn builtin_client(
+    session: mate_mesh::Session,
+    keys: Keys,
+    robot: u32,
+    policy: PolicyChoice,
+    seed: u64,
+    shutdown: Shutdown,
+) -> anyhow::Result<()> {
+    let mut observations = subscribe(&session, keys.policy_observation(robot), 64).await?;
+    let answers =
+        Publisher::<v1::PolicyAction>::declare(&session, keys.policy_action(robot)).await?;
+    // Built at the first observation: the authority (whose scene the pilot needs) is up by then.
+    let mut pilot: Option<ScriptedPolicy> = None;
+    loop {
+        let received = tokio::select! {
+            _ = shutdown.wait() => return Ok(()),
+            Some(r) = observations.rx.recv() => r,
+        };
+        let Ok(obs) = received.decode::<v1::PolicyObservation>() else {
+            continue;
+        };
+        if policy == PolicyChoice::Scripted && pilot.is_none() {
+            pilot = Some(ScriptedPolicy::new(&session, &keys, robot, seed).await?);
+        }
+        let action: Vec<f32> = match (&policy, pilot.as_mut()) {
+            (PolicyChoice::Zero, _) => vec![0.0; mate_proto::layout::ACTION_DIM],
+            (PolicyChoice::Scripted, Some(p)) => p.act(&obs).await,
+            _ => hold(&obs),
+        };
+        answers
+            .put(&v1::PolicyAction {
+                episode_id: obs.episode_id.clone(),
+                robot_index: robot,
+                observation_seq: obs.seq,
+                start_tick: obs.target_tick,
+                steps: 1,
+                action,
+            })
+            .await?;
+    }
+}
+
+/// Holds every joint where the observation says it is, at the standing height.
+fn hold(obs: &v1::PolicyObservation) -> Vec<f32> {
+    use mate_proto::layout::*;
+    let mut a = vec![0.0f32; ACTION_DIM];
+    if obs.state.len() == STATE_DIM {
+        a[MOTION_BODY_TARGET].copy_from_slice(&obs.state[STATE_BODY]);
+        a[ACTION_LEFT_HAND.start..ACTION_RIGHT_HAND.end]
+            .copy_from_slice(&obs.state[STATE_LEFT_HAND.start..STATE_RIGHT_HAND.end]);
+    }
+    a[MOTION_BASE_HEIGHT] = mate_kinematics::RobotModel::builtin_g1()
+        .map_or(0.778, |m| m.standing_base_height_m()) as f32;
+    a
+}
+
+/// The task's scripted pilot answering observations, with the robot's full state and the
+/// world state it reads beside them.
+struct ScriptedPolicy {
+    source: Box<dyn OperatorSource>,
+    states: mate_mesh::Subscription,
+    worlds: mate_mesh::Subscription,
+    state: Option<v1::RobotState>,
+    world: Option<v1::WorldState>,
+}
+
+impl ScriptedPolicy {
+    async fn new(
+        session: &mate_mesh::Session,
+        keys: &Keys,
+        robot: u32,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
+        let scene: v1::SceneDescription = mate_mesh::query(
+            session,
+            &keys.control_scene(),
+            &v1::SceneDescription::default(),
+            Duration::from_secs(10),
+        )
+        .await?;
+        let role = scene.roles.get(robot as usize).cloned().unwrap_or_default();
+        let source = (crate::operators::scripted())(&Claimed {
+            scene: &scene,
+            role: &role,
+            robot,
+            seed,
+            period_secs: mate_proto::DEFAULT_PERIOD_SECS,
+        })
+        .map_err(anyhow::Error::msg)?;
+        Ok(Self {
+            source,
+            states: subscribe(session, keys.robot_state(robot), 256).await?,
+            worlds: subscribe(session, keys.world_state(), 256).await?,
+            state: None,
+            world: None,
+        })
+    }
+
+    /// The pilot's command for the observation's target tick, from the state and world of the
+    /// observation's tick (waited for, briefly: they were published before the tick).
+    async fn act(&mut self, obs: &v1::PolicyObservation) -> Vec<f32> {
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+        while self.state.as_ref().is_none_or(|s| s.tick < obs.tick)
+            || self.world.as_ref().is_none_or(|w| w.tick < obs.tick)
+        {
+            let got = tokio::time::timeout_at(deadline, async {
+                tokio::select! {
+                    Some(s) = self.states.rx.recv() => {
+                        if let Ok(s) = s.decode::<v1::RobotState>() { self.state = Some(s); }
+                    }
+                    Some(w) = self.worlds.rx.recv() => {
+                        if let Ok(w) = w.decode::<v1::WorldState>() { self.world = Some(w); }
+                    }
+                }
+            })
+            .await;
+            if got.is_err() {
+                break;
+            }
+        }
+        if let Some(world) = &self.world {
+            self.source.observe_world(world);
+        }
+        let cmd = self.source.command(obs.target_tick, self.state.as_ref());
+        mate_proto::layout::action78(&cmd)
+            .iter()
+            .map(|&v| v as f32)
+            .collect()
+    }
+}
+
+/// The trial's partner robots and the evaluated robot of `task`: the robot playing `role`
+/// (default `focal`), the others partners.
+pub fn robots_of(
+    task: &str,
+    role: Option<&str>,
+) -> anyhow::Result<(u32, String, Vec<u32>, Vec<String>)> {
+    let scene = mate_scene::load_scene(task)?;
+    let role = role.unwrap_or("focal");
+    let robot = scene
+        .robots
+        .iter()
+        .position(|r| r.role == role)
+        .with_context(|| {
+            format!(
+                "task {task} has no role `{role}`: its roles are {}",
+                scene.roles().join(", ")
+            )
+        })?;
+    let stages = scene.robots[robot]
+        .stages
+        .iter()
+        .map(|s| s.name.clone())
+        .collect();
+    let partners = (0..scene.robots.len() as u32)
+        .filter(|&r| r as usize != robot)
+        .collect();
+    Ok((robot as u32, role.to_owned(), partners, stages))
+}
+
+/// The default folder of a trial's recordings.
+pub fn trials_dir(out: &Path) -> PathBuf {
+    out.join("trials")
+}
