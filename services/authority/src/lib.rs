@@ -136,13 +136,8 @@ pub async fn run(
     shutdown: Shutdown,
 ) -> Result<(), AuthorityError> {
     config.validate()?;
-    let health = mate_mesh::health::Health::new("authority");
-    let health_server = mate_mesh::health::listen_if_configured(
-        config.health_listen.as_deref(),
-        &health,
-        &shutdown,
-    )
-    .await?;
+    let (health, health_server) =
+        mate_mesh::health::start("authority", config.health_listen.as_deref(), &shutdown).await?;
     if let Some(server) = &health_server {
         tracing::info!("health endpoint on {}", server.url());
     }

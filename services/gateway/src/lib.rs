@@ -217,13 +217,8 @@ pub async fn run(
     session: mate_mesh::Session,
     shutdown: Shutdown,
 ) -> Result<GatewayReport, GatewayError> {
-    let health = mate_mesh::health::Health::new("gateway");
-    let health_server = mate_mesh::health::listen_if_configured(
-        config.health_listen.as_deref(),
-        &health,
-        &shutdown,
-    )
-    .await?;
+    let (health, health_server) =
+        mate_mesh::health::start("gateway", config.health_listen.as_deref(), &shutdown).await?;
     if let Some(server) = &health_server {
         tracing::info!("health endpoint on {}", server.url());
     }

@@ -111,13 +111,8 @@ pub async fn run(
             "inject_loss_fraction must be in [0, 1) and chunk_size_bytes >= 1024".into(),
         ));
     }
-    let health = mate_mesh::health::Health::new("recorder");
-    let health_server = mate_mesh::health::listen_if_configured(
-        config.health_listen.as_deref(),
-        &health,
-        &shutdown,
-    )
-    .await?;
+    let (health, health_server) =
+        mate_mesh::health::start("recorder", config.health_listen.as_deref(), &shutdown).await?;
     if let Some(server) = &health_server {
         tracing::info!("health endpoint on {}", server.url());
     }

@@ -422,13 +422,8 @@ pub async fn run(
             config.fps
         )));
     }
-    let health = mate_mesh::health::Health::new("renderer");
-    let health_server = mate_mesh::health::listen_if_configured(
-        config.health_listen.as_deref(),
-        &health,
-        &shutdown,
-    )
-    .await?;
+    let (health, health_server) =
+        mate_mesh::health::start("renderer", config.health_listen.as_deref(), &shutdown).await?;
     if let Some(server) = &health_server {
         tracing::info!("health endpoint on {}", server.url());
     }

@@ -224,6 +224,19 @@ pub async fn listen_if_configured(
     }
 }
 
+/// What every service does first: its [`Health`] (alive, "starting"), served on `addr` when its
+/// config names one (`health_listen`). Keep the server for the service's life; the caller logs
+/// [`Server::url`] (the deploy tests find a port-0 endpoint by that line).
+pub async fn start(
+    service: &str,
+    addr: Option<&str>,
+    shutdown: &Shutdown,
+) -> Result<(Health, Option<Server>), HealthError> {
+    let health = Health::new(service);
+    let server = listen_if_configured(addr, &health, shutdown).await?;
+    Ok((health, server))
+}
+
 async fn accept_loop(listener: TcpListener, health: Health, shutdown: Shutdown) {
     let permits = Arc::new(tokio::sync::Semaphore::new(MAX_CONNECTIONS));
     loop {
