@@ -325,6 +325,18 @@ pub enum Pacing {
     Batch,
 }
 
+/// The name of an episode outcome as manifests, reports and `mate eval` write it: `success`,
+/// `completed`, `stopped`, `failure`, or `unknown` (unspecified or not a known value).
+pub fn outcome_name(outcome: i32) -> &'static str {
+    match v1::EpisodeOutcome::try_from(outcome) {
+        Ok(v1::EpisodeOutcome::Success) => "success",
+        Ok(v1::EpisodeOutcome::Completed) => "completed",
+        Ok(v1::EpisodeOutcome::Stopped) => "stopped",
+        Ok(v1::EpisodeOutcome::Failure) => "failure",
+        _ => "unknown",
+    }
+}
+
 impl Pacing {
     /// Every pacing, in the order the CLI lists them.
     pub const ALL: [Pacing; 3] = [Pacing::Realtime, Pacing::Lockstep, Pacing::Batch];

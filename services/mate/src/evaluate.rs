@@ -241,16 +241,9 @@ fn recorded_seed(path: &Path) -> anyhow::Result<u64> {
 }
 
 fn to_trial_result(trial: &Trial, result: &EpisodeResult, stages: Vec<String>) -> TrialResult {
-    let outcome = match v1::EpisodeOutcome::try_from(result.ended.outcome) {
-        Ok(v1::EpisodeOutcome::Success) => "success",
-        Ok(v1::EpisodeOutcome::Completed) => "completed",
-        Ok(v1::EpisodeOutcome::Stopped) => "stopped",
-        Ok(v1::EpisodeOutcome::Failure) => "failure",
-        _ => "unknown",
-    };
     TrialResult {
         trial: trial.clone(),
-        outcome: outcome.into(),
+        outcome: mate_proto::domain::outcome_name(result.ended.outcome).into(),
         reason: result.ended.reason.clone(),
         stages_reached: stages,
         sim_secs: result.ended.last_tick as f64 * result.started.period_nanos as f64 / 1e9,

@@ -4,16 +4,6 @@
 use mate_proto::v1;
 use std::collections::BTreeMap;
 
-fn outcome_name(outcome: i32) -> &'static str {
-    match v1::EpisodeOutcome::try_from(outcome) {
-        Ok(v1::EpisodeOutcome::Success) => "success",
-        Ok(v1::EpisodeOutcome::Completed) => "completed",
-        Ok(v1::EpisodeOutcome::Stopped) => "stopped",
-        Ok(v1::EpisodeOutcome::Failure) => "failure",
-        _ => "unknown",
-    }
-}
-
 fn mode_name(mode: i32) -> &'static str {
     mate_proto::domain::Pacing::from_wire(mode).name()
 }
@@ -109,7 +99,7 @@ impl EpisodeFacts<'_> {
             ),
             (
                 "outcome".into(),
-                outcome_name(self.ended.map_or(0, |e| e.outcome)).into(),
+                mate_proto::domain::outcome_name(self.ended.map_or(0, |e| e.outcome)).into(),
             ),
             (
                 "outcome_reason".into(),

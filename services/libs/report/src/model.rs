@@ -338,13 +338,7 @@ impl EpisodeView {
 
 /// The name of an outcome as manifests write it.
 pub fn outcome_name(outcome: Option<v1::EpisodeOutcome>) -> &'static str {
-    match outcome {
-        Some(v1::EpisodeOutcome::Success) => "success",
-        Some(v1::EpisodeOutcome::Completed) => "completed",
-        Some(v1::EpisodeOutcome::Stopped) => "stopped",
-        Some(v1::EpisodeOutcome::Failure) => "failure",
-        _ => "unknown",
-    }
+    mate_proto::domain::outcome_name(outcome.map_or(0, |o| o as i32))
 }
 
 #[cfg(test)]
