@@ -92,12 +92,6 @@ pub struct TrialSetup {
 
 const SESSION: &str = "eval";
 
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
 /// Runs one trial and says what happened.
 pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<TrialResult> {
     // A replayed partner acted in the world of its recording's seed: the trial runs that world.
@@ -106,7 +100,7 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
         trial.seed = recorded_seed(partner)?;
     }
     let trial = &trial;
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = crate::inproc::loopback_endpoint()?;
     let session = MeshConfig::loopback(&[&endpoint], &[]).open().await?;
     let keys = Keys::new(SESSION)?;
     // Partners replaying an episode get their own gateways; scripted ones come with the mesh.

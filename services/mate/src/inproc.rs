@@ -10,6 +10,15 @@ use mate_renderer::RendererConfig;
 use std::path::PathBuf;
 use tokio::task::JoinHandle;
 
+/// A Zenoh TCP endpoint on loopback whose port is free now, for an in-process mesh that other
+/// processes (a Python policy, a second session) join.
+pub fn loopback_endpoint() -> anyhow::Result<String> {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
+    Ok(format!("tcp/127.0.0.1:{port}"))
+}
+
 /// What to run in the process.
 #[derive(Debug, Clone)]
 pub struct MeshPlan {

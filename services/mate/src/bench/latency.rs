@@ -10,15 +10,9 @@ use mate_mesh::{MeshConfig, wall_nanos};
 use mate_proto::v1;
 use std::time::Duration;
 
-fn free_port() -> anyhow::Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
-        .local_addr()?
-        .port())
-}
-
 /// Two sessions joined over loopback TCP.
 async fn session_pair() -> anyhow::Result<(mate_mesh::Session, mate_mesh::Session)> {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port()?);
+    let endpoint = crate::inproc::loopback_endpoint()?;
     let a = MeshConfig::loopback(&[&endpoint], &[]).open().await?;
     let b = MeshConfig::loopback(&[], &[&endpoint]).open().await?;
     // Let the link and declarations settle.
