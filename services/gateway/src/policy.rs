@@ -239,13 +239,12 @@ impl PolicySource {
             ),
             None => None,
         };
-        let mut last = BodyCommand {
+        let last = BodyCommand {
             body_target_rad: model.default_body(),
             hand_target_rad: model.default_hands(),
             base_height_m: model.standing_base_height_m(),
             ..BodyCommand::default()
         };
-        last.body_velocity_radps = [0.0; mate_proto::BODY_JOINTS];
         Ok(Self {
             limits: ActionLimits::of(&model),
             observations: Publisher::declare(session, keys.policy_observation(robot)).await?,
@@ -304,19 +303,18 @@ impl PolicySource {
         Ok(())
     }
 
-    /// Reads every queued answer; returns whether one was accepted.
-    fn drain(&mut self, next_tick: u64) -> bool {
-        let mut accepted = false;
+    /// Reads every queued answer.
+    fn drain(&mut self, next_tick: u64) {
         while let Ok(received) = self.actions.rx.try_recv() {
-            accepted |= self.take(&received, next_tick);
+            self.take(&received, next_tick);
         }
-        accepted
     }
 
     fn take(&mut self, received: &mate_mesh::Received, next_tick: u64) -> bool {
-        let c = &self.counters;
         let Ok(answer) = received.decode::<v1::PolicyAction>() else {
-            c.rejected_undecodable.fetch_add(1, Ordering::Relaxed);
+            self.counters
+                .rejected_undecodable
+                .fetch_add(1, Ordering::Relaxed);
             return false;
         };
         match self.accept(&answer, next_tick) {
@@ -395,9 +393,7 @@ impl PolicySource {
     }
 
     async fn ask(&mut self, target_tick: u64, state: Option<&v1::RobotState>, wait: bool) {
-        if self.drain(target_tick) && self.covers(target_tick) {
-            return;
-        }
+        self.drain(target_tick);
         if self.covers(target_tick) || self.stopped {
             return;
         }
