@@ -171,6 +171,14 @@ fn time_chart(view: &EpisodeView, height: f64, margins: Margins, y: (f64, f64)) 
     Chart::new(WIDTH, height, margins, (0.0, end), y)
 }
 
+/// A time chart's margins with room for row labels on the left (plots of values per robot).
+fn labelled_margins() -> Margins {
+    Margins {
+        left: 150.0,
+        ..Margins::default()
+    }
+}
+
 fn rows_margins() -> Margins {
     Margins {
         left: 150.0,

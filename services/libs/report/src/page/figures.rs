@@ -240,15 +240,7 @@ pub(super) fn command_section(view: &EpisodeView, counts: &mut Counts) -> String
         Some((_, hi)) => nice_range(0.0, hi, 5),
         None => (0.0, 1.0),
     };
-    let mut chart = time_chart(
-        view,
-        230.0,
-        Margins {
-            left: 150.0,
-            ..Margins::default()
-        },
-        (lo, hi),
-    );
+    let mut chart = time_chart(view, 230.0, labelled_margins(), (lo, hi));
     chart.axes("sim time (s)", "command age (ms)");
     for (r, pts) in &series {
         counts.command_age_points += chart.polyline(
@@ -344,18 +336,7 @@ pub(super) fn path_section(view: &EpisodeView, counts: &mut Counts) -> String {
     let ys = points.iter().map(|p| p.1);
     let (x0, x1) = extent(xs).map_or((-1.0, 1.0), |(a, b)| (a - 0.3, b + 0.3));
     let (y0, y1) = extent(ys).map_or((-1.0, 1.0), |(a, b)| (a - 0.3, b + 0.3));
-    let mut chart = Chart::equal_aspect(
-        WIDTH,
-        460.0,
-        Margins {
-            left: 56.0,
-            right: 16.0,
-            top: 10.0,
-            bottom: 36.0,
-        },
-        (x0, x1),
-        (y0, y1),
-    );
+    let mut chart = Chart::equal_aspect(WIDTH, 460.0, Margins::default(), (x0, x1), (y0, y1));
     chart.axes("world x (m)", "world y (m)");
     for f in &view.footprints {
         let (cx, cy) = f.center_m;
@@ -499,15 +480,7 @@ pub(super) fn eais_section(view: &EpisodeView, counts: &mut Counts) -> String {
                     r.planned,
                     r.ess_fraction
                 );
-                let mut chart = time_chart(
-                    view,
-                    190.0,
-                    Margins {
-                        left: 150.0,
-                        ..Margins::default()
-                    },
-                    (lo, hi),
-                );
+                let mut chart = time_chart(view, 190.0, labelled_margins(), (lo, hi));
                 chart.axes("sim time of the window start (s)", "weight w");
                 for (t, m, w, category) in &r.windows {
                     let (t, m, w) = (*t, *m, *w);
