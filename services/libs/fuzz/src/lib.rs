@@ -105,7 +105,7 @@ pub fn all() -> Vec<Target> {
     vec![
         Target {
             name: "command",
-            about: "Command bytes → codec → authority inbox → servo world step (finite state)",
+            about: "Command bytes → codec → authority inbox → the articulated world of open-floor (finite state)",
             run: |cases, seed, on_input| {
                 let mut bench = targets::CommandBench::new("open-floor");
                 draw_with_progress(
