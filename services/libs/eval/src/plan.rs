@@ -31,6 +31,10 @@ pub struct Trial {
     pub seed: u64,
     /// The recorded partner episode, if the partner is replayed.
     pub partner: Option<PathBuf>,
+    /// Stage-conditioned trials: the tick of the partner episode at which the evaluated robot
+    /// is handed to the policy (until then it replays its own recorded commands); `None`: the
+    /// policy drives it from the first tick.
+    pub start_tick: Option<u64>,
 }
 
 /// What to evaluate.
@@ -93,6 +97,7 @@ impl EvalPlan {
                 index,
                 seed: self.seed + index as u64,
                 partner: (!partners.is_empty()).then(|| partners[index % partners.len()].clone()),
+                start_tick: None,
             })
             .collect())
     }

@@ -12,12 +12,16 @@ pub struct TrialResult {
     pub outcome: String,
     /// Why it ended, as the authority said.
     pub reason: String,
-    /// The evaluated role's stages reached, by name, in the order reached.
+    /// The evaluated role's stages reached after the policy took over, by name, in the order
+    /// reached.
     pub stages_reached: Vec<String>,
     /// Sim time from the policy's first tick to the end (s).
     pub sim_secs: f64,
     /// The trial's episode id (its recording is `{episode}.mcap`).
     pub episode: String,
+    /// Stage-conditioned trials: whether the trial's world state at the handover tick is byte
+    /// for byte the partner episode's at that tick (`None`: not checked, full horizon).
+    pub handover_identical: Option<bool>,
 }
 
 impl TrialResult {
@@ -82,6 +86,11 @@ pub struct Report {
     pub success_rate: f64,
     /// Per stage of the role, in the scene's order (Table 2's stage columns).
     pub stages: Vec<StageRate>,
+    /// Stage-conditioned trials: completion of the skill they start at (Table 2's
+    /// stage-conditioned entry, the right of each `|`).
+    pub skill: Option<StageRate>,
+    /// Stage-conditioned trials whose handover world was byte-identical to the recording's.
+    pub handovers_identical: usize,
     /// Mean sim time of the successful trials (s; Table 3's time column).
     pub success_time_mean_secs: Option<f64>,
     /// Their sample standard deviation (s; `None` below two successes).
@@ -125,7 +134,22 @@ impl Report {
                     rate: rate(reached),
                 }
             })
-            .collect();
+            .collect::<Vec<StageRate>>();
+        let skill = start_stage.map(|stage| {
+            stage_rates
+                .iter()
+                .find(|s| s.stage == stage)
+                .cloned()
+                .unwrap_or(StageRate {
+                    stage: stage.to_owned(),
+                    reached: 0,
+                    rate: 0.0,
+                })
+        });
+        let handovers_identical = results
+            .iter()
+            .filter(|r| r.handover_identical == Some(true))
+            .count();
         let times: Vec<f64> = results
             .iter()
             .filter(|r| r.succeeded())
@@ -153,6 +177,8 @@ impl Report {
             successes,
             success_rate: rate(successes),
             stages: stage_rates,
+            skill,
+            handovers_identical,
             success_time_mean_secs: mean,
             success_time_std_secs: std,
             failures,
@@ -176,6 +202,18 @@ impl std::fmt::Display for Report {
             self.trials,
             100.0 * self.success_rate
         )?;
+        if let Some(skill) = &self.skill {
+            writeln!(
+                f,
+                "  skill {} completed {}/{} ({:.0} %); handover world identical to the recording in {}/{}",
+                skill.stage,
+                skill.reached,
+                self.trials,
+                100.0 * skill.rate,
+                self.handovers_identical,
+                self.trials
+            )?;
+        }
         for s in &self.stages {
             writeln!(
                 f,
@@ -216,12 +254,14 @@ pub(crate) mod tests {
                 index: i,
                 seed: i as u64,
                 partner: None,
+                start_tick: None,
             },
             outcome: outcome.into(),
             reason: reason.into(),
             stages_reached: stages.iter().map(|s| (*s).to_owned()).collect(),
             sim_secs: secs,
             episode: format!("ep-{i}"),
+            handover_identical: None,
         }
     }
 
@@ -277,6 +317,41 @@ pub(crate) mod tests {
         let text = r.to_string();
         assert!(text.contains("2/5 successful (40 %)"), "{text}");
         assert!(text.contains("22.00 s ± 2.83 s"), "{text}");
+    }
+
+    #[test]
+    fn stage_conditioned_trials_tally_their_skill_and_handover_checks() {
+        let stages = ["receive", "transport", "place"].map(str::to_owned);
+        let mut results = vec![
+            result(0, "success", "", &["transport", "place"], 8.0),
+            result(1, "failure", "object dropped: bottle", &["transport"], 5.0),
+            result(2, "completed", "", &[], 30.0),
+        ];
+        for (r, same) in results.iter_mut().zip([true, true, false]) {
+            r.handover_identical = Some(same);
+        }
+        let r = Report::new(
+            "bottle-handoff",
+            "focal",
+            "act",
+            Some("transport"),
+            &stages,
+            results,
+        );
+        let skill = r.skill.as_ref().expect("a skill");
+        assert_eq!((skill.stage.as_str(), skill.reached), ("transport", 2));
+        assert_eq!(r.handovers_identical, 2);
+        let text = r.to_string();
+        assert!(text.contains("from stage transport"), "{text}");
+        assert!(
+            text.contains("skill transport completed 2/3 (67 %); handover world identical to the recording in 2/3"),
+            "{text}"
+        );
+        assert!(
+            Report::new("t", "r", "zero", None, &stages, Vec::new())
+                .skill
+                .is_none()
+        );
     }
 
     #[test]

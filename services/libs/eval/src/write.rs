@@ -54,10 +54,13 @@ fn field(text: &str) -> String {
     }
 }
 
-/// One row per trial: `trial,seed,partner,outcome,reason,stages_reached,sim_secs,episode`.
+/// One row per trial: `trial,seed,partner,start_tick,outcome,reason,stages_reached,sim_secs,
+/// episode,handover_identical` (`start_tick` and `handover_identical` empty for full-horizon
+/// trials).
 pub fn to_csv(report: &Report) -> String {
-    let mut out =
-        String::from("trial,seed,partner,outcome,reason,stages_reached,sim_secs,episode\n");
+    let mut out = String::from(
+        "trial,seed,partner,start_tick,outcome,reason,stages_reached,sim_secs,episode,handover_identical\n",
+    );
     for r in &report.results {
         let partner = r
             .trial
@@ -67,15 +70,22 @@ pub fn to_csv(report: &Report) -> String {
             .unwrap_or_default();
         let _ = writeln!(
             out,
-            "{},{},{},{},{},{},{:.3},{}",
+            "{},{},{},{},{},{},{},{:.3},{},{}",
             r.trial.index,
             r.trial.seed,
             field(&partner),
+            r.trial
+                .start_tick
+                .map(|t| t.to_string())
+                .unwrap_or_default(),
             field(&r.outcome),
             field(&r.reason),
             field(&r.stages_reached.join(";")),
             r.sim_secs,
-            field(&r.episode)
+            field(&r.episode),
+            r.handover_identical
+                .map(|b| b.to_string())
+                .unwrap_or_default()
         );
     }
     out
@@ -104,10 +114,14 @@ pub fn to_svg(report: &Report) -> String {
     );
     let _ = write!(
         svg,
-        r#"<text x="{left}" y="20" font-size="14">{} as {} in {}: success per stage ({} trials)</text>"#,
+        r#"<text x="{left}" y="20" font-size="14">{} as {} in {}{}: success per stage ({} trials)</text>"#,
         escape(&report.policy),
         escape(&report.role),
         escape(&report.task),
+        report
+            .start_stage
+            .as_ref()
+            .map_or(String::new(), |s| format!(" from stage {}", escape(s))),
         report.trials
     );
     for pct in [0, 25, 50, 75, 100] {
@@ -176,10 +190,10 @@ mod tests {
         let csv = to_csv(&report());
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 3);
-        assert_eq!(lines[1], "0,0,,success,,approach;grasp,20.000,ep-0");
+        assert_eq!(lines[1], "0,0,,,success,,approach;grasp,20.000,ep-0,");
         assert_eq!(
             lines[2],
-            r#"1,1,,failure,"dropped: bottle, ""hard""",approach,5.000,ep-1"#
+            r#"1,1,,,failure,"dropped: bottle, ""hard""",approach,5.000,ep-1,"#
         );
     }
 

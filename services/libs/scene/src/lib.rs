@@ -26,5 +26,5 @@ pub use scene::{
 pub use source::{list_scene_files, read_scene_file, scene_dir};
 pub use task::{
     ArticulationKind, Condition, ConditionKind, Failure, FailureKind, Phase, SceneArticulation,
-    Stage, Success,
+    Stage, StageEntry, Success,
 };

@@ -406,6 +406,7 @@ pub fn scene_sha256(scene: &Scene) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::task::StageEntry;
 
     #[test]
     fn every_scene_file_loads() {
@@ -457,5 +458,40 @@ mod tests {
         );
         let nan = MINIMAL.replace("[0.0, 0.0]", "[nan, 0.0]");
         assert!(parse(&nan).unwrap_err().to_string().contains("finite"));
+    }
+
+    #[test]
+    fn stage_entries_parse_resolve_and_are_checked() {
+        let with = |entry: &str| {
+            format!(
+                "{MINIMAL}[[object]]\nname = \"o\"\nhalf_extents_m = [0.1, 0.1, 0.1]\nmass_kg = 1.0\nposition_m = [0.0, 0.0, 0.1]\n\
+                 [[robot.stage]]\nname = \"grip\"\nphase = \"grasp\"\nkind = \"grasped\"\ntarget = \"o\"\nentry = {{ before_secs = 1.0 }}\n\
+                 [[robot.stage]]\nname = \"carry\"\nphase = \"transport\"\nkind = \"near\"\ntarget = \"o\"\nradius_m = 1.0\nentry = {entry}\n"
+            )
+        };
+        let scene = parse(&with("{ after = \"grip\" }")).expect("valid entries");
+        let ticks = |name: &str| match name {
+            "grip" => Some(120),
+            _ => None,
+        };
+        let grip = scene.stages[0].entry.as_ref().expect("grip entry");
+        assert_eq!(grip, &StageEntry::Before { before_secs: 1.0 });
+        assert_eq!(grip.tick("grip", ticks, 0.02), Some(70));
+        // A stage reached before the entry could go back that far has no entry tick.
+        assert_eq!(grip.tick("grip", |_| Some(30), 0.02), None);
+        let carry = scene.stages[1].entry.as_ref().expect("carry entry");
+        assert_eq!(carry.tick("carry", ticks, 0.02), Some(120));
+        assert_eq!(carry.tick("carry", |_| None, 0.02), None);
+        for (bad, problem) in [
+            ("{ after = \"carry\" }", "same role"),
+            ("{ after = \"nowhere\" }", "same role"),
+            ("{ before_secs = -1.0 }", "before_secs"),
+            ("{ before_secs = 1e9 }", "before_secs"),
+        ] {
+            let err = parse(&with(bad)).unwrap_err().to_string();
+            assert!(err.contains(problem), "{bad}: {err}");
+        }
+        let err = parse(&with("{ later = 1 }")).unwrap_err();
+        assert!(matches!(err, SceneError::Parse { .. }), "{err}");
     }
 }

@@ -34,6 +34,13 @@
 //! once those are reached. `[success]` is checked once every stage is reached and must hold for
 //! `hold_secs`. `[[failure]] kind = "contact_lost"` fails the episode when, after stage
 //! `after_stage`, robot `role` has touched or held `target` with no hand for `grace_secs`.
+//!
+//! A stage may declare where an evaluation of its skill starts (`mate eval --stage`, the
+//! paper's stage-conditioned trials), as a tick of a recorded episode of the task:
+//! `entry = { before_secs = 1.0 }` starts that long before the stage was reached in the
+//! recording (a grasp trial begins near the object or handle), `entry = { after = "receive" }`
+//! starts at the tick another stage of the same role was reached (post-grasp, post-reception).
+//! Stages without `entry` (approach, reception) are evaluated only over the full horizon.
 
 use crate::scene::Scene;
 use serde::Deserialize;
@@ -282,6 +289,45 @@ pub struct Condition {
     /// How long the condition must hold (s).
     #[serde(default)]
     pub hold_secs: f64,
+    /// Where a stage-conditioned evaluation of this stage starts (stages only).
+    #[serde(default)]
+    pub entry: Option<StageEntry>,
+}
+
+/// Where a stage-conditioned trial starts, relative to a recorded episode of the task.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged, deny_unknown_fields)]
+pub enum StageEntry {
+    /// This long before the stage itself was reached (s).
+    Before {
+        /// Seconds before the stage's tick.
+        before_secs: f64,
+    },
+    /// At the tick another stage of the same role was reached.
+    After {
+        /// That stage's name.
+        after: String,
+    },
+}
+
+impl StageEntry {
+    /// The recording's tick at which a trial of `stage` starts, given the ticks at which the
+    /// role's stages were reached in it (`None` when the recording never reached the stage the
+    /// entry needs, or reached it too early to go back `before_secs`).
+    pub fn tick(
+        &self,
+        stage: &str,
+        reached_tick: impl Fn(&str) -> Option<u64>,
+        period_secs: f64,
+    ) -> Option<u64> {
+        match self {
+            StageEntry::Before { before_secs } => {
+                let back = (before_secs / period_secs).round() as u64;
+                reached_tick(stage)?.checked_sub(back).filter(|&t| t > 0)
+            }
+            StageEntry::After { after } => reached_tick(after),
+        }
+    }
 }
 
 /// A stage: a named condition.
@@ -387,6 +433,37 @@ fn check_condition(
     Ok(())
 }
 
+/// A stage's `entry`: a positive `before_secs` of at most a minute, or `after` another stage of
+/// the same role.
+fn check_entry(s: &Stage, stages: &[Stage]) -> Result<(), String> {
+    match &s.entry {
+        None => Ok(()),
+        Some(StageEntry::Before { before_secs }) => {
+            if before_secs.is_finite() && *before_secs > 0.0 && *before_secs <= 60.0 {
+                Ok(())
+            } else {
+                Err(format!(
+                    "stage `{}`: entry before_secs must be in (0, 60]",
+                    s.name
+                ))
+            }
+        }
+        Some(StageEntry::After { after }) => {
+            let same_role = stages
+                .iter()
+                .any(|o| &o.name == after && o.name != s.name && o.role == s.role);
+            if same_role {
+                Ok(())
+            } else {
+                Err(format!(
+                    "stage `{}`: entry after `{after}` must name another stage of the same role",
+                    s.name
+                ))
+            }
+        }
+    }
+}
+
 /// Checks stages, success and failures against the scene's roles and bodies.
 pub(crate) fn validate_task(scene: &Scene, names: &BTreeSet<&str>) -> Result<(), String> {
     let roles: BTreeSet<&str> = scene.robots.iter().map(|r| r.role.as_str()).collect();
@@ -405,6 +482,7 @@ pub(crate) fn validate_task(scene: &Scene, names: &BTreeSet<&str>) -> Result<(),
         check_condition(s, &format!("stage `{}`", s.name), &roles, &all, scene)?;
     }
     for s in &scene.stages {
+        check_entry(s, &scene.stages)?;
         for a in &s.after {
             if a == &s.name || !stage_names.contains(a.as_str()) {
                 return Err(format!(
@@ -415,8 +493,8 @@ pub(crate) fn validate_task(scene: &Scene, names: &BTreeSet<&str>) -> Result<(),
         }
     }
     if let Some(s) = &scene.success {
-        if s.phase.is_some() || !s.after.is_empty() {
-            return Err("success: phase and after are for stages".into());
+        if s.phase.is_some() || !s.after.is_empty() || s.entry.is_some() {
+            return Err("success: phase, after and entry are for stages".into());
         }
         check_condition(s, "success", &roles, &all, scene)?;
     }
