@@ -625,6 +625,10 @@ pub async fn drive(
                 report.ticks_seen += 1;
                 let target = pacer.heard(&tick);
                 if newest.as_ref().is_none_or(|n| n.episode_id != tick.episode_id || tick.seq > n.seq) {
+                    // A new episode's ticks start again at 0: its states are new to the source.
+                    if newest.as_ref().is_some_and(|n| n.episode_id != tick.episode_id) {
+                        state_handed = None;
+                    }
                     newest = Some(tick);
                 }
                 target

@@ -35,16 +35,17 @@ fn scripted_source(claimed: &Claimed<'_>) -> Result<Box<dyn OperatorSource>, Str
     let model = mate_kinematics::RobotModel::from_toml_str(&robot_file.text)
         .map_err(|e| format!("robot description `{}`: {e}", robot_file.name))?;
     let standing_height_m = model.standing_base_height_m();
-    let pilot = TaskPilot::new(
-        &parsed,
-        Arc::new(model),
-        claimed.robot as usize,
-        claimed.seed,
-    )
-    .map_err(|e| e.to_string())?;
+    let model = Arc::new(model);
+    let robot = claimed.robot as usize;
+    let seed = claimed.seed;
+    let rebuild = move || TaskPilot::new(&parsed, Arc::clone(&model), robot, seed);
+    let pilot = rebuild().map_err(|e| e.to_string())?;
     Ok(Box::new(Pilot {
+        rebuild: Box::new(rebuild),
         pilot,
+        episode_id: String::new(),
         world: None,
+        standing_height_m,
         last: BodyCommand {
             base_height_m: standing_height_m,
             ..BodyCommand::default()
@@ -62,10 +63,17 @@ impl OperatorSource for OpenFloor {
 }
 
 /// A task scene's scripted role. Without the robot and world state of the tick it answers (a
-/// tick whose states were lost), it repeats its previous command.
+/// tick whose states were lost), it repeats its previous command. Every episode starts from
+/// the pilot as it was built: one gateway serving several episodes (`mate demo --episodes`)
+/// plays each as a single-episode gateway would.
 struct Pilot {
     pilot: TaskPilot,
+    /// Builds the pilot as it is before its first command.
+    rebuild: Box<dyn Fn() -> Result<TaskPilot, mate_pilot::PilotError> + Send>,
+    /// The episode being played ("" before the first tick).
+    episode_id: String,
     world: Option<v1::WorldState>,
+    standing_height_m: f64,
     last: BodyCommand,
 }
 
@@ -87,5 +95,28 @@ impl OperatorSource for Pilot {
 
     fn observe_world(&mut self, world: &v1::WorldState) {
         self.world = Some(world.clone());
+    }
+
+    fn prepare<'a>(
+        &'a mut self,
+        _target_tick: u64,
+        _state: Option<&'a v1::RobotState>,
+        tick: &'a v1::Tick,
+    ) -> Option<mate_gateway::operator::Preparing<'a>> {
+        if tick.episode_id != self.episode_id {
+            if !self.episode_id.is_empty() {
+                match (self.rebuild)() {
+                    Ok(pilot) => self.pilot = pilot,
+                    Err(e) => tracing::error!(error = %e, "cannot restart the pilot"),
+                }
+                self.world = None;
+                self.last = BodyCommand {
+                    base_height_m: self.standing_height_m,
+                    ..BodyCommand::default()
+                };
+            }
+            self.episode_id = tick.episode_id.clone();
+        }
+        None
     }
 }
