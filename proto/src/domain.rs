@@ -34,7 +34,17 @@ pub enum DomainError {
         /// Index of the first bad value (0 for scalars).
         index: usize,
     },
+    /// A quaternion that should be a unit quaternion is not one (its norm is off by more than
+    /// [`UNIT_QUATERNION_TOLERANCE`]): normalizing a near-zero one would make NaN.
+    #[error("field `{field}` is not a unit quaternion")]
+    NotUnit {
+        /// The field's name.
+        field: &'static str,
+    },
 }
+
+/// How far from 1 the norm of a wire quaternion that must be a unit quaternion may be.
+pub const UNIT_QUATERNION_TOLERANCE: f64 = 1e-3;
 
 /// A whole-body command whose every value is finite and every array complete.
 #[derive(Debug, Clone, PartialEq)]
@@ -144,6 +154,120 @@ impl From<&BodyCommand> for v1::WholeBodyCommand {
     }
 }
 
+/// A whole robot state to impose (kinematic replay, `mate.v1.KinematicState`) whose every value
+/// is finite and every array complete, and whose orientation is a unit quaternion within
+/// [`UNIT_QUATERNION_TOLERANCE`]. Range clamping (joint limits, the floor, velocity limits) is the
+/// world's, as for commands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KinematicState {
+    /// Base (pelvis) position in the world frame (m).
+    pub base_position_m: [f64; 3],
+    /// Base orientation in the world frame, unit quaternion (x, y, z, w).
+    pub base_orientation_xyzw: [f64; 4],
+    /// Base linear velocity in the world frame (m/s).
+    pub base_linear_velocity_mps: [f64; 3],
+    /// Base angular velocity in the world frame (rad/s).
+    pub base_angular_velocity_radps: [f64; 3],
+    /// Body joint positions, SDK order (rad).
+    pub body_position_rad: [f64; BODY_JOINTS],
+    /// Body joint velocities, SDK order (rad/s).
+    pub body_velocity_radps: [f64; BODY_JOINTS],
+    /// Hand joint positions, left hand then right (rad).
+    pub hand_position_rad: [f64; HAND_JOINTS],
+}
+
+fn vec3_of(field: &'static str, v: Option<&v1::Vec3>) -> Result<[f64; 3], DomainError> {
+    let v = v.ok_or(DomainError::Missing { field })?;
+    fixed(field, &[v.x, v.y, v.z], false)
+}
+
+fn unit_quat_of(field: &'static str, q: Option<&v1::Quat>) -> Result<[f64; 4], DomainError> {
+    let q = q.ok_or(DomainError::Missing { field })?;
+    let xyzw: [f64; 4] = fixed(field, &[q.x, q.y, q.z, q.w], false)?;
+    let norm = xyzw.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if (norm - 1.0).abs() > UNIT_QUATERNION_TOLERANCE {
+        return Err(DomainError::NotUnit { field });
+    }
+    Ok(xyzw)
+}
+
+impl KinematicState {
+    /// The state of `base` pose and velocities and joint arrays, as the wire's `KinematicState`
+    /// and `RobotState` both hold them.
+    #[allow(clippy::too_many_arguments)]
+    fn from_parts(
+        world_from_base: Option<&v1::Pose>,
+        linear: Option<&v1::Vec3>,
+        angular: Option<&v1::Vec3>,
+        body_position: &[f64],
+        body_velocity: &[f64],
+        hand_position: &[f64],
+    ) -> Result<Self, DomainError> {
+        let pose = world_from_base.ok_or(DomainError::Missing {
+            field: "world_from_base",
+        })?;
+        Ok(Self {
+            base_position_m: vec3_of("world_from_base.position_m", pose.position_m.as_ref())?,
+            base_orientation_xyzw: unit_quat_of(
+                "world_from_base.orientation",
+                pose.orientation.as_ref(),
+            )?,
+            base_linear_velocity_mps: vec3_of("base_linear_velocity_mps", linear)?,
+            base_angular_velocity_radps: vec3_of("base_angular_velocity_radps", angular)?,
+            body_position_rad: fixed("body_joint_position_rad", body_position, false)?,
+            body_velocity_radps: fixed("body_joint_velocity_radps", body_velocity, true)?,
+            hand_position_rad: fixed("hand_joint_position_rad", hand_position, false)?,
+        })
+    }
+}
+
+impl TryFrom<&v1::KinematicState> for KinematicState {
+    type Error = DomainError;
+
+    fn try_from(wire: &v1::KinematicState) -> Result<Self, Self::Error> {
+        Self::from_parts(
+            wire.world_from_base.as_ref(),
+            wire.base_linear_velocity_mps.as_ref(),
+            wire.base_angular_velocity_radps.as_ref(),
+            &wire.body_joint_position_rad,
+            &wire.body_joint_velocity_radps,
+            &wire.hand_joint_position_rad,
+        )
+    }
+}
+
+/// A recorded robot state as the state to impose: its base pose and velocities and its joint
+/// positions and velocities (kinematic replay reads these from an episode file).
+impl TryFrom<&v1::RobotState> for KinematicState {
+    type Error = DomainError;
+
+    fn try_from(wire: &v1::RobotState) -> Result<Self, Self::Error> {
+        Self::from_parts(
+            wire.world_from_base.as_ref(),
+            wire.base_linear_velocity_mps.as_ref(),
+            wire.base_angular_velocity_radps.as_ref(),
+            &wire.body_joint_position_rad,
+            &wire.body_joint_velocity_radps,
+            &wire.hand_joint_position_rad,
+        )
+    }
+}
+
+impl From<&KinematicState> for v1::KinematicState {
+    fn from(s: &KinematicState) -> Self {
+        let [x, y, z] = s.base_linear_velocity_mps;
+        let [wx, wy, wz] = s.base_angular_velocity_radps;
+        Self {
+            world_from_base: Some(pose(s.base_position_m, s.base_orientation_xyzw)),
+            base_linear_velocity_mps: Some(vec3(x, y, z)),
+            base_angular_velocity_radps: Some(vec3(wx, wy, wz)),
+            body_joint_position_rad: s.body_position_rad.to_vec(),
+            body_joint_velocity_radps: s.body_velocity_radps.to_vec(),
+            hand_joint_position_rad: s.hand_position_rad.to_vec(),
+        }
+    }
+}
+
 /// A command from the wire whose payload is well formed. Whether the robot index, device and
 /// claim token are the right ones is the authority's check, since only it knows the claims: the
 /// token stays on the wire value and never enters this one (which is logged and kept).
@@ -165,6 +289,8 @@ pub struct RobotCommand {
     pub enable: bool,
     /// The whole-body command.
     pub body: BodyCommand,
+    /// The state to impose at the target tick (kinematic replay), if the command carries one.
+    pub imposed: Option<KinematicState>,
 }
 
 impl TryFrom<&v1::Command> for RobotCommand {
@@ -185,6 +311,11 @@ impl TryFrom<&v1::Command> for RobotCommand {
             arrived_authority_nanos: 0,
             enable: wire.enable,
             body: BodyCommand::try_from(body)?,
+            imposed: wire
+                .imposed_state
+                .as_ref()
+                .map(KinematicState::try_from)
+                .transpose()?,
         })
     }
 }
@@ -273,6 +404,113 @@ mod tests {
         );
     }
 
+    fn wire_state() -> v1::KinematicState {
+        v1::KinematicState {
+            world_from_base: Some(pose([0.5, -1.0, 0.75], [0.0, 0.0, 0.0, 1.0])),
+            base_linear_velocity_mps: Some(vec3(0.1, 0.0, 0.0)),
+            base_angular_velocity_radps: Some(vec3(0.0, 0.0, 0.2)),
+            body_joint_position_rad: vec![0.1; BODY_JOINTS],
+            body_joint_velocity_radps: Vec::new(),
+            hand_joint_position_rad: vec![0.0; HAND_JOINTS],
+        }
+    }
+
+    #[test]
+    fn an_imposed_state_validates_and_is_recorded_with_its_command() {
+        let wire = v1::Command {
+            robot_index: 0,
+            body: Some(wire_body()),
+            imposed_state: Some(wire_state()),
+            ..Default::default()
+        };
+        let cmd = RobotCommand::try_from(&wire).unwrap();
+        let imposed = cmd.imposed.unwrap();
+        assert_eq!(imposed.base_position_m, [0.5, -1.0, 0.75]);
+        // Empty joint velocities mean zeros, as a command's feed-forward.
+        assert_eq!(imposed.body_velocity_radps, [0.0; BODY_JOINTS]);
+        let kept = recorded_command(&wire).unwrap();
+        assert_eq!(
+            KinematicState::try_from(kept.imposed_state.as_ref().unwrap()).unwrap(),
+            imposed
+        );
+        // A command without one converts without one.
+        let plain = v1::Command {
+            imposed_state: None,
+            ..wire
+        };
+        assert_eq!(RobotCommand::try_from(&plain).unwrap().imposed, None);
+    }
+
+    #[test]
+    fn hostile_imposed_states_are_refused() {
+        let refused = |edit: &dyn Fn(&mut v1::KinematicState)| {
+            let mut s = wire_state();
+            edit(&mut s);
+            let wire = v1::Command {
+                body: Some(wire_body()),
+                imposed_state: Some(s),
+                ..Default::default()
+            };
+            RobotCommand::try_from(&wire).unwrap_err()
+        };
+        assert!(matches!(
+            refused(&|s| s.body_joint_position_rad.push(0.0)),
+            DomainError::WrongLength { got: 30, .. }
+        ));
+        assert!(matches!(
+            refused(&|s| s.hand_joint_position_rad[2] = f64::NAN),
+            DomainError::NonFinite { index: 2, .. }
+        ));
+        assert!(matches!(
+            refused(&|s| s.world_from_base = None),
+            DomainError::Missing { .. }
+        ));
+        assert!(matches!(
+            refused(&|s| s.base_linear_velocity_mps = None),
+            DomainError::Missing { .. }
+        ));
+        assert!(matches!(
+            refused(&|s| s.base_angular_velocity_radps.as_mut().unwrap().z = f64::INFINITY),
+            DomainError::NonFinite { .. }
+        ));
+        // A zero quaternion would normalize to NaN; a long one is not a rotation.
+        for q in [[0.0; 4], [0.0, 0.0, 0.0, 1.1], [1e-9, 0.0, 0.0, 0.0]] {
+            assert!(matches!(
+                refused(&|s| s.world_from_base = Some(pose([0.0; 3], q))),
+                DomainError::NotUnit { .. }
+            ));
+        }
+        assert!(matches!(
+            refused(&|s| s
+                .world_from_base
+                .as_mut()
+                .unwrap()
+                .orientation
+                .as_mut()
+                .unwrap()
+                .w = f64::NAN),
+            DomainError::NonFinite { .. }
+        ));
+    }
+
+    #[test]
+    fn a_recorded_robot_state_is_a_state_to_impose() {
+        let s = wire_state();
+        let recorded = v1::RobotState {
+            world_from_base: s.world_from_base,
+            base_linear_velocity_mps: s.base_linear_velocity_mps,
+            base_angular_velocity_radps: s.base_angular_velocity_radps,
+            body_joint_position_rad: s.body_joint_position_rad.clone(),
+            body_joint_velocity_radps: vec![0.5; BODY_JOINTS],
+            hand_joint_position_rad: s.hand_joint_position_rad.clone(),
+            ..Default::default()
+        };
+        let imposed = KinematicState::try_from(&recorded).unwrap();
+        assert_eq!(imposed.body_velocity_radps, [0.5; BODY_JOINTS]);
+        assert_eq!(imposed.base_angular_velocity_radps, [0.0, 0.0, 0.2]);
+        assert!(KinematicState::try_from(&v1::RobotState::default()).is_err());
+    }
+
     #[test]
     fn empty_velocity_feed_forward_means_zero() {
         let mut body = wire_body();
@@ -308,6 +546,7 @@ pub fn recorded_command(wire: &v1::Command) -> Option<v1::Command> {
         body: Some(v1::WholeBodyCommand::from(&valid.body)),
         claim_token: 0,
         claim_token_v2: Vec::new(),
+        imposed_state: valid.imposed.as_ref().map(v1::KinematicState::from),
     })
 }
 

@@ -1,5 +1,9 @@
 //! The tick loop: episodes, pacing, and publication of everything the world does.
 //!
+//! Per tick: select each robot's command ([`Inbox::select`]), apply it (or hold), step the
+//! world, impose the states that fresh commands carried (kinematic replay:
+//! docs/decisions/0040-kinematic-state-replay.md), publish.
+//!
 //! Commands come in on one bounded queue per robot ([`COMMAND_QUEUE_DEPTH`]), so a flood on one
 //! robot's key fills only that robot's queue (the rest is dropped and counted by the
 //! subscription), and the loop takes them round robin, [`COMMAND_BURST`] per robot at a time:
@@ -55,6 +59,8 @@ struct Applied {
     seq: u64,
     age_nanos: i64,
     lead_nanos: i64,
+    /// The state of this tick was imposed (kinematic replay).
+    imposed: bool,
 }
 
 pub(crate) struct Ticker {
@@ -446,6 +452,8 @@ impl Ticker {
         let mut events = Vec::new();
         let now = wall_nanos();
         let mut statuses = Vec::with_capacity(self.world.robot_count());
+        // States to impose once the world has stepped to `next` (kinematic replay).
+        let mut imposed = Vec::new();
         for r in 0..self.world.robot_count() as u32 {
             let claim = self.shared.claims().get(r).map(|c| c.token);
             // A claim that ended or changed since its commands came takes them with it.
@@ -491,9 +499,20 @@ impl Ticker {
                 seq: selection.seq,
                 age_nanos,
                 lead_nanos,
+                imposed: selection.imposed.is_some(),
             });
+            if let Some(state) = selection.imposed {
+                imposed.push((r as usize, state));
+            }
         }
         self.world.step(self.config.period_secs);
+        // A kinematically replayed robot moved through the step under its command (so the
+        // others met it where the recording had it going), and is then put where the recording
+        // has it at this tick: its published state is the imposed one. Clamp counts are visible
+        // in the published state, as a command's are in its applied command.
+        for (r, state) in &imposed {
+            let _clamped = self.world.impose(*r, state)?;
+        }
         events.extend(self.world.take_events());
         if let Some(ep) = &mut self.episode {
             ep.tick = next;
@@ -552,6 +571,7 @@ impl Ticker {
                 state.applied_command_seq = applied.seq;
                 state.command_age_nanos = applied.age_nanos;
                 state.command_lead_nanos = applied.lead_nanos;
+                state.imposed = applied.imposed;
             } else {
                 state.command_status = v1::CommandStatus::SafeHold as i32;
             }

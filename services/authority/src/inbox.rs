@@ -13,6 +13,10 @@
 //! same one rejoining) starts a new window, so a `seq = u64::MAX` of one claim does not lock the
 //! robot for the next, and commands buffered for the previous claim are dropped with it.
 //!
+//! A command may carry a state to impose (kinematic replay, `Command.imposed_state`): it is
+//! validated with the rest of the command (a bad one rejects the whole command as invalid) and
+//! selected with it, but only a command applied fresh brings its state ([`Selection::imposed`]).
+//!
 //! Gateways may send each command twice, on two lanes (`mate_mesh::Lane`), so commands can
 //! arrive out of order and in copies. Sequence numbers go through an anti-replay window (the one
 //! of IPsec, RFC 4303 §3.4.3): a number above the highest accepted, or within the window below it
@@ -20,7 +24,7 @@
 //! not a rejection); one below the window is refused as a replay.
 
 use crate::claims::{ClaimToken, Claims};
-use mate_proto::domain::{BodyCommand, RobotCommand};
+use mate_proto::domain::{BodyCommand, KinematicState, RobotCommand};
 use mate_proto::v1;
 use std::collections::BTreeMap;
 
@@ -91,6 +95,10 @@ pub struct Selection {
     pub arrival: Option<(u64, i64)>,
     /// `Some(true)` when the robot enters safe hold at this tick, `Some(false)` when it leaves it.
     pub hold_change: Option<bool>,
+    /// The state to impose after stepping to this tick (kinematic replay): the applied command's,
+    /// only when it is applied fresh. A late command's state belongs to a tick that has passed,
+    /// and putting the robot back there would jerk it; its body is applied as any late command's.
+    pub imposed: Option<KinematicState>,
 }
 
 /// The copy of an accepted command the authority keeps in its history (which the recorder writes
@@ -368,6 +376,7 @@ impl Inbox {
                 sent_authority_nanos: None,
                 arrival: None,
                 hold_change: None,
+                imposed: None,
             };
         };
         // Commands whose tick has passed: the newest may still apply (late), the rest never will.
@@ -399,6 +408,7 @@ impl Inbox {
                 sent_authority_nanos: None,
                 arrival: None,
                 hold_change,
+                imposed: None,
             };
         }
         if slot.safe_hold {
@@ -425,6 +435,7 @@ impl Inbox {
                 sent_authority_nanos: None,
                 arrival: None,
                 hold_change,
+                imposed: None,
             };
         }
         match candidate {
@@ -444,6 +455,7 @@ impl Inbox {
                         sent_authority_nanos: None,
                         arrival: None,
                         hold_change: Some(true),
+                        imposed: None,
                     };
                 }
                 slot.stats.held_ticks += 1;
@@ -454,6 +466,7 @@ impl Inbox {
                     sent_authority_nanos: None,
                     arrival: None,
                     hold_change,
+                    imposed: None,
                 }
             }
         }
@@ -476,6 +489,7 @@ impl Inbox {
             arrival: Some((cmd.target_tick, cmd.arrived_authority_nanos)),
             command: Some(cmd.body),
             hold_change,
+            imposed: cmd.imposed.filter(|_| status == v1::CommandStatus::Fresh),
         }
     }
 

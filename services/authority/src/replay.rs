@@ -4,9 +4,10 @@
 //! The recording is the ground truth of what the authority did: each tick's `RobotState` carries
 //! the command status and the command actually applied (after clamping). Replaying applies the
 //! same command for `FRESH`/`LATE`, nothing for `HELD` (zero-order hold), `hold` for
-//! `SAFE_HOLD`, then steps one period, exactly as the tick loop does.
+//! `SAFE_HOLD`, then steps one period, exactly as the tick loop does; a robot whose recorded
+//! state says it was imposed (kinematic replay) then has that recorded state imposed again.
 
-use mate_proto::domain::BodyCommand;
+use mate_proto::domain::{BodyCommand, KinematicState};
 use mate_proto::v1;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -167,6 +168,13 @@ pub fn replay_check(path: &Path) -> Result<ReplayReport, ReplayError> {
                 }
             }
             world.step(period_secs);
+            // A state that was imposed (kinematic replay) is the recorded state itself: imposing
+            // it again after the step puts the robot on the same bits.
+            for r in 0..robots {
+                if let Some(state) = states.get(&(tick, r)).filter(|s| s.imposed) {
+                    world.impose(r as usize, &KinematicState::try_from(state)?)?;
+                }
+            }
             let _ = world.take_events();
         }
         let Some(recorded) = worlds.get(&tick) else {

@@ -9,11 +9,14 @@
 //!
 //! The caller picks the source ([`operator::Operator`]): the operator console served over HTTP +
 //! WebSocket ([`console`], commands retargeted through the IK in [`retarget`]), the replay of a
-//! recorded robot's commands ([`replay::Replay`]), a learned policy over the policy protocol
+//! recorded robot's commands ([`replay::Replay`]), the kinematic replay of its recorded states
+//! ([`kinematic::Kinematic`]: each command carries the state the authority imposes), a learned
+//! policy over the policy protocol
 //! ([`policy`]: observations out, actions and action chunks back, over Zenoh), or a source it
 //! builds itself once the claim names the robot's role (the composition root's scripted pilots).
 
 pub mod console;
+pub mod kinematic;
 pub mod operator;
 pub mod pacer;
 pub mod policy;
@@ -280,6 +283,11 @@ pub async fn run(
             let replay = replay::Replay::from_file(&file, config.robot)?;
             tracing::info!(file = %file.display(), commands = replay.len(), last_tick = replay.last_tick(), "replaying");
             Box::new(replay)
+        }
+        Operator::Kinematic(file) => {
+            let kinematic = kinematic::Kinematic::from_file(&file, config.robot)?;
+            tracing::info!(file = %file.display(), states = kinematic.len(), last_tick = kinematic.last_tick(), "replaying states");
+            Box::new(kinematic)
         }
         Operator::Policy(policy, counters) => Box::new(
             policy::PolicySource::declare(
@@ -675,6 +683,9 @@ pub async fn drive(
             }
         }
         let body = source.command(target_tick, fresh);
+        let imposed_state = source
+            .imposed_state(target_tick)
+            .map(|state| v1::KinematicState::from(&state));
         let lead = target_tick.saturating_sub(tick.seq + 1);
         let estimate = *clock_rx.borrow();
         let offset = estimate.map_or(0, |e| e.offset_nanos);
@@ -690,6 +701,7 @@ pub async fn drive(
             body: Some(v1::WholeBodyCommand::from(&body)),
             claim_token: 0,
             claim_token_v2: token.to_vec(),
+            imposed_state,
         };
         if let Some(slot) = pacer.slot_nanos(target_tick) {
             arrivals.sent(seq, slot - (command.sent_wall_nanos as i64 + offset));

@@ -1,12 +1,13 @@
 //! Operator sources: where a gateway's whole-body commands come from.
 //!
 //! A source is asked once per tick for the command aimed at the next tick, given the robot's
-//! latest state. The gateway itself serves two sources, the operator console ([`crate::console`])
-//! and the replay of a recorded robot ([`crate::replay`]); any other (the scripted roles of
+//! latest state. The gateway itself serves the operator console ([`crate::console`]), the replay
+//! of a recorded robot's commands ([`crate::replay`]) and the kinematic replay of its recorded
+//! states ([`crate::kinematic`]); any other (the scripted roles of
 //! `mate-pilot`, a policy) is built by the gateway's caller through a [`SourceFactory`] once the
 //! claim has said which role the robot plays, so the gateway never links the pilot or the world.
 
-use mate_proto::domain::BodyCommand;
+use mate_proto::domain::{BodyCommand, KinematicState};
 use mate_proto::v1;
 use std::future::Future;
 use std::path::PathBuf;
@@ -19,6 +20,13 @@ pub type Preparing<'a> = Pin<Box<dyn Future<Output = ()> + Send + 'a>>;
 pub trait OperatorSource: Send {
     /// The command for `target_tick`, knowing the robot's latest state (if any yet).
     fn command(&mut self, target_tick: u64, state: Option<&v1::RobotState>) -> BodyCommand;
+
+    /// The state to impose at `target_tick`, sent with the command [`OperatorSource::command`]
+    /// just gave for it (kinematic replay, [`crate::kinematic`]); `None`, the default, for every
+    /// source that drives its robot.
+    fn imposed_state(&mut self, _target_tick: u64) -> Option<KinematicState> {
+        None
+    }
 
     /// Whether the source reads world states (the gateway then subscribes to them).
     fn wants_world(&self) -> bool {
@@ -78,6 +86,9 @@ pub enum Operator {
     },
     /// The commands robot `GatewayConfig::robot` received in this episode file.
     Replay(PathBuf),
+    /// Kinematic state replay of robot `GatewayConfig::robot` from this episode file: per tick
+    /// its recorded applied command, with its recorded state to impose ([`crate::kinematic`]).
+    Kinematic(PathBuf),
     /// A policy over the policy protocol ([`crate::policy`]); what it did is counted in the
     /// counters given.
     Policy(
@@ -89,11 +100,13 @@ pub enum Operator {
 }
 
 impl Operator {
-    /// The source's kind, for device ids and logs: `console`, `replay`, `policy` or `scripted`.
+    /// The source's kind, for device ids and logs: `console`, `replay`, `kinematic`, `policy`
+    /// or `scripted`.
     pub fn kind(&self) -> &'static str {
         match self {
             Operator::Console { .. } => "console",
             Operator::Replay(_) => "replay",
+            Operator::Kinematic(_) => "kinematic",
             Operator::Policy(..) => "policy",
             Operator::Build(_) => "scripted",
         }
@@ -112,6 +125,7 @@ impl std::fmt::Debug for Operator {
                 .field("token", token)
                 .finish_non_exhaustive(),
             Operator::Replay(path) => f.debug_tuple("Replay").field(path).finish(),
+            Operator::Kinematic(path) => f.debug_tuple("Kinematic").field(path).finish(),
             Operator::Policy(config, _) => f.debug_tuple("Policy").field(config).finish(),
             Operator::Build(_) => f.write_str("Build(..)"),
         }

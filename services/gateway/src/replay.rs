@@ -37,6 +37,48 @@ pub enum ReplayError {
         /// The robot asked for.
         robot: u32,
     },
+    /// The recording holds no valid state of the robot (kinematic replay).
+    #[error("{path} holds no robot state of robot {robot}")]
+    NoStates {
+        /// The file.
+        path: PathBuf,
+        /// The robot asked for.
+        robot: u32,
+    },
+}
+
+/// The bytes of the episode file `path`.
+pub(crate) fn read_episode(path: &Path) -> Result<Vec<u8>, ReplayError> {
+    std::fs::read(path).map_err(|source| ReplayError::Read {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+/// Hands `each` the payload of every message of schema `schema` (a recorded schema name, as the
+/// MCAP channels name them: `mate.v1.Command`, `mate.v1.RobotState`) in the episode file
+/// `bytes`, in file order; a file cut short by a crash is read up to where it ends.
+pub(crate) fn for_each_message(
+    bytes: &[u8],
+    schema: &str,
+    mut each: impl FnMut(&[u8]),
+) -> Result<(), mcap::McapError> {
+    let stream = mcap::MessageStream::new_with_options(
+        bytes,
+        enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+    )?;
+    for message in stream {
+        let Ok(message) = message else { break };
+        if message
+            .channel
+            .schema
+            .as_ref()
+            .is_some_and(|s| s.name == schema)
+        {
+            each(&message.data);
+        }
+    }
+    Ok(())
 }
 
 /// Plays a recorded robot's commands by target tick; a tick the recording has no command for
@@ -51,10 +93,7 @@ impl Replay {
     /// Loads robot `robot`'s commands from the episode file `path` (a file cut short by a crash
     /// is read up to where it ends).
     pub fn from_file(path: &Path, robot: u32) -> Result<Self, ReplayError> {
-        let bytes = std::fs::read(path).map_err(|source| ReplayError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
+        let bytes = read_episode(path)?;
         Self::from_bytes(&bytes, robot).map_err(|e| match e {
             LoadError::Mcap(source) => ReplayError::NotMcap {
                 path: path.to_owned(),
@@ -68,27 +107,13 @@ impl Replay {
     }
 
     fn from_bytes(bytes: &[u8], robot: u32) -> Result<Self, LoadError> {
-        let stream = mcap::MessageStream::new_with_options(
-            bytes,
-            enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
-        )
-        .map_err(LoadError::Mcap)?;
         let mut by_target_tick = BTreeMap::new();
-        for message in stream {
-            let Ok(message) = message else { break };
-            let is_command = message
-                .channel
-                .schema
-                .as_ref()
-                .is_some_and(|s| s.name == "mate.v1.Command");
-            if !is_command {
-                continue;
-            }
-            let Ok(command) = mate_codec::decode_untagged::<v1::Command>(&message.data) else {
-                continue;
+        for_each_message(bytes, "mate.v1.Command", |data| {
+            let Ok(command) = mate_codec::decode_untagged::<v1::Command>(data) else {
+                return;
             };
             if command.robot_index != robot {
-                continue;
+                return;
             }
             // Only commands that convert (finite, complete) are replayed, as the authority
             // would only have applied those.
@@ -99,7 +124,8 @@ impl Replay {
             {
                 by_target_tick.insert(command.target_tick, body);
             }
-        }
+        })
+        .map_err(LoadError::Mcap)?;
         if by_target_tick.is_empty() {
             return Err(LoadError::Empty);
         }

@@ -332,3 +332,68 @@ fn unclaimed_robots_are_held_and_not_waited_for() {
     );
     assert!(!inbox.ready_for(0, 1));
 }
+
+fn with_state(mut wire: v1::Command, base_x_m: f64) -> v1::Command {
+    let state = KinematicState {
+        base_position_m: [base_x_m, 0.0, 0.75],
+        base_orientation_xyzw: [0.0, 0.0, 0.0, 1.0],
+        base_linear_velocity_mps: [0.0; 3],
+        base_angular_velocity_radps: [0.0; 3],
+        body_position_rad: [0.0; mate_proto::BODY_JOINTS],
+        body_velocity_radps: [0.0; mate_proto::BODY_JOINTS],
+        hand_position_rad: [0.0; mate_proto::HAND_JOINTS],
+    };
+    wire.imposed_state = Some(v1::KinematicState::from(&state));
+    wire
+}
+
+#[test]
+fn an_imposed_state_comes_with_its_command_only_when_fresh_and_a_bad_one_is_refused() {
+    let (mut inbox, claims, token) = setup();
+    inbox
+        .offer(
+            Some(0),
+            Some(&with_state(cmd(1, 1, token), 1.5)),
+            &claims,
+            1,
+        )
+        .unwrap();
+    let s = inbox.select(0, 1, true);
+    assert_eq!(s.status, v1::CommandStatus::Fresh);
+    assert_eq!(s.imposed.map(|i| i.base_position_m[0]), Some(1.5));
+    // Held: nothing new, nothing imposed.
+    assert_eq!(inbox.select(0, 2, true).imposed, None);
+    // Late: the body applies, the state of the passed tick does not.
+    inbox
+        .offer(
+            Some(0),
+            Some(&with_state(cmd(2, 3, token), 2.0)),
+            &claims,
+            4,
+        )
+        .unwrap();
+    let s = inbox.select(0, 4, true);
+    assert_eq!((s.status, s.imposed), (v1::CommandStatus::Late, None));
+    assert!(s.command.is_some());
+    // A state with a NaN, a short joint array or a zero quaternion rejects its whole command.
+    let mut nan = with_state(cmd(3, 5, token), 0.0);
+    nan.imposed_state.as_mut().unwrap().body_joint_position_rad[7] = f64::NAN;
+    let mut short = with_state(cmd(4, 5, token), 0.0);
+    short
+        .imposed_state
+        .as_mut()
+        .unwrap()
+        .hand_joint_position_rad
+        .pop();
+    let mut zero = with_state(cmd(5, 5, token), 0.0);
+    zero.imposed_state.as_mut().unwrap().world_from_base =
+        Some(mate_proto::domain::pose([0.0; 3], [0.0; 4]));
+    for bad in [nan, short, zero] {
+        assert_eq!(
+            inbox.offer(Some(0), Some(&bad), &claims, 5),
+            Err(Rejection::Invalid)
+        );
+    }
+    assert_eq!(inbox.counters(0).unwrap().rejected, 3);
+    assert_eq!(inbox.select(0, 5, true).imposed, None);
+}

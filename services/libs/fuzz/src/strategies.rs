@@ -203,6 +203,7 @@ pub fn command_case() -> BoxedStrategy<CommandCase> {
                         body,
                         claim_token: 0,
                         claim_token_v2: Vec::new(),
+                        imposed_state: None,
                     },
                     token,
                     key_robot: key,

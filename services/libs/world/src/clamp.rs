@@ -32,7 +32,7 @@ pub(crate) struct CommandLimits {
 
 /// `value` within `[lo, hi]`, counting a change in `clamped`. A NaN compares false both ways: it
 /// is replaced by the range's midpoint and counted.
-fn clamp_count(value: f64, lo: f64, hi: f64, clamped: &mut usize) -> f64 {
+pub(crate) fn clamp_count(value: f64, lo: f64, hi: f64, clamped: &mut usize) -> f64 {
     if value.is_nan() {
         *clamped += 1;
         return 0.5 * (lo + hi);

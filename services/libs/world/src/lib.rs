@@ -25,7 +25,7 @@ mod servo;
 pub use humanoid::ArticulatedWorld;
 pub use servo::ServoWorld;
 
-use mate_proto::domain::BodyCommand;
+use mate_proto::domain::{BodyCommand, KinematicState};
 use mate_proto::v1;
 use mate_scene::{Scene, SceneError, load_scene};
 
@@ -43,6 +43,12 @@ pub enum WorldError {
         /// The loader's error.
         #[source]
         source: mate_kinematics::ModelError,
+    },
+    /// The world cannot do what was asked of it (the servo world imposes no states).
+    #[error("this world does not support {what}")]
+    Unsupported {
+        /// What was asked.
+        what: &'static str,
     },
     /// A robot index outside the scene's robots.
     #[error("robot {robot} does not exist (the scene has {count})")]
@@ -70,6 +76,13 @@ pub trait World: Send + Sync {
     fn apply(&mut self, robot: usize, command: &BodyCommand) -> Result<usize, WorldError>;
     /// Puts robot `robot` in safe hold: zero base velocity, joints held where they are.
     fn hold(&mut self, robot: usize) -> Result<(), WorldError>;
+    /// Puts robot `robot` into `state` now (kinematic replay): base pose and velocity, every
+    /// joint position and velocity, the robot's links placed by forward kinematics, and what
+    /// its hands hold carried along. Values are clamped to the robot's joint and velocity limits
+    /// and the base to the floor and level (a tilted orientation keeps only its yaw); returns how
+    /// many values had to be clamped. `robot_state` reports the imposed state until the next
+    /// step (docs/decisions/0040-kinematic-state-replay.md).
+    fn impose(&mut self, robot: usize, state: &KinematicState) -> Result<usize, WorldError>;
     /// Advances the world by one control period of `dt_secs`.
     fn step(&mut self, dt_secs: f64);
     /// Robot state after the last step (tick and command fields are the authority's).

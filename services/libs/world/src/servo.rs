@@ -12,7 +12,7 @@
 
 use crate::clamp::{CommandLimits, clamp_command};
 use crate::{World, WorldError, WorldEvent};
-use mate_proto::domain::{BodyCommand, pose, vec3};
+use mate_proto::domain::{BodyCommand, KinematicState, pose, vec3};
 use mate_proto::{BODY_JOINTS, DEFAULT_PERIOD_SECS, HAND_JOINTS, v1};
 use mate_rng::SplitMix64;
 use mate_scene::Scene;
@@ -348,6 +348,13 @@ impl World for ServoWorld {
             ..BodyCommand::default()
         };
         Ok(())
+    }
+
+    fn impose(&mut self, robot: usize, _state: &KinematicState) -> Result<usize, WorldError> {
+        self.slot(robot)?;
+        Err(WorldError::Unsupported {
+            what: "imposing a robot state",
+        })
     }
 
     fn step(&mut self, dt_secs: f64) {

@@ -85,7 +85,7 @@ pub struct Gateway {
         value_name = "ADDR",
         num_args = 0..=1,
         default_missing_value = mate_gateway::console::DEFAULT_BIND,
-        conflicts_with = "replay"
+        conflicts_with_all = ["replay", "kinematic"]
     )]
     console: Option<String>,
     /// Read the operator token from this file instead of generating one (16 to 256 characters
@@ -101,6 +101,10 @@ pub struct Gateway {
     /// Replay this robot's commands from an episode file.
     #[arg(long, value_name = "MCAP")]
     replay: Option<PathBuf>,
+    /// Replay this robot's recorded states from an episode file, imposed tick by tick
+    /// (kinematic replay: the robot moves exactly as recorded).
+    #[arg(long, value_name = "MCAP", conflicts_with = "replay")]
+    kinematic: Option<PathBuf>,
     /// Copies of each command, one per command lane: behind a site router made by `mate acl`
     /// (one link per lane to the core) use 3, so that a command is late only when all three
     /// links stall at once; 1 on a LAN [default: the config file's, else 1].
@@ -113,8 +117,8 @@ impl Gateway {
         let mut cfg: mate_gateway::GatewayConfig = args::load_config(self.config.as_deref())?;
         cfg.health_listen = self.health.or(cfg.health_listen);
         let (started_tx, started_rx) = tokio::sync::oneshot::channel();
-        let operator = match (self.console, self.replay) {
-            (Some(bind), _) => Operator::Console {
+        let operator = match (self.console, self.replay, self.kinematic) {
+            (Some(bind), _, _) => Operator::Console {
                 bind,
                 tls: self
                     .console_cert
@@ -126,8 +130,9 @@ impl Gateway {
                 },
                 started: Some(started_tx),
             },
-            (None, Some(file)) => Operator::Replay(file),
-            (None, None) => Operator::Build(mate::operators::scripted()),
+            (None, Some(file), _) => Operator::Replay(file),
+            (None, None, Some(file)) => Operator::Kinematic(file),
+            (None, None, None) => Operator::Build(mate::operators::scripted()),
         };
         cfg.session = self.mesh.session_or(&cfg.session);
         cfg.mesh = self.mesh.over(cfg.mesh);

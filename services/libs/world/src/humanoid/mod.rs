@@ -8,17 +8,19 @@
 //! Every interaction between robots, objects and fixtures goes through contacts and friction. The
 //! only assist is the grasp assist ([`grasp`]): a fixed joint created when a hand link touches a
 //! body while the hand is commanded closed, removed when it opens, published as an event.
-//! Task stages, success and failure are evaluated after every step ([`task`]).
+//! Task stages, success and failure are evaluated after every step ([`task`]). A robot's state
+//! can also be imposed instead of simulated (kinematic replay, [`impose`]).
 
 mod convert;
 mod grasp;
+mod impose;
 mod robot;
 mod state;
 mod task;
 
 use crate::{World, WorldError, WorldEvent};
 use mate_kinematics::RobotModel;
-use mate_proto::domain::BodyCommand;
+use mate_proto::domain::{BodyCommand, KinematicState};
 use mate_proto::{DEFAULT_PERIOD_SECS, v1};
 use mate_rng::SplitMix64;
 use mate_scene::ArticulationKind;
@@ -553,6 +555,10 @@ impl World for ArticulatedWorld {
             ..BodyCommand::default()
         };
         Ok(())
+    }
+
+    fn impose(&mut self, robot: usize, state: &KinematicState) -> Result<usize, WorldError> {
+        self.impose_state(robot, state)
     }
 
     fn step(&mut self, dt_secs: f64) {

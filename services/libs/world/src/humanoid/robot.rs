@@ -417,6 +417,57 @@ impl Robot {
         }
     }
 
+    /// Puts the arm multibody at the robot's current `q_body` and `q_hands` (kinematic replay):
+    /// every physical arm, finger and thumb joint at its position (within its limits) with the
+    /// arm joints' velocities from `qd_body` (fingers and thumbs at rest: a state has no hand
+    /// velocities), each motor's setpoint where its joint now is (the slew starts from there),
+    /// then forward kinematics from the mount's pose and the link bodies placed by it. The mount
+    /// must already be where the torso is.
+    pub fn impose_arms(&mut self, physics: &mut PhysicsWorld) {
+        for (side, arm) in self.arms.iter_mut().enumerate() {
+            let hand = &self.q_hands[side * 7..side * 7 + 7];
+            for (k, j) in arm.joints.iter_mut().enumerate() {
+                let (q, qd) = if k < 7 {
+                    (
+                        self.q_body[ARM_START[side] + k],
+                        self.qd_body[ARM_START[side] + k],
+                    )
+                } else if k == 7 {
+                    (0.5 * (hand[INDEX_0] + hand[MIDDLE_0]), 0.0)
+                } else {
+                    (hand[THUMB_1], 0.0)
+                };
+                let q = (q as f32).clamp(j.lower_rad, j.upper_rad);
+                j.setpoint_rad = q;
+                if k < 7 {
+                    // The state reports what the multibody holds.
+                    self.q_body[ARM_START[side] + k] = f64::from(q);
+                }
+                if let Some((mb, link)) = physics.multibody_joints.get_mut(j.handle) {
+                    let Some(l) = mb.link_mut(link) else { continue };
+                    // Rapier sets joint coordinates only by displacement. Two of them put the
+                    // angle at `q` exactly (c - c = 0, then 0 + q), where one (q - c) may round:
+                    // a replay imposing the recorded angle again must land on the same bits.
+                    let now = l.joint.coords()[3];
+                    l.joint.apply_displacement(&[-now]);
+                    l.joint.apply_displacement(&[q]);
+                    let dof = l.assembly_id();
+                    if let Some(v) = mb.generalized_velocity_mut().get_mut(dof) {
+                        *v = qd as f32;
+                    }
+                }
+            }
+        }
+        // Both arms hang from the mount: one multibody.
+        let Some(first) = self.arms[0].joints.first() else {
+            return;
+        };
+        if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
+            mb.forward_kinematics(&physics.bodies, true);
+            mb.update_rigid_bodies(&mut physics.bodies, true);
+        }
+    }
+
     /// Reads the arm joint positions back and servos the kinematic joints for `dt_secs`.
     pub fn update_joints(&mut self, physics: &PhysicsWorld, model: &RobotModel, dt_secs: f64) {
         let before = self.q_body;
