@@ -4,6 +4,10 @@
 //! the policy itself: one of the built-in clients below, or an external program (a Python
 //! `mate-policy`) started per trial with the mesh's endpoint.
 //!
+//! A stage-conditioned trial (`Trial::start_tick`) replays its partner episode for every robot,
+//! the evaluated one included, up to the stage's entry tick, then hands the evaluated robot to
+//! the policy; the trial checks that its world at that tick is the recording's, byte for byte.
+//!
 //! Built-in policies, each a real client of the protocol over Zenoh:
 //! - `zero`: every action all zeros (the lower bound);
 //! - `hold`: hold the current posture at the standing height;
@@ -17,10 +21,13 @@ use anyhow::Context;
 use mate_eval::{Trial, TrialResult};
 use mate_gateway::GatewayConfig;
 use mate_gateway::operator::{Claimed, Operator, OperatorSource};
-use mate_gateway::policy::{PolicyConfig, PolicyCounters};
+use mate_gateway::policy::{PolicyConfig, PolicyCounters, PolicySource};
+use mate_gateway::replay::Replay;
 use mate_keyspace::Keys;
 use mate_mesh::{MeshConfig, Publisher, Shutdown, subscribe};
+use mate_proto::domain::BodyCommand;
 use mate_proto::v1;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -140,6 +147,13 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
         }
     }
     let counters = Arc::new(PolicyCounters::default());
+    let operator = match (trial.start_tick, &trial.partner) {
+        (Some(handover_tick), Some(recording)) => {
+            handover_operator(setup, &session, &keys, recording, handover_tick, &counters).await?
+        }
+        (Some(_), None) => anyhow::bail!("a stage-conditioned trial needs a partner episode"),
+        (None, _) => Operator::Policy(setup.policy_config.clone(), counters.clone()),
+    };
     gateways.push(tokio::spawn(mate_gateway::run(
         GatewayConfig {
             session: SESSION.into(),
@@ -148,7 +162,7 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
             seed: trial.seed,
             ..GatewayConfig::default()
         },
-        Operator::Policy(setup.policy_config.clone(), counters.clone()),
+        operator,
         session.clone(),
         shutdown.clone(),
     )));
@@ -164,6 +178,7 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
             setup.robot,
             builtin.clone(),
             trial.seed,
+            trial.partner.clone().zip(trial.start_tick),
             shutdown.clone(),
         )))),
     };
@@ -197,16 +212,28 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
     mesh.stop().await?;
     let _ = session.close().await;
     let result = result.with_context(|| format!("trial {} (seed {})", trial.index, trial.seed))?;
+    let handover_tick = trial.start_tick.unwrap_or(0);
     let mut stages = Vec::new();
     while let Ok(received) = events.rx.try_recv() {
         if let Ok(event) = received.decode::<v1::Event>()
             && event.episode_id == result.started.episode_id
+            && event.tick > handover_tick
             && let Some(v1::event::Kind::Stage(stage)) = event.kind
             && stage.role == setup.role
         {
             stages.push(stage.name);
         }
     }
+    let handover_identical = match (trial.start_tick, &trial.partner) {
+        (Some(tick), Some(recording)) => Some(same_world_at(
+            recording,
+            &setup
+                .out
+                .join(format!("{}.mcap", result.started.episode_id)),
+            tick,
+        )?),
+        _ => None,
+    };
     tracing::info!(
         trial = trial.index,
         observations = counters.observations.load(Ordering::Relaxed),
@@ -214,7 +241,174 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
         timeouts = counters.timeouts.load(Ordering::Relaxed),
         "trial done"
     );
-    Ok(to_trial_result(trial, &result, stages))
+    let mut trial_result = to_trial_result(trial, &result, stages);
+    trial_result.handover_identical = handover_identical;
+    Ok(trial_result)
+}
+
+/// The evaluated robot of a stage-conditioned trial: its own recorded commands up to
+/// `handover_tick`, the policy after (declared now, so its first observation is the state of
+/// the handover tick).
+async fn handover_operator(
+    setup: &TrialSetup,
+    session: &mate_mesh::Session,
+    keys: &Keys,
+    recording: &Path,
+    handover_tick: u64,
+    counters: &Arc<PolicyCounters>,
+) -> anyhow::Result<Operator> {
+    let replay = Replay::from_file(recording, setup.robot)?;
+    let scene: v1::SceneDescription = mate_mesh::query(
+        session,
+        &keys.control_scene(),
+        &v1::SceneDescription::default(),
+        Duration::from_secs(10),
+    )
+    .await
+    .context("the trial's authority did not describe its scene")?;
+    let policy = PolicySource::declare(
+        session,
+        keys,
+        setup.robot,
+        &scene,
+        &setup.role,
+        setup.policy_config.clone(),
+        counters.clone(),
+    )
+    .await?;
+    let handover = Handover {
+        replay,
+        policy,
+        handover_tick,
+    };
+    Ok(Operator::Build(Box::new(move |_| Ok(Box::new(handover)))))
+}
+
+/// Replays a robot's recorded commands for target ticks up to `handover_tick`, then asks the
+/// policy.
+struct Handover {
+    replay: Replay,
+    policy: PolicySource,
+    handover_tick: u64,
+}
+
+impl OperatorSource for Handover {
+    fn command(&mut self, target_tick: u64, state: Option<&v1::RobotState>) -> BodyCommand {
+        if target_tick <= self.handover_tick {
+            self.replay.command(target_tick, state)
+        } else {
+            self.policy.command(target_tick, state)
+        }
+    }
+
+    fn prepare<'a>(
+        &'a mut self,
+        target_tick: u64,
+        state: Option<&'a v1::RobotState>,
+        tick: &'a v1::Tick,
+    ) -> Option<mate_gateway::operator::Preparing<'a>> {
+        if target_tick <= self.handover_tick {
+            None
+        } else {
+            self.policy.prepare(target_tick, state, tick)
+        }
+    }
+}
+
+/// The recorded messages of schema `schema` in the episode file `path`, raw (a file cut short
+/// is read up to where it is readable).
+fn recorded(path: &Path, schema: &str) -> anyhow::Result<Vec<Vec<u8>>> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    mate_recorder::mcap_guard::guarded(&bytes, |checked| {
+        let Ok(stream) = mcap::MessageStream::new_with_options(
+            checked.prefix,
+            enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
+        ) else {
+            return Vec::new();
+        };
+        stream
+            .map_while(Result::ok)
+            .filter(|m| m.channel.schema.as_ref().is_some_and(|s| s.name == schema))
+            .map(|m| m.data.into_owned())
+            .collect()
+    })
+    .map_err(|panic| anyhow::anyhow!("cannot read {}: {panic}", path.display()))
+}
+
+/// The ticks at which `role`'s stages were first reached in the episode file `path`.
+pub fn recorded_stage_ticks(path: &Path, role: &str) -> anyhow::Result<BTreeMap<String, u64>> {
+    let mut ticks = BTreeMap::new();
+    for data in recorded(path, "mate.v1.Event")? {
+        if let Ok(event) = mate_codec::decode_untagged::<v1::Event>(&data)
+            && let Some(v1::event::Kind::Stage(stage)) = event.kind
+            && stage.role == role
+        {
+            ticks.entry(stage.name).or_insert(event.tick);
+        }
+    }
+    Ok(ticks)
+}
+
+/// The recorded world state of `tick` in `path`, as its bytes.
+fn world_state_at(path: &Path, tick: u64) -> anyhow::Result<Option<Vec<u8>>> {
+    Ok(recorded(path, "mate.v1.WorldState")?
+        .into_iter()
+        .find(|data| {
+            mate_codec::decode_untagged::<v1::WorldState>(data).is_ok_and(|w| w.tick == tick)
+        }))
+}
+
+/// Whether both files recorded the same world state at `tick`, byte for byte.
+fn same_world_at(recording: &Path, trial: &Path, tick: u64) -> anyhow::Result<bool> {
+    let original = world_state_at(recording, tick)?
+        .with_context(|| format!("{} has no world state of tick {tick}", recording.display()))?;
+    Ok(world_state_at(trial, tick)?.is_some_and(|w| w == original))
+}
+
+/// The partner episodes of `files` that can start a trial of `stage` of `role`, each with its
+/// entry tick ([`mate_scene::StageEntry`]); episodes that never reached what the entry needs
+/// are left out.
+pub fn stage_starts(
+    task: &str,
+    role: &str,
+    stage: &str,
+    files: &[PathBuf],
+) -> anyhow::Result<Vec<(PathBuf, u64)>> {
+    let scene = mate_scene::load_scene(task)?;
+    let declared = scene
+        .stages
+        .iter()
+        .find(|s| s.name == stage && s.role.as_deref() == Some(role))
+        .with_context(|| {
+            format!(
+                "role `{role}` of {task} has no stage `{stage}`: its stages are {}",
+                scene
+                    .stages
+                    .iter()
+                    .filter(|s| s.role.as_deref() == Some(role))
+                    .map(|s| s.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+    let entry = declared.entry.as_ref().with_context(|| {
+        format!("stage `{stage}` of {task} declares no entry: it is evaluated over the full horizon only")
+    })?;
+    let mut starts = Vec::new();
+    for file in files {
+        let ticks = recorded_stage_ticks(file, role)?;
+        match entry.tick(
+            stage,
+            |s| ticks.get(s).copied(),
+            mate_proto::DEFAULT_PERIOD_SECS,
+        ) {
+            Some(tick) => starts.push((file.clone(), tick)),
+            None => {
+                tracing::warn!(file = %file.display(), stage, "the episode never reached the stage's entry; not used")
+            }
+        }
+    }
+    Ok(starts)
 }
 
 /// The seed of a recorded episode (its manifest's `seed`).
@@ -240,8 +434,14 @@ fn to_trial_result(trial: &Trial, result: &EpisodeResult, stages: Vec<String>) -
         outcome: mate_proto::domain::outcome_name(result.ended.outcome).into(),
         reason: result.ended.reason.clone(),
         stages_reached: stages,
-        sim_secs: result.ended.last_tick as f64 * result.started.period_nanos as f64 / 1e9,
+        sim_secs: result
+            .ended
+            .last_tick
+            .saturating_sub(trial.start_tick.unwrap_or(0)) as f64
+            * result.started.period_nanos as f64
+            / 1e9,
         episode: result.started.episode_id.clone(),
+        handover_identical: None,
     }
 }
 
@@ -280,6 +480,7 @@ async fn builtin_client(
     robot: u32,
     policy: PolicyChoice,
     seed: u64,
+    handover: Option<(PathBuf, u64)>,
     shutdown: Shutdown,
 ) -> anyhow::Result<()> {
     let mut observations = subscribe(&session, keys.policy_observation(robot), 64).await?;
@@ -296,7 +497,11 @@ async fn builtin_client(
             continue;
         };
         if policy == PolicyChoice::Scripted && pilot.is_none() {
-            pilot = Some(ScriptedPolicy::new(&session, &keys, robot, seed).await?);
+            let mut scripted = ScriptedPolicy::new(&session, &keys, robot, seed).await?;
+            if let Some((recording, tick)) = &handover {
+                scripted.catch_up(recording, robot, *tick)?;
+            }
+            pilot = Some(scripted);
         }
         let action: Vec<f32> = match (&policy, pilot.as_mut()) {
             (PolicyChoice::Zero, _) => vec![0.0; mate_proto::layout::ACTION_DIM],
@@ -370,6 +575,58 @@ impl ScriptedPolicy {
             state: None,
             world: None,
         })
+    }
+
+    /// Plays the recording's ticks before `handover_tick` through the pilot, as its gateway
+    /// did when the recording was made (the world and robot state of tick t, then the command
+    /// for t + 1), so that a stage-conditioned trial's pilot goes on from where the recorded
+    /// one was. Says how many of its commands differ from the recording's: none when the
+    /// recording was made by this pilot with this seed.
+    fn catch_up(&mut self, recording: &Path, robot: u32, handover_tick: u64) -> anyhow::Result<()> {
+        let decoded = |schema: &str| recorded(recording, schema);
+        let states: BTreeMap<u64, v1::RobotState> = decoded("mate.v1.RobotState")?
+            .iter()
+            .filter_map(|d| mate_codec::decode_untagged::<v1::RobotState>(d).ok())
+            .filter(|s| s.robot_index == robot)
+            .map(|s| (s.tick, s))
+            .collect();
+        let worlds: BTreeMap<u64, v1::WorldState> = decoded("mate.v1.WorldState")?
+            .iter()
+            .filter_map(|d| mate_codec::decode_untagged::<v1::WorldState>(d).ok())
+            .map(|w| (w.tick, w))
+            .collect();
+        let commands: BTreeMap<u64, BodyCommand> = decoded("mate.v1.Command")?
+            .iter()
+            .filter_map(|d| mate_codec::decode_untagged::<v1::Command>(d).ok())
+            .filter(|c| c.robot_index == robot)
+            .filter_map(|c| Some((c.target_tick, BodyCommand::try_from(c.body.as_ref()?).ok()?)))
+            .collect();
+        let (mut played, mut differing) = (0u64, 0u64);
+        for tick in 0..handover_tick {
+            let (Some(state), Some(world)) = (states.get(&tick), worlds.get(&tick)) else {
+                continue;
+            };
+            self.source.observe_world(world);
+            let command = self.source.command(tick + 1, Some(state));
+            played += 1;
+            if commands.get(&(tick + 1)).is_some_and(|c| *c != command) {
+                differing += 1;
+            }
+        }
+        // The handover tick's own state and world are the recording's (the trial checks its
+        // world byte for byte): the first observation is answered from them without waiting.
+        self.state = states.get(&handover_tick).cloned();
+        self.world = worlds.get(&handover_tick).cloned();
+        if differing > 0 {
+            tracing::warn!(
+                played,
+                differing,
+                "the scripted policy's commands before the handover differ from the recording's (was it recorded with another pilot seed?)"
+            );
+        } else {
+            tracing::info!(played, "the scripted policy caught up with the recording");
+        }
+        Ok(())
     }
 
     /// The pilot's command for the observation's target tick, from the state and world of the

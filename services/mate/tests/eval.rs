@@ -92,5 +92,137 @@ fn the_scripted_pilot_as_a_policy_succeeds_where_the_demo_does_and_zero_never() 
     ]);
     assert_eq!(zero["successes"], 0, "{zero}");
     assert_eq!(zero["trials"], 1);
+
+    // Stage-conditioned: the recorded demo of seed 1 replays up to the tick its focal robot
+    // received the bottle (the `transport` stage's entry), where the policy takes over; the
+    // trial's world there is the recording's, byte for byte.
+    let demo = dir.join("demo-1");
+    let recorded_receive = stage_tick(&demo, "receive");
+    let staged = mate_json(&[
+        "eval",
+        "--task",
+        "bottle-handoff",
+        "--policy",
+        "scripted",
+        "--trials",
+        "1",
+        "--partners",
+        &path(&demo, ""),
+        "--stage",
+        "transport",
+        "--no-image",
+        "--json",
+        "--out",
+        &path(&dir, "staged"),
+    ]);
+    let trial = &staged["results"][0];
+    assert_eq!(trial["trial"]["start_tick"], recorded_receive, "{staged}");
+    assert_eq!(trial["handover_identical"], true, "{staged}");
+    assert_eq!(staged["handovers_identical"], 1);
+    assert_eq!(staged["start_stage"], "transport");
+    assert_eq!(staged["skill"]["stage"], "transport");
+    // The scripted pilot caught up with the recording it made goes on as it did: the demo of
+    // seed 1 succeeded, so does its stage-conditioned trial.
+    assert_eq!(staged["skill"]["reached"], 1, "{staged}");
+    assert_eq!(trial["outcome"], "success", "{staged}");
+    // Stages reached before the handover are the recording's, not the policy's.
+    let reached: Vec<&str> = trial["stages_reached"]
+        .as_array()
+        .expect("stages")
+        .iter()
+        .filter_map(|s| s.as_str())
+        .collect();
+    assert!(!reached.contains(&"receive"), "{reached:?}");
+    // A stage without an entry is refused with the reason.
+    let out = Command::new(MATE)
+        .args([
+            "eval",
+            "--task",
+            "bottle-handoff",
+            "--policy",
+            "zero",
+            "--partners",
+            &path(&demo, ""),
+            "--stage",
+            "receive",
+            "--out",
+            &path(&dir, "refused"),
+        ])
+        .output()
+        .expect("mate");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("declares no entry"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The tick at which the focal robot reached `stage` in the one recording in `dir` (its
+/// `StageReached` event, read with the mcap crate).
+fn stage_tick(dir: &std::path::Path, stage: &str) -> u64 {
+    let file = std::fs::read_dir(dir)
+        .expect("demo dir")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a recording");
+    let bytes = std::fs::read(file).expect("read");
+    mcap::MessageStream::new(&bytes)
+        .expect("mcap")
+        .map(|m| m.expect("message"))
+        .filter(|m| {
+            m.channel
+                .schema
+                .as_ref()
+                .is_some_and(|s| s.name == "mate.v1.Event")
+        })
+        .filter_map(|m| mate_codec::decode_untagged::<mate_proto::v1::Event>(&m.data).ok())
+        .find_map(|e| match e.kind {
+            Some(mate_proto::v1::event::Kind::Stage(s)) if s.name == stage && s.role == "focal" => {
+                Some(e.tick)
+            }
+            _ => None,
+        })
+        .unwrap_or_else(|| panic!("the demo never reached {stage}"))
+}
+
+/// The real third-party client on every task: a Python policy (`python/mate_client`'s runner,
+/// eclipse-zenoh), started by `mate eval` per trial, answers every observation of the focal
+/// robot for 100 lockstep ticks: the trial runs out of ticks instead of timing out.
+#[test]
+fn a_python_policy_drives_the_focal_robot_of_every_task() {
+    let dir = temp_dir("eval-python");
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../python/mate_client/examples/hold_policy.py");
+    let policy = format!(
+        "cmd:python3 -m mate_client.runner {}:HoldPolicy 4 --robot {{robot}} --session {{session}} --connect {{endpoint}} --idle-exit-secs 5",
+        example.to_str().expect("utf-8")
+    );
+    for task in [
+        "bottle-handoff",
+        "bottle-into-cart",
+        "bottle-relay",
+        "coke-in-refrigerator",
+        "push-hospital-bed",
+    ] {
+        let report = mate_json(&[
+            "eval",
+            "--task",
+            task,
+            "--policy",
+            &policy,
+            "--trials",
+            "1",
+            "--ticks",
+            "100",
+            "--policy-timeout-secs",
+            "30",
+            "--no-image",
+            "--json",
+            "--out",
+            &path(&dir, task),
+        ]);
+        let trial = &report["results"][0];
+        assert_eq!(trial["outcome"], "completed", "{task}: {report}");
+        assert_eq!(report["role"], "focal");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

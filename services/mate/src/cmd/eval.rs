@@ -2,7 +2,8 @@
 //! tallies; `mate::evaluate` runs the trials).
 
 use super::args;
-use mate::evaluate::{PolicyChoice, TrialSetup, robots_of, run_trial, trials_dir};
+use anyhow::Context;
+use mate::evaluate::{PolicyChoice, TrialSetup, robots_of, run_trial, stage_starts, trials_dir};
 use mate_eval::{EvalPlan, Report};
 use mate_gateway::policy::PolicyConfig;
 use std::path::PathBuf;
@@ -31,6 +32,13 @@ pub struct Eval {
     /// The evaluated role.
     #[arg(long, default_value = "focal")]
     role: String,
+    /// Stage-conditioned trials of this stage of the role (the paper's Table 2, right of each
+    /// `|`): each trial replays its partner episode (--partners, needed) for every robot up to
+    /// the stage's entry tick (the scene file's `entry`), then hands the evaluated robot to the
+    /// policy; the report adds the skill's completion and checks each handover world against
+    /// the recording byte for byte.
+    #[arg(long, requires = "partners")]
+    stage: Option<String>,
     /// Ticks per trial (default: the scene's duration).
     #[arg(long)]
     ticks: Option<u64>,
@@ -58,16 +66,36 @@ impl Eval {
         args::init_tracing("warn");
         let policy = PolicyChoice::parse(&self.policy)?;
         let (robot, role, partners, stages) = robots_of(&self.task, Some(&self.role))?;
-        let partner_files = match &self.partners {
+        let mut partner_files = match &self.partners {
             Some(dir) => mate_eval::plan::partner_files(dir)?,
             None => Vec::new(),
         };
-        let trials = EvalPlan {
+        let mut start_ticks = std::collections::BTreeMap::new();
+        if let Some(stage) = &self.stage {
+            start_ticks = stage_starts(&self.task, &role, stage, &partner_files)?
+                .into_iter()
+                .collect();
+            partner_files.retain(|f| start_ticks.contains_key(f));
+            anyhow::ensure!(
+                !partner_files.is_empty(),
+                "no episode in {} reached the entry of stage `{stage}` (run `mate inspect` on them to see their stages)",
+                self.partners
+                    .as_deref()
+                    .unwrap_or(std::path::Path::new(""))
+                    .display()
+            );
+        }
+        let mut trials = EvalPlan {
             trials: self.trials,
             seed: self.seed,
             partners: partner_files,
         }
         .trials()?;
+        for trial in &mut trials {
+            if let Some(partner) = &trial.partner {
+                trial.start_tick = start_ticks.get(partner).copied();
+            }
+        }
         let ticks = match self.ticks {
             Some(t) => t,
             None => args::scene_ticks(&self.task)?,
@@ -89,16 +117,28 @@ impl Eval {
         };
         let mut results = Vec::new();
         for trial in &trials {
-            let result = run_trial(&setup, trial).await?;
+            let result = run_trial(&setup, trial)
+                .await
+                .with_context(|| format!("trial {}", trial.index))?;
             if !self.json {
+                let from = trial
+                    .start_tick
+                    .map_or(String::new(), |t| format!(" from tick {t}"));
                 eprintln!(
-                    "trial {} seed {}: {} {}",
+                    "trial {} seed {}{from}: {} {}",
                     trial.index, result.trial.seed, result.outcome, result.reason
                 );
             }
             results.push(result);
         }
-        let report = Report::new(&self.task, &role, &policy.name(), None, &stages, results);
+        let report = Report::new(
+            &self.task,
+            &role,
+            &policy.name(),
+            self.stage.as_deref(),
+            &stages,
+            results,
+        );
         let files = mate_eval::write::write_report(&report, &self.out)?;
         if self.json {
             println!("{}", mate_eval::write::to_json(&report));
