@@ -95,6 +95,20 @@ pub struct TrialSetup {
     pub policy_config: PolicyConfig,
     /// Where the trials' recordings go.
     pub out: PathBuf,
+    /// How a recorded partner is replayed.
+    pub partner_replay: PartnerReplay,
+}
+
+/// How a partner robot follows its recorded episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+pub enum PartnerReplay {
+    /// Its recorded commands, through the physics (closed loop: it reacts to nothing, but the
+    /// world answers its motions).
+    #[default]
+    Commands,
+    /// Its recorded states imposed tick by tick (`Command.imposed_state`): it moves exactly as
+    /// recorded, whatever the evaluated robot does.
+    Kinematic,
 }
 
 const SESSION: &str = "eval";
@@ -137,7 +151,10 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
                 seed: trial.seed,
                 ..GatewayConfig::default()
             };
-            let operator = Operator::Replay(partner_file.clone());
+            let operator = match setup.partner_replay {
+                PartnerReplay::Commands => Operator::Replay(partner_file.clone()),
+                PartnerReplay::Kinematic => Operator::Kinematic(partner_file.clone()),
+            };
             gateways.push(tokio::spawn(mate_gateway::run(
                 config,
                 operator,

@@ -3,7 +3,9 @@
 
 use super::args;
 use anyhow::Context;
-use mate::evaluate::{PolicyChoice, TrialSetup, robots_of, run_trial, stage_starts, trials_dir};
+use mate::evaluate::{
+    PartnerReplay, PolicyChoice, TrialSetup, robots_of, run_trial, stage_starts, trials_dir,
+};
 use mate_eval::{EvalPlan, Report};
 use mate_gateway::policy::PolicyConfig;
 use std::path::PathBuf;
@@ -39,6 +41,11 @@ pub struct Eval {
     /// the recording byte for byte.
     #[arg(long, requires = "partners")]
     stage: Option<String>,
+    /// How the partners follow their recorded episode: `commands` (replayed through the
+    /// physics; the handover of --stage is byte-identical only so) or `kinematic` (their
+    /// recorded states imposed tick by tick).
+    #[arg(long, value_enum, default_value = "commands", requires = "partners")]
+    partner_replay: PartnerReplay,
     /// Ticks per trial (default: the scene's duration).
     #[arg(long)]
     ticks: Option<u64>,
@@ -114,6 +121,7 @@ impl Eval {
                 ..PolicyConfig::default()
             },
             out: trials_dir(&self.out),
+            partner_replay: self.partner_replay,
         };
         let mut results = Vec::new();
         for trial in &trials {
