@@ -8,8 +8,10 @@
 //!   writing, against the same world stepped and encoded with no mesh at all.
 //!
 //! Every figure is the median of `repeats` runs, interleaved. The training export has its own
-//! bench ([`export`], `mate bench --export`).
+//! bench ([`export`], `mate bench --export`), and so has the policy protocol ([`eval`],
+//! `mate bench --eval`).
 
+pub mod eval;
 pub mod export;
 mod latency;
 

@@ -1,6 +1,8 @@
 //! `mate bench`: the mesh's benchmarks (`mate::bench`); with `--render-pool`, the offline
 //! re-render through the renderer pool (`mate_renderer::bench`); with `--export`, the training
-//! export against x264 alone and LeRobot's writer (`mate::bench::export`).
+//! export against x264 alone and LeRobot's writer (`mate::bench::export`); with `--eval`, the
+//! policy protocol's round trip against raw Zenoh and lockstep trials against scripted gateways
+//! (`mate::bench::eval`).
 
 use super::args;
 use anyhow::Context;
@@ -9,7 +11,8 @@ use clap::Args;
 /// `mate bench`.
 #[derive(Args)]
 pub struct Bench {
-    /// Ticks per episode run (default 500; 150 with --render-pool).
+    /// Ticks per episode run (default 500; 150 with --render-pool; with --eval, of the
+    /// round-trip episode and of each trial).
     #[arg(long)]
     ticks: Option<u64>,
     /// Runs of each measurement (figures are medians).
@@ -38,8 +41,18 @@ pub struct Bench {
     /// LeRobot's writer on the same frames with the same codec in the same run.
     #[arg(long)]
     lerobot_python: Option<std::path::PathBuf>,
-    /// Print the figures as JSON instead of text (the mesh bench; --export and --render-pool
-    /// print text only).
+    /// Only the policy protocol: the observation -> action -> applied round trip of a lockstep
+    /// episode with a trivial policy on a second session, p50/p99, beside raw Zenoh put ->
+    /// subscriber and ping-pong on the same sessions; and lockstep `mate eval` trials of
+    /// bottle-handoff (scripted pilot as the policy, no images) in x real time beside the same
+    /// episodes driven by scripted gateways. --repeats round-trip runs.
+    #[arg(long, conflicts_with_all = ["render_pool", "export"])]
+    eval: bool,
+    /// With --eval: trials of each kind (trial i runs seed 1 + i).
+    #[arg(long, default_value_t = 2)]
+    trials: usize,
+    /// Print the figures as JSON instead of text (the mesh bench and --eval; --export and
+    /// --render-pool print text only).
     #[arg(long, conflicts_with_all = ["render_pool", "export"])]
     json: bool,
 }
@@ -87,6 +100,24 @@ impl Bench {
             })
             .await?;
             print!("{report}");
+            return Ok(());
+        }
+        if self.eval {
+            let options = mate::bench::eval::EvalBenchOptions {
+                ticks: self.ticks.unwrap_or(500),
+                repeats: self.repeats,
+                trials: self.trials,
+                raw_samples: 2000,
+            };
+            let bar = super::progress::bar(mate::bench::eval::steps(&options), "steps", self.json);
+            let report = mate::bench::eval::run(&options, &|done| bar.set_position(done)).await;
+            bar.finish_and_clear();
+            let report = report?;
+            if self.json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{report}");
+            }
             return Ok(());
         }
         let options = mate::bench::BenchOptions {
