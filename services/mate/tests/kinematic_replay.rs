@@ -3,7 +3,8 @@
 //! states imposed tick by tick by the authority) while robot 1 stays scripted, in a world whose
 //! bottle the seed put elsewhere. Robot 0's joint positions and base pose in the new recording
 //! are the original's at every tick, every one of its states says it was imposed, and
-//! `mate replay --check` reproduces the new recording byte for byte.
+//! `mate replay --check` reproduces the new recording byte for byte. The control: command replay
+//! (`--replay`) of the same robot in the same world departs from the recording.
 
 mod common;
 
@@ -44,6 +45,16 @@ fn pose_and_joints(s: &v1::RobotState) -> Vec<f64> {
     let mut out = vec![p.x, p.y, p.z, q.x, q.y, q.z, q.w];
     out.extend(&s.body_joint_position_rad);
     out
+}
+
+/// The one episode file in `dir` that is none of `known`.
+fn newest(dir: &Path, known: &[&std::path::PathBuf]) -> std::path::PathBuf {
+    let files: Vec<_> = mcap_files(dir)
+        .into_iter()
+        .filter(|f| !known.contains(&f))
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files[0].clone()
 }
 
 fn episode(ep: &str, seed: u64) {
@@ -107,13 +118,24 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
     // Another seed: the bottle stands elsewhere, so the world around robot 0 is not the one it
     // was recorded in.
     episode(&ep, 6);
+    let replayed = newest(&out, &[&original]);
+
+    // The control: command replay of the same robot in the same world. Closed-loop physics
+    // departs from the recording once the partner's hand meets the moved bottle.
+    let kinematic_gateway = procs.0.len() - 1;
+    terminate(&procs.0[kinematic_gateway]);
+    let _ = procs.0[kinematic_gateway].wait();
+    procs.0.push(spawn(
+        &[
+            &["gateway", "--robot", "0", "--replay", original_arg.as_str()][..],
+            &join,
+        ]
+        .concat(),
+    ));
+    std::thread::sleep(Duration::from_millis(500));
+    episode(&ep, 6);
     drop(procs);
-    let files = mcap_files(&out);
-    let replayed = files
-        .iter()
-        .find(|f| **f != original)
-        .expect("the kinematic episode's file")
-        .clone();
+    let command_replayed = newest(&out, &[&original, &replayed]);
 
     let (want, got) = (states(&original, 0), states(&replayed, 0));
     assert_eq!(want.len() as u64, TICKS + 1, "the original ran its ticks");
@@ -150,6 +172,22 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
         assert!(!w.imposed);
     }
     eprintln!("largest difference of robot 0's pose and joints: {worst:e}");
+    let control = states(&command_replayed, 0);
+    let departed = want
+        .iter()
+        .filter_map(|(tick, w)| Some((w, control.get(tick)?)))
+        .flat_map(|(w, c)| {
+            pose_and_joints(w)
+                .into_iter()
+                .zip(pose_and_joints(c))
+                .map(|(a, b)| (a - b).abs())
+        })
+        .fold(0.0, f64::max);
+    eprintln!("command replay in the same world departs by up to {departed:e}");
+    assert!(
+        departed > 1e-4,
+        "command replay matched too ({departed:e}): the comparison would not see a broken imposition"
+    );
     // The world around it was another one: robot 0 followed its states, not the physics.
     let (a, b) = (
         messages(&original, "mate.v1.WorldState"),
