@@ -253,13 +253,16 @@ def main(argv=None) -> int:
         ("scripted", None, "scripted"),
         ("zero", None, "zero"),
     ]
+    # The venv's `mate-policy` script (python/mate_client), else the same runner as a module.
+    script = Path(sys.executable).with_name("mate-policy")
+    runner = str(script) if script.is_file() else f"{sys.executable} -m mate_client.runner"
     for sampling in ("eais", "uniform"):
         model = out / f"model-{sampling}.npz"
         policies.append(
             (
                 "mlp",
                 sampling,
-                f"cmd:{sys.executable} -m mate_client.runner mate_train.policy:MlpPolicy "
+                f"cmd:{runner} mate_train.policy:MlpPolicy "
                 f"{model} {{endpoint}} {{session}} --robot {{robot}} --session {{session}} "
                 f"--connect {{endpoint}}",
             )

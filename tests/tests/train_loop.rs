@@ -2,7 +2,7 @@
 //! episodes, a short training of the numpy MLP with EAIS and with uniform sampling, one trial per
 //! table cell. The loop runs the real `mate` binary for every step (demo, export, eval) and the
 //! trained policies over the policy protocol; the table it writes has every row (scripted, zero,
-//! MLP EAIS, MLP uniform, for the full horizon and each stage start `mate eval` offers), every
+//! MLP EAIS, MLP uniform, for the full horizon and the `transport` stage start), every
 //! rate in [0, 1], the zero policy never succeeds and the MLP answers every observation (no trial
 //! of it ends as a policy timeout).
 //!
@@ -11,7 +11,11 @@
 //! `python/mate_client` installed.
 
 use mate_tests::{repo_root, temp_dir};
+use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
+
+/// The small loop takes about 2 minutes on 2 cores; past this it is stuck.
+const LIMIT_SECS: u64 = 600;
 
 /// The `mate` binary of this build (target/debug/mate beside the test's own folder), or
 /// `MATE_BIN`.
@@ -45,21 +49,47 @@ fn rate(value: &serde_json::Value, what: &str) -> f64 {
 fn the_loop_collects_exports_trains_and_evaluates_every_row() {
     let out = temp_dir("train-loop");
     let python = repo_root().join("python");
-    let run = std::process::Command::new("python3")
+    // The loop's output goes to a file (no pipe to fill); the test bounds its wall time.
+    let log_path = out.with_extension("log");
+    let log = std::fs::File::create(&log_path).expect("log file");
+    let mut child = std::process::Command::new("python3")
         .args(["-m", "mate_train.loop", "--out"])
         .arg(&out)
         .arg("--mate")
         .arg(mate_bin())
         .args(["--episodes", "2", "--partners", "1", "--trials", "1"])
         .args(["--steps", "40", "--batch", "64", "--hidden", "64"])
+        // One stage start of the two the scene declares keeps the test near two minutes.
+        .args(["--stages", "transport"])
         .current_dir(&python)
         .env("PYTHONPATH", &python)
-        .output()
+        .stdout(log.try_clone().expect("log file"))
+        .stderr(log)
+        // Its own process group, so that a stuck loop is ended with every `mate` it started.
+        .process_group(0)
+        .spawn()
         .expect("python3 (the test venv of tests/python/requirements.txt)");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(LIMIT_SECS);
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait for the loop") {
+            break status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = std::process::Command::new("kill")
+                .args(["-KILL", "--", &format!("-{}", child.id())])
+                .status();
+            let _ = child.wait();
+            panic!(
+                "the loop ran past {LIMIT_SECS} s:\n{}",
+                std::fs::read_to_string(&log_path).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
     assert!(
-        run.status.success(),
+        status.success(),
         "the loop failed:\n{}",
-        String::from_utf8_lossy(&run.stderr)
+        std::fs::read_to_string(&log_path).unwrap_or_default()
     );
     let table: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("table.json")).expect("table.json"))
