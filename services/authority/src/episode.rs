@@ -33,6 +33,8 @@ pub(crate) const COMMAND_BURST: usize = 16;
 
 struct Running {
     episode_id: String,
+    /// The world's seed, published in every tick.
+    seed: u64,
     mode: v1::TickMode,
     planned_ticks: u64,
     tick: u64,
@@ -381,6 +383,7 @@ impl Ticker {
         };
         self.episode = Some(Running {
             episode_id: episode_id.clone(),
+            seed: start.seed,
             mode,
             planned_ticks,
             tick: 0,
@@ -584,7 +587,7 @@ impl Ticker {
             .put_encoded(mate_codec::encode(&world))
             .await?;
         let wall = wall_nanos();
-        let (episode_id, mode, slot_wall_nanos) = self
+        let (episode_id, seed, mode, slot_wall_nanos) = self
             .episode
             .as_ref()
             .map(|e| {
@@ -594,7 +597,7 @@ impl Ticker {
                     v1::TickMode::Realtime => e.slot_wall_nanos(tick, self.shared.period_nanos),
                     _ => wall,
                 };
-                (e.episode_id.clone(), e.mode as i32, slot)
+                (e.episode_id.clone(), e.seed, e.mode as i32, slot)
             })
             .unwrap_or_default();
         self.shared.tick.store(tick, Ordering::Release);
@@ -607,6 +610,7 @@ impl Ticker {
             episode_id,
             mode,
             slot_wall_nanos,
+            seed,
         };
         Ok(self.tick_pub.put(&msg).await?)
     }

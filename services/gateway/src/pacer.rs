@@ -340,6 +340,7 @@ mod tests {
             episode_id: "ep".into(),
             mode: mode as i32,
             slot_wall_nanos: (SLOT0 + seq as i64 * PERIOD) as u64,
+            seed: 0,
         }
     }
 

@@ -37,11 +37,11 @@ fn scripted_source(claimed: &Claimed<'_>) -> Result<Box<dyn OperatorSource>, Str
     let standing_height_m = model.standing_base_height_m();
     let model = Arc::new(model);
     let robot = claimed.robot as usize;
-    let seed = claimed.seed;
-    let rebuild = move || TaskPilot::new(&parsed, Arc::clone(&model), robot, seed);
-    let pilot = rebuild().map_err(|e| e.to_string())?;
+    let rebuild = move |seed| TaskPilot::new(&parsed, Arc::clone(&model), robot, seed);
+    let pilot = rebuild(claimed.seed).map_err(|e| e.to_string())?;
     Ok(Box::new(Pilot {
         rebuild: Box::new(rebuild),
+        seed: claimed.seed,
         pilot,
         episode_id: String::new(),
         world: None,
@@ -63,13 +63,15 @@ impl OperatorSource for OpenFloor {
 }
 
 /// A task scene's scripted role. Without the robot and world state of the tick it answers (a
-/// tick whose states were lost), it repeats its previous command. Every episode starts from
-/// the pilot as it was built: one gateway serving several episodes (`mate demo --episodes`)
-/// plays each as a single-episode gateway would.
+/// tick whose states were lost), it repeats its previous command. Every episode starts from a
+/// fresh pilot of the episode's seed: one gateway serving several episodes (`mate demo
+/// --episodes`) plays each as a single-episode demo of that seed does.
 struct Pilot {
     pilot: TaskPilot,
-    /// Builds the pilot as it is before its first command.
-    rebuild: Box<dyn Fn() -> Result<TaskPilot, mate_pilot::PilotError> + Send>,
+    /// Builds the pilot of a seed as it is before its first command.
+    rebuild: Box<dyn Fn(u64) -> Result<TaskPilot, mate_pilot::PilotError> + Send>,
+    /// The seed `pilot` was built with.
+    seed: u64,
     /// The episode being played ("" before the first tick).
     episode_id: String,
     world: Option<v1::WorldState>,
@@ -104,12 +106,18 @@ impl OperatorSource for Pilot {
         tick: &'a v1::Tick,
     ) -> Option<mate_gateway::operator::Preparing<'a>> {
         if tick.episode_id != self.episode_id {
-            if !self.episode_id.is_empty() {
-                match (self.rebuild)() {
-                    Ok(pilot) => self.pilot = pilot,
+            // The pilot follows the episode's seed (`Tick::seed`), as a gateway started with that
+            // seed would; a first episode of the claimed seed keeps the pilot built at the claim.
+            if !self.episode_id.is_empty() || tick.seed != self.seed {
+                match (self.rebuild)(tick.seed) {
+                    Ok(pilot) => {
+                        self.pilot = pilot;
+                        self.seed = tick.seed;
+                    }
                     Err(e) => tracing::error!(error = %e, "cannot restart the pilot"),
                 }
-                self.world = None;
+                // The world kept is the newest one, observed just before: the new episode's
+                // (the pilot only uses a world of the same tick as the robot's state).
                 self.last = BodyCommand {
                     base_height_m: self.standing_height_m,
                     ..BodyCommand::default()

@@ -1,33 +1,79 @@
 //! `mate demo --episodes N` runs N episodes on one mesh whose gateways stay up: each episode is
-//! played from its start (the scripted pilot restarts, the gateway hands it the new episode's
-//! states from tick 0), so every episode succeeds as a single-episode demo does.
+//! played from its start (the scripted pilot restarts with the episode's seed, the gateway hands
+//! it the new episode's states from tick 0), so every episode is the single-episode demo of its
+//! seed, byte for byte.
 
 mod common;
 
-use common::{MATE, temp_dir};
+use common::{MATE, mcap_files, temp_dir};
+use std::path::Path;
 use std::process::Command;
 
-#[test]
-fn every_episode_of_a_multi_episode_demo_is_played_from_its_start() {
-    let dir = temp_dir("demo-episodes");
-    let out = Command::new(MATE)
-        .args(["demo", "--task", "bottle-handoff", "--episodes", "2"])
-        .args(["--seed", "1", "--json", "--out"])
-        .arg(&dir)
+fn demo(out: &Path, args: &[&str]) -> Vec<serde_json::Value> {
+    let run = Command::new(MATE)
+        .args(["demo", "--task", "bottle-handoff", "--json", "--out"])
+        .arg(out)
+        .args(args)
         .env("MATE_LOG", "warn")
         .output()
         .expect("mate demo");
     assert!(
-        out.status.success(),
+        run.status.success(),
         "{}",
-        String::from_utf8_lossy(&out.stderr)
+        String::from_utf8_lossy(&run.stderr)
     );
-    let episodes: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
-    let episodes = episodes.as_array().expect("one entry per episode");
+    let episodes: serde_json::Value = serde_json::from_slice(&run.stdout).expect("json");
+    episodes.as_array().expect("one entry per episode").clone()
+}
+
+fn world_states(path: &Path) -> Vec<Vec<u8>> {
+    let bytes = std::fs::read(path).expect("read");
+    mcap::MessageStream::new(&bytes)
+        .expect("mcap")
+        .map(|m| m.expect("message"))
+        .filter(|m| {
+            m.channel
+                .schema
+                .as_ref()
+                .is_some_and(|s| s.name == "mate.v1.WorldState")
+        })
+        .map(|m| m.data.into_owned())
+        .collect()
+}
+
+fn file_of_seed(dir: &Path, seed: u64) -> std::path::PathBuf {
+    let prefix = format!("bottle-handoff-s{seed}-");
+    mcap_files(dir)
+        .into_iter()
+        .find(|f| {
+            f.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with(&prefix))
+        })
+        .unwrap_or_else(|| panic!("no recording of seed {seed} in {}", dir.display()))
+}
+
+#[test]
+fn every_episode_of_a_multi_episode_demo_is_the_single_demo_of_its_seed() {
+    let dir = temp_dir("demo-episodes");
+    let (many, one) = (dir.join("many"), dir.join("one"));
+    let episodes = demo(&many, &["--episodes", "2", "--seed", "1"]);
     assert_eq!(episodes.len(), 2);
-    for e in episodes {
+    for e in &episodes {
         assert_eq!(e["outcome"], "EPISODE_OUTCOME_SUCCESS", "{e}");
         assert_eq!(e["complete"], true, "{e}");
     }
+    demo(&one, &["--seed", "2"]);
+    let (second, alone) = (
+        world_states(&file_of_seed(&many, 2)),
+        world_states(&file_of_seed(&one, 2)),
+    );
+    assert!(second.len() > 100, "{} world states", second.len());
+    assert_eq!(second.len(), alone.len());
+    let first_diff = second.iter().zip(&alone).position(|(a, b)| a != b);
+    assert_eq!(
+        first_diff, None,
+        "the second episode is not the demo of seed 2"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
