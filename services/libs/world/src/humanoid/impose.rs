@@ -175,8 +175,20 @@ impl ArticulatedWorld {
     }
 
     /// The free objects robot `r`'s hands hold: the hand, the body, and where it sits in the palm.
+    /// An object another robot holds too (a handover) is not carried: moving it under the other
+    /// robot's grasp joint would tear that joint apart; the shared grasp moves it by physics.
     fn carried_objects(&self, r: usize) -> Vec<(usize, RigidBodyHandle, Isometry3<f64>)> {
         let robot = &self.robots[r];
+        let held_by_others = |i: usize| {
+            self.robots.iter().enumerate().any(|(o, other)| {
+                o != r
+                    && other
+                        .grasps
+                        .iter()
+                        .flatten()
+                        .any(|g| matches!(g.held, Entity::Object(j) if j == i))
+            })
+        };
         robot
             .grasps
             .iter()
@@ -185,6 +197,9 @@ impl ArticulatedWorld {
                 let Entity::Object(i) = grasp.as_ref()?.held else {
                     return None;
                 };
+                if held_by_others(i) {
+                    return None;
+                }
                 let body = *self.objects.get(i)?;
                 let world_from_palm = body_iso(&self.physics, robot.arms[side].palm);
                 Some((
