@@ -111,7 +111,7 @@ pub fn size_limits(keys: &Keys) -> Vec<SizeLimit> {
             keys: vec![keys.robot_cmd_all()],
             messages: &["put"],
             bytes: 4 * KIB,
-            why: "a Command is at most ~800 B: 78 doubles (624 B), device id, 16-byte token; 5x",
+            why: "a Command is ~710 B (78 doubles, device id, 16-byte token), ~1.4 KB with an imposed state (kinematic replay); under 3x",
         },
         SizeLimit {
             id: "size-robot-state",
