@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{MATE, mcap_files, temp_dir};
+use common::{MATE, mcap_files, temp_dir, world_states};
 use std::path::Path;
 use std::process::Command;
 
@@ -24,21 +24,6 @@ fn demo(out: &Path, args: &[&str]) -> Vec<serde_json::Value> {
     );
     let episodes: serde_json::Value = serde_json::from_slice(&run.stdout).expect("json");
     episodes.as_array().expect("one entry per episode").clone()
-}
-
-fn world_states(path: &Path) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(path).expect("read");
-    mcap::MessageStream::new(&bytes)
-        .expect("mcap")
-        .map(|m| m.expect("message"))
-        .filter(|m| {
-            m.channel
-                .schema
-                .as_ref()
-                .is_some_and(|s| s.name == "mate.v1.WorldState")
-        })
-        .map(|m| m.data.into_owned())
-        .collect()
 }
 
 fn file_of_seed(dir: &Path, seed: u64) -> std::path::PathBuf {

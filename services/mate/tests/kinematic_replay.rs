@@ -18,19 +18,9 @@ use std::time::Duration;
 const SESSION: &str = "kinematic";
 const TICKS: u64 = 150;
 
-fn messages(path: &Path, schema: &str) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(path).expect("read");
-    mcap::MessageStream::new(&bytes)
-        .expect("mcap")
-        .map(|m| m.expect("message"))
-        .filter(|m| m.channel.schema.as_ref().is_some_and(|s| s.name == schema))
-        .map(|m| m.data.into_owned())
-        .collect()
-}
-
 /// Robot `robot`'s recorded states by tick.
 fn states(path: &Path, robot: u32) -> BTreeMap<u64, v1::RobotState> {
-    messages(path, "mate.v1.RobotState")
+    common::recorded(path, "mate.v1.RobotState")
         .iter()
         .map(|data| mate_codec::decode_untagged::<v1::RobotState>(data).expect("state"))
         .filter(|s| s.robot_index == robot)
@@ -190,12 +180,12 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
     );
     // The world around it was another one: robot 0 followed its states, not the physics.
     let (a, b) = (
-        messages(&original, "mate.v1.WorldState"),
-        messages(&replayed, "mate.v1.WorldState"),
+        common::recorded(&original, "mate.v1.WorldState"),
+        common::recorded(&replayed, "mate.v1.WorldState"),
     );
     assert_ne!(a[0], b[0], "another seed, another bottle");
     // The recorded commands carry the imposed states, and the recording replays byte for byte.
-    let imposing = messages(&replayed, "mate.v1.Command")
+    let imposing = common::recorded(&replayed, "mate.v1.Command")
         .iter()
         .map(|d| mate_codec::decode_untagged::<v1::Command>(d).expect("command"))
         .filter(|c| c.robot_index == 0 && c.imposed_state.is_some())

@@ -8,25 +8,10 @@ use mate_mesh::MeshConfig;
 use mate_proto::v1;
 mod common;
 
-use common::{MATE, Procs as Killed, spawn, temp_dir};
-use std::path::{Path, PathBuf};
+use common::{MATE, Procs as Killed, spawn, temp_dir, world_states};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
-
-fn world_states(path: &Path) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(path).expect("read");
-    mcap::MessageStream::new_with_options(&bytes, enumset::EnumSet::empty())
-        .expect("mcap")
-        .map(|m| m.expect("message"))
-        .filter(|m| {
-            m.channel
-                .schema
-                .as_ref()
-                .is_some_and(|s| s.name == "mate.v1.WorldState")
-        })
-        .map(|m| m.data.into_owned())
-        .collect()
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn separate_processes_record_the_same_episode_as_one_process() {
@@ -115,6 +100,7 @@ async fn separate_processes_record_the_same_episode_as_one_process() {
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let local = tokio::time::timeout(
         Duration::from_secs(60),

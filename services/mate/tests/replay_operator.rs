@@ -4,25 +4,9 @@
 
 mod common;
 
-use common::{MATE, Procs, endpoint, mcap_files, spawn, temp_dir, terminate};
-use std::path::Path;
+use common::{MATE, Procs, endpoint, mcap_files, spawn, temp_dir, terminate, world_states};
 use std::process::Command;
 use std::time::Duration;
-
-fn world_states(path: &Path) -> Vec<Vec<u8>> {
-    let bytes = std::fs::read(path).expect("read");
-    mcap::MessageStream::new(&bytes)
-        .expect("mcap")
-        .map(|m| m.expect("message"))
-        .filter(|m| {
-            m.channel
-                .schema
-                .as_ref()
-                .is_some_and(|s| s.name == "mate.v1.WorldState")
-        })
-        .map(|m| m.data.into_owned())
-        .collect()
-}
 
 fn episode(ep: &str) {
     let status = Command::new(MATE)

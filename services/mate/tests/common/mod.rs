@@ -83,3 +83,20 @@ pub fn mcap_files(dir: &std::path::Path) -> Vec<PathBuf> {
     files.sort();
     files
 }
+
+/// The recorded messages of schema `schema` (e.g. `mate.v1.WorldState`) in the episode file
+/// `path`, in file order, as their bytes.
+pub fn recorded(path: &std::path::Path, schema: &str) -> Vec<Vec<u8>> {
+    let bytes = std::fs::read(path).expect("read");
+    mcap::MessageStream::new(&bytes)
+        .expect("mcap")
+        .map(|m| m.expect("message"))
+        .filter(|m| m.channel.schema.as_ref().is_some_and(|s| s.name == schema))
+        .map(|m| m.data.into_owned())
+        .collect()
+}
+
+/// The recorded world states of `path`, as their bytes (determinism checks compare them).
+pub fn world_states(path: &std::path::Path) -> Vec<Vec<u8>> {
+    recorded(path, "mate.v1.WorldState")
+}
