@@ -80,6 +80,7 @@ pub async fn task_episodes(
             mode,
             gateways: robots as usize,
             wait_manifest: false,
+            tags: Vec::new(),
         };
         match run_episode(&session, &keys, &request).await {
             Ok(result) => results.push(result),

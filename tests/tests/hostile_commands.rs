@@ -100,6 +100,7 @@ async fn hostile_commands_are_rejected_counted_and_harmless() {
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = within(120, run_episode(&session, &keys, &request))
         .await

@@ -283,6 +283,7 @@ async fn a_hostile_gateway_on_its_own_keys_cannot_spoil_the_episode() {
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = within(240, run_episode(&session, &keys, &request))
         .await

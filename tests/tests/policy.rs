@@ -90,6 +90,7 @@ where
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = run_episode(&session, &Keys::new(SESSION).expect("keys"), &request)
         .await

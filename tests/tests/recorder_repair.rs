@@ -41,6 +41,7 @@ async fn five_percent_loss_is_repaired_to_full_coverage() {
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = within(
         120,

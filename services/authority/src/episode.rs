@@ -380,6 +380,7 @@ impl Ticker {
             robots,
             scene_sha256: mate_scene::scene_sha256(self.world.scene()),
             start_wall_nanos: wall_nanos(),
+            tags: start.tags.clone(),
         };
         self.episode = Some(Running {
             episode_id: episode_id.clone(),

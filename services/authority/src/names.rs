@@ -57,9 +57,12 @@ pub fn check_name(what: &'static str, value: &str) -> Result<(), NameError> {
     }
 }
 
+/// Labels one episode may carry (`EpisodeStart.tags`).
+pub const MAX_TAGS: usize = 16;
+
 /// Checks an `EpisodeStart` that came over the network before anything is built for it: its
 /// task (unless it is `configured`, the authority's own, which may be a path) and its episode id
-/// (unless empty) are names, and it asks for at most
+/// (unless empty) are names, its tags are at most [`MAX_TAGS`] short labels, and it asks for at most
 /// [`mate_proto::domain::MAX_EPISODE_TICKS`] ticks (0: the scene's duration). The reason of a
 /// refusal is one line for the control reply.
 pub fn check_start(start: &mate_proto::v1::EpisodeStart, configured: &str) -> Result<(), String> {
@@ -68,6 +71,25 @@ pub fn check_start(start: &mate_proto::v1::EpisodeStart, configured: &str) -> Re
     }
     if !start.episode_id.is_empty() {
         check_name("episode id", &start.episode_id).map_err(|e| e.to_string())?;
+    }
+    if start.tags.len() > MAX_TAGS {
+        return Err(format!(
+            "{} tags; an episode has at most {MAX_TAGS}",
+            start.tags.len()
+        ));
+    }
+    for tag in &start.tags {
+        let fine = !tag.is_empty()
+            && tag.len() <= MAX_NAME_LEN
+            && tag.bytes().all(|b| {
+                b.is_ascii_alphanumeric() || matches!(b, b'-' | b'_' | b'.' | b'=' | b':')
+            });
+        if !fine {
+            return Err(format!(
+                "tag {:?} must be 1-64 characters of [A-Za-z0-9_.=:-]",
+                tag.chars().take(80).collect::<String>()
+            ));
+        }
     }
     let most = mate_proto::domain::MAX_EPISODE_TICKS;
     if start.ticks > most {
@@ -85,6 +107,28 @@ mod tests {
 
     /// The recorder sizes what it keeps by the ticks an episode start announces; the authority
     /// started any number (`u64::MAX` included), which no recording could hold whole.
+    #[test]
+    fn episode_tags_are_short_labels_and_few() {
+        use mate_proto::v1::EpisodeStart;
+        let with = |tags: &[&str]| EpisodeStart {
+            tags: tags.iter().map(|t| (*t).to_owned()).collect(),
+            ..Default::default()
+        };
+        let good = with(&["evaluation", "eval-policy=mate-policy", "stage:place"]);
+        assert_eq!(check_start(&good, "t"), Ok(()));
+        for bad in ["", "a b", "../x", "é", &"x".repeat(65)] {
+            let err = check_start(&with(&[bad]), "t").unwrap_err();
+            assert!(err.contains("must be 1-64 characters"), "{bad:?}: {err}");
+        }
+        let many: Vec<String> = (0..=MAX_TAGS).map(|i| format!("t{i}")).collect();
+        let refs: Vec<&str> = many.iter().map(String::as_str).collect();
+        assert!(
+            check_start(&with(&refs), "t")
+                .unwrap_err()
+                .contains("at most 16")
+        );
+    }
+
     #[test]
     fn an_episode_start_past_the_tick_bound_is_refused() {
         use mate_proto::v1::EpisodeStart;

@@ -122,6 +122,7 @@ async fn latency(ticks: u64) {
         mode: v1::TickMode::Realtime,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let episode = tokio::spawn({
         let s = mesh_session.clone();

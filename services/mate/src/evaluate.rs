@@ -207,6 +207,7 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
         mode: v1::TickMode::Lockstep,
         gateways: 1 + setup.partners.len(),
         wait_manifest: false,
+        tags: evaluation_tags(setup, trial),
     };
     let result = run_episode(&session, &keys, &request).await;
     shutdown.trigger();
@@ -261,6 +262,42 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
     let mut trial_result = to_trial_result(trial, &result, stages);
     trial_result.handover_identical = handover_identical;
     Ok(trial_result)
+}
+
+/// What a trial's manifest is tagged with: `evaluation`, the policy, the evaluated role, the
+/// trial's number, and for stage-conditioned trials the start tick.
+fn evaluation_tags(setup: &TrialSetup, trial: &Trial) -> Vec<String> {
+    let label = |text: &str| -> String {
+        let name: String = text
+            .rsplit('/')
+            .next()
+            .unwrap_or_default()
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                    c
+                } else {
+                    '-'
+                }
+            })
+            .take(48)
+            .collect();
+        if name.is_empty() {
+            "unnamed".into()
+        } else {
+            name
+        }
+    };
+    let mut tags = vec![
+        "evaluation".to_owned(),
+        format!("eval-policy={}", label(&setup.policy.name())),
+        format!("eval-role={}", label(&setup.role)),
+        format!("eval-trial={}", trial.index),
+    ];
+    if let Some(tick) = trial.start_tick {
+        tags.push(format!("eval-start-tick={tick}"));
+    }
+    tags
 }
 
 /// The evaluated robot of a stage-conditioned trial: its own recorded commands up to

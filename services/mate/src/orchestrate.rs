@@ -22,6 +22,8 @@ pub struct EpisodeRequest {
     pub gateways: usize,
     /// Wait for the EAIS worker's manifest after the recording closed.
     pub wait_manifest: bool,
+    /// Labels the recording's manifest keeps (`EpisodeStart.tags`).
+    pub tags: Vec<String>,
 }
 
 /// What came out of an episode.
@@ -301,6 +303,7 @@ pub async fn run_episode_within(
             mode: request.mode as i32,
             ticks: request.ticks,
             episode_id: String::new(),
+            tags: request.tags.clone(),
         })),
     };
     let began = std::time::Instant::now();

@@ -119,6 +119,27 @@ fn the_scripted_pilot_as_a_policy_succeeds_where_the_demo_does_and_zero_never() 
     assert_eq!(trial["trial"]["start_tick"], recorded_receive, "{staged}");
     assert_eq!(trial["handover_identical"], true, "{staged}");
     assert_eq!(staged["handovers_identical"], 1);
+    // The trial is an ordinary episode, tagged as an evaluation in its manifest.
+    let recording = dir.join("staged/trials").join(format!(
+        "{}.mcap",
+        trial["episode"].as_str().expect("episode")
+    ));
+    let inspection = mate_json(&["inspect", "--json", recording.to_str().expect("utf-8")]);
+    let tags: Vec<String> = serde_json::from_str(
+        inspection["metadata"]["mate.episode"]["tags"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no tags in {inspection}")),
+    )
+    .expect("tags are a JSON list");
+    assert_eq!(tags[0], "evaluation", "{tags:?}");
+    assert!(
+        tags.contains(&"eval-policy=scripted".to_owned()),
+        "{tags:?}"
+    );
+    assert!(
+        tags.contains(&format!("eval-start-tick={recorded_receive}")),
+        "{tags:?}"
+    );
     assert_eq!(staged["start_stage"], "transport");
     assert_eq!(staged["skill"]["stage"], "transport");
     // The scripted pilot caught up with the recording it made goes on as it did: the demo of
@@ -159,22 +180,13 @@ fn the_scripted_pilot_as_a_policy_succeeds_where_the_demo_does_and_zero_never() 
 /// The tick at which the focal robot reached `stage` in the one recording in `dir` (its
 /// `StageReached` event, read with the mcap crate).
 fn stage_tick(dir: &std::path::Path, stage: &str) -> u64 {
-    let file = std::fs::read_dir(dir)
-        .expect("demo dir")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+    let file = common::mcap_files(dir)
+        .into_iter()
+        .next()
         .expect("a recording");
-    let bytes = std::fs::read(file).expect("read");
-    mcap::MessageStream::new(&bytes)
-        .expect("mcap")
-        .map(|m| m.expect("message"))
-        .filter(|m| {
-            m.channel
-                .schema
-                .as_ref()
-                .is_some_and(|s| s.name == "mate.v1.Event")
-        })
-        .filter_map(|m| mate_codec::decode_untagged::<mate_proto::v1::Event>(&m.data).ok())
+    common::recorded(&file, "mate.v1.Event")
+        .iter()
+        .filter_map(|m| mate_codec::decode_untagged::<mate_proto::v1::Event>(m).ok())
         .find_map(|e| match e.kind {
             Some(mate_proto::v1::event::Kind::Stage(s)) if s.name == stage && s.role == "focal" => {
                 Some(e.tick)

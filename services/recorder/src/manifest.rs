@@ -94,6 +94,10 @@ impl EpisodeFacts<'_> {
             ("robots".into(), serde_json::Value::from(robots).to_string()),
             ("start_wall_nanos".into(), s.start_wall_nanos.to_string()),
             (
+                "tags".into(),
+                serde_json::Value::from(s.tags.clone()).to_string(),
+            ),
+            (
                 "end_wall_nanos".into(),
                 self.ended.map_or(0, |e| e.end_wall_nanos).to_string(),
             ),

@@ -326,14 +326,18 @@ pub fn episode_input() -> BoxedStrategy<EpisodeInput> {
         any::<i32>(),
         edgy_u64(),
         hostile_name(),
+        vec(hostile_name(), 0..20),
     )
-        .prop_map(|(task, seed, mode, ticks, episode_id)| v1::EpisodeStart {
-            task,
-            seed,
-            mode,
-            ticks,
-            episode_id,
-        });
+        .prop_map(
+            |(task, seed, mode, ticks, episode_id, tags)| v1::EpisodeStart {
+                task,
+                seed,
+                mode,
+                ticks,
+                episode_id,
+                tags,
+            },
+        );
     prop_oneof![
         1 => vec(any::<u8>(), 0..300).prop_map(EpisodeInput::Bytes),
         3 => start.prop_map(EpisodeInput::Start),

@@ -595,6 +595,7 @@ async fn round_trip(a: &Session, b: &Session, ticks: u64) -> anyhow::Result<Roun
         mode: v1::TickMode::Lockstep,
         gateways: 1,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = run_episode(a, &keys, &request).await;
     shutdown.trigger();
@@ -742,6 +743,7 @@ async fn scripted_episode(seed: u64, ticks: u64) -> anyhow::Result<TrialFigure> 
         mode: v1::TickMode::Lockstep,
         gateways: robots,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = run_episode(&session, &Keys::new(SESSION)?, &request).await;
     let stopped = mesh.stop().await;

@@ -93,6 +93,7 @@ pub(super) async fn command_latency(ticks: u64) -> anyhow::Result<(f64, f64)> {
         mode: v1::TickMode::Lockstep,
         gateways: 2,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let result = run_episode(&a, &keys, &request).await?;
     mesh_b.stop().await?;

@@ -88,6 +88,7 @@ async fn batch_ticks_per_sec(task: &str, ticks: u64) -> anyhow::Result<f64> {
         mode: v1::TickMode::Batch,
         gateways: 0,
         wait_manifest: false,
+        tags: Vec::new(),
     };
     let began = Instant::now();
     let result = run_episode(&session, &keys, &request).await?;

@@ -75,6 +75,7 @@ impl Demo {
                 mode: self.pace.to_wire(),
                 gateways: 2,
                 wait_manifest: true,
+                tags: Vec::new(),
             };
             match run_episode(&session, &keys, &request).await {
                 Ok(result) => {
@@ -197,6 +198,7 @@ impl Episode {
             mode: self.pace.to_wire(),
             gateways: self.gateways,
             wait_manifest: false,
+            tags: Vec::new(),
         };
         let keys = Keys::new(&self.mesh.session())?;
         let wait = std::time::Duration::from_secs_f64(self.wait_secs);
