@@ -48,7 +48,7 @@ pub enum ReplayError {
 }
 
 /// The bytes of the episode file `path`.
-pub(crate) fn read_episode(path: &Path) -> Result<Vec<u8>, ReplayError> {
+pub fn read_episode(path: &Path) -> Result<Vec<u8>, ReplayError> {
     std::fs::read(path).map_err(|source| ReplayError::Read {
         path: path.to_owned(),
         source,
@@ -58,7 +58,7 @@ pub(crate) fn read_episode(path: &Path) -> Result<Vec<u8>, ReplayError> {
 /// Hands `each` the payload of every message of schema `schema` (a recorded schema name, as the
 /// MCAP channels name them: `mate.v1.Command`, `mate.v1.RobotState`) in the episode file
 /// `bytes`, in file order; a file cut short by a crash is read up to where it ends.
-pub(crate) fn for_each_message(
+pub fn for_each_message(
     bytes: &[u8],
     schema: &str,
     mut each: impl FnMut(&[u8]),

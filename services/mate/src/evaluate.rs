@@ -372,21 +372,11 @@ impl OperatorSource for Handover {
 /// The recorded messages of schema `schema` in the episode file `path`, raw (a file cut short
 /// is read up to where it is readable).
 fn recorded(path: &Path, schema: &str) -> anyhow::Result<Vec<Vec<u8>>> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    mate_recorder::mcap_guard::guarded(&bytes, |checked| {
-        let Ok(stream) = mcap::MessageStream::new_with_options(
-            checked.prefix,
-            enumset::enum_set!(mcap::read::Options::IgnoreEndMagic),
-        ) else {
-            return Vec::new();
-        };
-        stream
-            .map_while(Result::ok)
-            .filter(|m| m.channel.schema.as_ref().is_some_and(|s| s.name == schema))
-            .map(|m| m.data.into_owned())
-            .collect()
-    })
-    .map_err(|panic| anyhow::anyhow!("cannot read {}: {panic}", path.display()))
+    let bytes = mate_gateway::replay::read_episode(path)?;
+    let mut messages = Vec::new();
+    mate_gateway::replay::for_each_message(&bytes, schema, |data| messages.push(data.to_vec()))
+        .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    Ok(messages)
 }
 
 /// The ticks at which `role`'s stages were first reached in the episode file `path`.
