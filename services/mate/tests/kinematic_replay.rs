@@ -8,7 +8,7 @@
 
 mod common;
 
-use common::{MATE, Procs, endpoint, mcap_files, spawn, temp_dir, terminate};
+use common::{MATE, Procs, endpoint, episode, mcap_files, spawn, temp_dir, terminate};
 use mate_proto::v1;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -47,16 +47,6 @@ fn newest(dir: &Path, known: &[&std::path::PathBuf]) -> std::path::PathBuf {
     files[0].clone()
 }
 
-fn episode(ep: &str, seed: u64) {
-    let status = Command::new(MATE)
-        .args(["episode", "--session", SESSION, "--connect", ep])
-        .args(["--seed", &seed.to_string(), "--ticks", &TICKS.to_string()])
-        .env("MATE_LOG", "warn")
-        .status()
-        .expect("episode");
-    assert!(status.success());
-}
-
 #[test]
 fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
     let (ep, out) = (endpoint(), temp_dir("kinematic"));
@@ -82,7 +72,7 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
     procs
         .0
         .push(spawn(&[&["gateway", "--robot", "1"][..], &join].concat()));
-    episode(&ep, 5);
+    episode(SESSION, &ep, 5, TICKS);
     let recorded = mcap_files(&out);
     assert_eq!(recorded.len(), 1, "{recorded:?}");
     let original = recorded[0].clone();
@@ -107,7 +97,7 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
     std::thread::sleep(Duration::from_millis(500));
     // Another seed: the bottle stands elsewhere, so the world around robot 0 is not the one it
     // was recorded in.
-    episode(&ep, 6);
+    episode(SESSION, &ep, 6, TICKS);
     let replayed = newest(&out, &[&original]);
 
     // The control: command replay of the same robot in the same world. Closed-loop physics
@@ -123,7 +113,7 @@ fn a_kinematically_replayed_robot_follows_its_recorded_states_at_every_tick() {
         .concat(),
     ));
     std::thread::sleep(Duration::from_millis(500));
-    episode(&ep, 6);
+    episode(SESSION, &ep, 6, TICKS);
     drop(procs);
     let command_replayed = newest(&out, &[&original, &replayed]);
 

@@ -4,28 +4,8 @@
 
 mod common;
 
-use common::{MATE, Procs, endpoint, mcap_files, spawn, temp_dir, terminate, world_states};
-use std::process::Command;
+use common::{Procs, endpoint, episode, mcap_files, spawn, temp_dir, terminate, world_states};
 use std::time::Duration;
-
-fn episode(ep: &str) {
-    let status = Command::new(MATE)
-        .args([
-            "episode",
-            "--session",
-            "replay",
-            "--connect",
-            ep,
-            "--seed",
-            "5",
-            "--ticks",
-            "200",
-        ])
-        .env("MATE_LOG", "warn")
-        .status()
-        .expect("episode");
-    assert!(status.success());
-}
 
 #[test]
 fn a_replayed_robot_reproduces_its_recorded_episode() {
@@ -50,7 +30,7 @@ fn a_replayed_robot_reproduces_its_recorded_episode() {
     procs
         .0
         .push(spawn(&[&["gateway", "--robot", "1"][..], &join].concat()));
-    episode(&ep);
+    episode("replay", &ep, 5, 200);
     let recorded = mcap_files(&out);
     assert_eq!(recorded.len(), 1, "{recorded:?}");
     let original = recorded[0].clone();
@@ -68,7 +48,7 @@ fn a_replayed_robot_reproduces_its_recorded_episode() {
         .concat(),
     ));
     std::thread::sleep(Duration::from_millis(500));
-    episode(&ep);
+    episode("replay", &ep, 5, 200);
     drop(procs);
 
     let files = mcap_files(&out);

@@ -100,3 +100,15 @@ pub fn recorded(path: &std::path::Path, schema: &str) -> Vec<Vec<u8>> {
 pub fn world_states(path: &std::path::Path) -> Vec<Vec<u8>> {
     recorded(path, "mate.v1.WorldState")
 }
+
+/// Runs `mate episode` (lockstep) of `ticks` ticks, seed `seed`, on session `session` through
+/// `endpoint`, and asserts it succeeded.
+pub fn episode(session: &str, endpoint: &str, seed: u64, ticks: u64) {
+    let status = Command::new(MATE)
+        .args(["episode", "--session", session, "--connect", endpoint])
+        .args(["--seed", &seed.to_string(), "--ticks", &ticks.to_string()])
+        .env("MATE_LOG", "warn")
+        .status()
+        .expect("episode");
+    assert!(status.success());
+}
