@@ -161,9 +161,7 @@ impl ArticulatedWorld {
         }
         let base_from_torso = robot.place_base_colliders(&mut self.physics, &model);
         self.base_from_torso[r] = base_from_torso;
-        if let Some(mount) = self.physics.bodies.get_mut(robot.mount) {
-            mount.set_position(world_from_base * base_from_torso, true);
-        }
+        robot.place_mounts(&mut self.physics, world_from_base * base_from_torso);
         robot.impose_arms(&mut self.physics);
         for (side, body, palm_from_body) in carried {
             let world_from_palm = body_iso(&self.physics, self.robots[r].arms[side].palm);

@@ -8,8 +8,12 @@
 //!   commanded height and tracks the commanded planar velocity and yaw rate (the balance
 //!   controller's job), so contacts still slow, stop and push it.
 //! - **legs and waist**: rate-limited kinematic servos (no load); their colliders move with them.
-//! - **mount**: a kinematic body at the torso frame, following the base every substep; each arm
-//!   is a multibody rooted on it (9 DoF: 7 arm joints, a coupled finger joint, a thumb joint).
+//! - **mounts**: two kinematic bodies at the torso frame, following the base every substep; each
+//!   arm is a multibody rooted on its own mount (9 DoF: 7 arm joints, a coupled finger joint, a
+//!   thumb joint). A kinematic root passes no force between the arms, so one shared mount made
+//!   one 18-DoF multibody for the same dynamics, and rapier's mass-matrix update grows with the
+//!   square of a multibody's DoF: two 9-DoF arms cost less than half as much per substep
+//!   (`physics_bench`).
 //! - **arm joints**: revolute multibody joints with position motors (`MotorModel::ForceBased`),
 //!   stiffness and damping from the file's `pd_hint`, `max_force` from the effort limit, limits
 //!   from the file. The motor setpoint is slewed towards the commanded target at the joint's
@@ -139,7 +143,8 @@ impl Hold {
 /// A robot's physics handles and servo state.
 pub(crate) struct Robot {
     pub base: RigidBodyHandle,
-    pub mount: RigidBodyHandle,
+    /// The arms' kinematic roots at the torso frame, one per arm (left, right).
+    pub mounts: [RigidBodyHandle; 2],
     pub arms: [Arm; 2],
     pub base_mass_kg: f32,
     /// Colliders on the base: (handle, model link, link_from_shape).
@@ -274,15 +279,26 @@ impl Robot {
         }
         let torso = model.link_index("torso_link").unwrap_or(model.base_link());
         let world_from_torso = world_from_base * poses.base_from_links()[torso];
-        let mount = physics.insert_body(
-            RigidBodyBuilder::kinematic_position_based().pose(iso_to_pose(&world_from_torso)),
-        );
-        let arms =
-            [0, 1].map(|side| build_arm(physics, model, r, side, mount, torso, &world_from_torso));
+        let mounts = [0, 1].map(|_| {
+            physics.insert_body(
+                RigidBodyBuilder::kinematic_position_based().pose(iso_to_pose(&world_from_torso)),
+            )
+        });
+        let arms = [0, 1].map(|side| {
+            build_arm(
+                physics,
+                model,
+                r,
+                side,
+                mounts[side],
+                torso,
+                &world_from_torso,
+            )
+        });
         let fall_height_m = 0.4 * model.standing_base_height_m();
         Self {
             base,
-            mount,
+            mounts,
             arms,
             base_mass_kg,
             base_colliders,
@@ -337,7 +353,7 @@ impl Robot {
         }
     }
 
-    /// Moves the arm mount to where the torso will be after a substep of `dt` seconds.
+    /// Moves the arm mounts to where the torso will be after a substep of `dt` seconds.
     pub fn follow_mount(&self, physics: &mut PhysicsWorld, base_from_torso: &Pose, dt: f32) {
         let Some(base) = physics.bodies.get(self.base) else {
             return;
@@ -351,13 +367,24 @@ impl Robot {
         // `next_kinematic_position` to where it was, so a driven mount never moves and the arms
         // stay behind a walking base (regression test `arms_follow_a_walking_base`). The root
         // link reads the body's current pose, so the mount is put where the torso will be.
-        if let Some(mount) = physics.bodies.get_mut(self.mount) {
-            mount.set_position(target, true);
+        for handle in self.mounts {
+            if let Some(mount) = physics.bodies.get_mut(handle) {
+                mount.set_position(target, true);
+            }
+        }
+    }
+
+    /// Puts both arm mounts at `world_from_torso`.
+    pub fn place_mounts(&self, physics: &mut PhysicsWorld, world_from_torso: Pose) {
+        for handle in self.mounts {
+            if let Some(mount) = physics.bodies.get_mut(handle) {
+                mount.set_position(world_from_torso, true);
+            }
         }
     }
 
     /// Caps the arms' joint speeds at [`MAX_ARM_JOINT_SPEED_RADPS`] (a non-finite speed becomes
-    /// zero). Both arms hang from the torso mount, so they are one multibody. Extreme base and
+    /// zero), in each arm's multibody. Extreme base and
     /// waist motion (the fuzz test's flipping commands) moves the mount a few centimetres per
     /// substep without a velocity the multibody sees; the arm's contact and limit impulses then
     /// fed on each other from 35 to 340 rad/s within a tick and to NaN in the next. Real arms
@@ -365,23 +392,27 @@ impl Robot {
     ///
     /// Returns false when a joint coordinate is no longer finite: the arm has diverged.
     pub fn limit_arm_speeds(&self, physics: &mut PhysicsWorld) -> bool {
-        let Some(first) = self.arms[0].joints.first() else {
-            return true;
-        };
-        let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) else {
-            return true;
-        };
-        for v in mb.generalized_velocity_mut().iter_mut() {
-            *v = if v.is_finite() {
-                v.clamp(-MAX_ARM_JOINT_SPEED_RADPS, MAX_ARM_JOINT_SPEED_RADPS)
-            } else {
-                0.0
+        let mut finite = true;
+        for arm in &self.arms {
+            let Some(first) = arm.joints.first() else {
+                continue;
             };
+            let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) else {
+                continue;
+            };
+            for v in mb.generalized_velocity_mut().iter_mut() {
+                *v = if v.is_finite() {
+                    v.clamp(-MAX_ARM_JOINT_SPEED_RADPS, MAX_ARM_JOINT_SPEED_RADPS)
+                } else {
+                    0.0
+                };
+            }
+            finite &= (0..mb.num_links()).all(|l| {
+                mb.link(l)
+                    .is_none_or(|link| link.joint.coords().iter().all(|c| c.is_finite()))
+            });
         }
-        (0..mb.num_links()).all(|l| {
-            mb.link(l)
-                .is_none_or(|link| link.joint.coords().iter().all(|c| c.is_finite()))
-        })
+        finite
     }
 
     /// Slews every arm motor's setpoint towards the command for a tick of `dt` seconds.
@@ -458,13 +489,15 @@ impl Robot {
                 }
             }
         }
-        // Both arms hang from the mount: one multibody.
-        let Some(first) = self.arms[0].joints.first() else {
-            return;
-        };
-        if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
-            mb.forward_kinematics(&physics.bodies, true);
-            mb.update_rigid_bodies(&mut physics.bodies, true);
+        // Each arm is its own multibody, rooted on its mount.
+        for arm in &self.arms {
+            let Some(first) = arm.joints.first() else {
+                continue;
+            };
+            if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
+                mb.forward_kinematics(&physics.bodies, true);
+                mb.update_rigid_bodies(&mut physics.bodies, true);
+            }
         }
     }
 

@@ -121,7 +121,7 @@ impl ArticulatedWorld {
                 link_name(torso),
                 kind,
                 ri,
-                slot.mount,
+                slot.mounts[0],
             ));
             for arm in &slot.arms {
                 for j in &arm.joints {
