@@ -112,6 +112,8 @@ pub enum PartnerReplay {
 }
 
 const SESSION: &str = "eval";
+/// How much longer than the policy timeout the authority waits for a lockstep tick's commands.
+const AUTHORITY_WAIT_MARGIN_SECS: f64 = 2.0;
 
 /// Runs one trial and says what happened.
 pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<TrialResult> {
@@ -139,7 +141,17 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
         renderers: usize::from(setup.policy_config.camera.is_some()),
         eais: false,
     };
-    let mesh = InProcessMesh::start(&session, &plan);
+    // In lockstep the world waits for the policy: the authority's wait for a tick's commands
+    // outlasts the gateway's wait for the policy's answer, so a slow policy (a model loading, a
+    // CPU inference) is waited for, and a silent one ends the trial as "policy timeout" (the
+    // gateway's stop) instead of ticking on without it.
+    let authority = mate_authority::AuthorityConfig {
+        session: plan.session.clone(),
+        task: plan.task.clone(),
+        lockstep_timeout_secs: setup.policy_config.timeout_secs + AUTHORITY_WAIT_MARGIN_SECS,
+        ..mate_authority::AuthorityConfig::default()
+    };
+    let mesh = InProcessMesh::start_with(&session, &plan, authority);
     let shutdown = Shutdown::new();
     let mut gateways = Vec::new();
     if let Some(partner_file) = &trial.partner {
@@ -530,6 +542,12 @@ async fn builtin_client(
     let mut observations = subscribe(&session, keys.policy_observation(robot), 64).await?;
     let answers =
         Publisher::<v1::PolicyAction>::declare(&session, keys.policy_action(robot)).await?;
+    // The scripted pilot reads the robot's full state and the world state beside each
+    // observation: subscribed now, so those of the first observation's tick are not missed.
+    let mut feeds = match policy {
+        PolicyChoice::Scripted => Some(WorldFeeds::subscribe(&session, &keys, robot).await?),
+        _ => None,
+    };
     // Built at the first observation: the authority (whose scene the pilot needs) is up by then.
     let mut pilot: Option<ScriptedPolicy> = None;
     loop {
@@ -540,8 +558,8 @@ async fn builtin_client(
         let Ok(obs) = received.decode::<v1::PolicyObservation>() else {
             continue;
         };
-        if policy == PolicyChoice::Scripted && pilot.is_none() {
-            let mut scripted = ScriptedPolicy::new(&session, &keys, robot, seed).await?;
+        if let Some(feeds) = feeds.take() {
+            let mut scripted = ScriptedPolicy::new(&session, &keys, robot, seed, feeds).await?;
             if let Some((recording, tick)) = &handover {
                 scripted.catch_up(recording, robot, *tick)?;
             }
@@ -579,6 +597,25 @@ fn hold(obs: &v1::PolicyObservation) -> Vec<f32> {
     a
 }
 
+/// The robot's full state and the world state, as the authority publishes them each tick.
+struct WorldFeeds {
+    states: mate_mesh::Subscription,
+    worlds: mate_mesh::Subscription,
+}
+
+impl WorldFeeds {
+    async fn subscribe(
+        session: &mate_mesh::Session,
+        keys: &Keys,
+        robot: u32,
+    ) -> anyhow::Result<Self> {
+        Ok(Self {
+            states: subscribe(session, keys.robot_state(robot), 256).await?,
+            worlds: subscribe(session, keys.world_state(), 256).await?,
+        })
+    }
+}
+
 /// The task's scripted pilot answering observations, with the robot's full state and the
 /// world state it reads beside them.
 struct ScriptedPolicy {
@@ -595,6 +632,7 @@ impl ScriptedPolicy {
         keys: &Keys,
         robot: u32,
         seed: u64,
+        feeds: WorldFeeds,
     ) -> anyhow::Result<Self> {
         let scene: v1::SceneDescription = mate_mesh::query(
             session,
@@ -614,8 +652,8 @@ impl ScriptedPolicy {
         .map_err(anyhow::Error::msg)?;
         Ok(Self {
             source,
-            states: subscribe(session, keys.robot_state(robot), 256).await?,
-            worlds: subscribe(session, keys.world_state(), 256).await?,
+            states: feeds.states,
+            worlds: feeds.worlds,
             state: None,
             world: None,
         })

@@ -48,13 +48,26 @@ pub struct InProcessMesh {
 impl InProcessMesh {
     /// Starts the services of `plan` on `session`.
     pub fn start(session: &mate_mesh::Session, plan: &MeshPlan) -> Self {
+        Self::start_with(
+            session,
+            plan,
+            AuthorityConfig {
+                session: plan.session.clone(),
+                task: plan.task.clone(),
+                ..AuthorityConfig::default()
+            },
+        )
+    }
+
+    /// [`InProcessMesh::start`] with the authority's settings given (its session and task
+    /// should be the plan's).
+    pub fn start_with(
+        session: &mate_mesh::Session,
+        plan: &MeshPlan,
+        authority: AuthorityConfig,
+    ) -> Self {
         let shutdown = Shutdown::new();
         let mut services: Vec<(&'static str, JoinHandle<anyhow::Result<()>>)> = Vec::new();
-        let authority = AuthorityConfig {
-            session: plan.session.clone(),
-            task: plan.task.clone(),
-            ..AuthorityConfig::default()
-        };
         let (s, d) = (session.clone(), shutdown.clone());
         services.push((
             "authority",

@@ -235,6 +235,28 @@ fn a_python_policy_drives_the_focal_robot_of_every_task() {
         let trial = &report["results"][0];
         assert_eq!(trial["outcome"], "completed", "{task}: {report}");
         assert_eq!(report["role"], "focal");
+        // The world waited for the policy: every tick applied a fresh command for the focal
+        // robot (a world ticking on without it would show held or safe-hold ticks).
+        let focal = mate_scene::load_scene(task)
+            .expect("scene")
+            .robots
+            .iter()
+            .position(|r| r.role == "focal")
+            .expect("a focal robot") as u32;
+        let recording = common::mcap_files(&dir.join(task).join("trials"));
+        let statuses: Vec<i32> = common::recorded(&recording[0], "mate.v1.RobotState")
+            .iter()
+            .filter_map(|m| mate_codec::decode_untagged::<mate_proto::v1::RobotState>(m).ok())
+            .filter(|s| s.robot_index == focal && (1..=100).contains(&s.tick))
+            .map(|s| s.command_status)
+            .collect();
+        assert_eq!(statuses.len(), 100, "{task}");
+        assert!(
+            statuses
+                .iter()
+                .all(|&s| s == mate_proto::v1::CommandStatus::Fresh as i32),
+            "{task}: not every tick applied the policy's command: {statuses:?}"
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
