@@ -6,8 +6,8 @@ import argparse
 import importlib
 import importlib.util
 import json
+import queue
 import sys
-import time
 from typing import Optional, Sequence
 
 import numpy as np
@@ -77,31 +77,36 @@ def serve(
 ) -> dict:
     """Answers robot `robot`'s observations until interrupted, or until `idle_exit_secs` pass
     without one after the first; returns counts of what was done."""
-    counts = {"observations": 0, "answers": 0, "repeated": 0, "episodes": 0}
+    counts = {"observations": 0, "answers": 0, "repeated": 0, "episodes": 0, "dropped": 0}
     episode = None
     answered = None
+    # Samples go from Zenoh's callback thread into a bounded queue that this thread blocks on
+    # (woken at once, rather than polling); the callback never blocks, a full queue drops and
+    # counts (the gateway asks again).
+    inbox: "queue.Queue" = queue.Queue(maxsize=64)
+
+    def deliver(sample):
+        try:
+            inbox.put_nowait(sample.payload.to_bytes())
+        except queue.Full:
+            counts["dropped"] += 1
+
     with zenoh.open(zenoh_config(connect, listen, mode)) as z:
         publisher = z.declare_publisher(
             protocol.action_key(session, robot),
             encoding=zenoh.Encoding(protocol.encoding_of("PolicyAction")),
         )
-        subscriber = z.declare_subscriber(protocol.observation_key(session, robot))
+        subscriber = z.declare_subscriber(protocol.observation_key(session, robot), deliver)
         if log:
             log(f"serving robot {robot} of session {session!r}")
-        last = time.monotonic()
         while True:
-            sample = subscriber.try_recv()
-            if sample is None:
-                if (
-                    idle_exit_secs is not None
-                    and counts["observations"] > 0
-                    and time.monotonic() - last > idle_exit_secs
-                ):
-                    break
-                time.sleep(0.0005)
-                continue
-            last = time.monotonic()
-            msg = protocol.PolicyObservation.FromString(sample.payload.to_bytes())
+            try:
+                # Waiting for the first observation is not idling.
+                wait = idle_exit_secs if counts["observations"] > 0 else None
+                payload = inbox.get(timeout=wait)
+            except queue.Empty:
+                break
+            msg = protocol.PolicyObservation.FromString(payload)
             counts["observations"] += 1
             if answered is not None and answered[0] == (msg.episode_id, msg.seq):
                 # The gateway asked again (our answer was lost, or it waited): the same answer,
@@ -119,6 +124,7 @@ def serve(
             publisher.put(payload)
             answered = ((obs.episode_id, obs.seq), payload)
             counts["answers"] += 1
+        subscriber.undeclare()
     return counts
 
 
