@@ -11,12 +11,17 @@ the recording decoded here with third-party readers (mcap + mcap-protobuf-suppor
 - per episode and per video key the MP4 frames equal the parquet rows, and the first and last
   frame of every episode decode through `LeRobotDataset.__getitem__`;
 - `python/mate_sampler.py` draws starts by the EAIS multiplicities and uniformly;
-- a v3.0 dataset written in two runs (`--append`) loads and checks as one.
+- a v3.0 dataset written in two runs (`--append`) loads and checks as one;
+- an ACT trained on the export by LeRobot's own `lerobot-train` (CPU, 20 steps) drives the
+  focal robot of a lockstep `mate eval` trial through `python/mate_client/examples/
+  lerobot_policy.py`: every tick applies a fresh command of the policy's (the `mate` binary:
+  `MATE_BIN`, else `<target>/debug/mate`).
 
 Run: `MATE_EXPORT_EXAMPLES=<target>/debug/examples python -m pytest tests/python/test_lerobot_export.py`
 (the examples built by `cargo build -p mate-export --examples`).
 """
 
+import dataclasses
 import json
 import os
 import shutil
@@ -245,3 +250,92 @@ def test_sampler_draws_by_eais_multiplicities(work):
     assert all(first["dataset_from_index"] <= i < first["dataset_from_index"] + first["length"] for i in only)
     with pytest.raises(ValueError):
         mate_sampler.EaisWindowSampler(root, mode="nope")
+
+
+def mate_binary() -> Path:
+    env = os.environ.get("MATE_BIN")
+    if env:
+        return Path(env)
+    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
+    return target / "debug" / "mate"
+
+
+def test_act_trained_by_lerobot_drives_a_robot_through_the_wrapper(work):
+    """LeRobot's own trainer (`lerobot-train`, ACT, CPU) on a `mate export` dataset, its
+    checkpoint served by `python/mate_client/examples/lerobot_policy.py` (the saved pre- and
+    post-processors around `select_action`) to the focal robot of a lockstep `mate eval` trial
+    with camera frames: the trial runs out of ticks, so every one of its observations was
+    answered by an action the gateway accepted (a rejected or missing answer ends a lockstep
+    trial as "policy timeout")."""
+    root, _summary = export(work, "lerobot-v3")
+    train = work / "act-train"
+    shutil.rmtree(train, ignore_errors=True)
+    steps = 20
+    trained = subprocess.run(
+        [
+            str(Path(sys.executable).parent / "lerobot-train"),
+            "--dataset.repo_id=mate/export-test", f"--dataset.root={root}",
+            "--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false",
+            "--policy.pretrained_backbone_weights=null", "--policy.dim_model=64",
+            "--policy.dim_feedforward=128", "--policy.n_heads=2", "--policy.n_encoder_layers=1",
+            "--policy.n_decoder_layers=1", "--policy.latent_dim=8", "--policy.chunk_size=10",
+            "--policy.n_action_steps=10", f"--steps={steps}", "--batch_size=4", "--num_workers=0",
+            f"--save_freq={steps}", "--log_freq=5", f"--output_dir={train}",
+        ],
+        capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )
+    assert trained.returncode == 0, trained.stderr[-4000:]
+    checkpoint = train / "checkpoints" / "last" / "pretrained_model"
+    assert (checkpoint / "model.safetensors").is_file(), sorted(p.name for p in train.rglob("*"))
+
+    # The wrapper itself on one observation: a finite 78-D action from LeRobot's pipeline.
+    sys.path.insert(0, str(REPO / "python" / "mate_client" / "examples"))
+    from lerobot_policy import LeRobotPolicy
+    from mate_client.policy import Image, Observation
+    import io
+    from PIL import Image as PilImage
+
+    buffer = io.BytesIO()
+    PilImage.new("RGB", (192, 64), (90, 120, 150)).save(buffer, format="JPEG")
+    policy = LeRobotPolicy(str(checkpoint))
+    assert [key for key, *_ in policy.images] == ["observation.images.ego_left", "observation.images.ego_right"]
+    policy.reset("hand over the bottle")
+    obs = Observation("ep", 1, 0, 1, "hand over the bottle", "focal", "bottle-handoff",
+                      np.zeros(46, np.float32), Image(0, "head_stereo", "jpeg", 192, 64, buffer.getvalue()), 0)
+    action = policy.act(obs)
+    assert action.shape == (78,) and np.all(np.isfinite(action)), action
+    # An observation without a frame (an episode's first ticks) reuses the last one.
+    action = policy.act(dataclasses.replace(obs, image=None, tick=1, target_tick=2))
+    assert action.shape == (78,) and np.all(np.isfinite(action)) and policy.missing_frames == 1
+
+    out = work / "eval-act"
+    shutil.rmtree(out, ignore_errors=True)
+    ticks = 30
+    served = (
+        f"cmd:{sys.executable} -m mate_client.runner "
+        f"{REPO / 'python/mate_client/examples/lerobot_policy.py'}:LeRobotPolicy {checkpoint} "
+        "--robot {robot} --session {session} --connect {endpoint} --idle-exit-secs 10"
+    )
+    evaluated = subprocess.run(
+        [
+            str(mate_binary()), "eval", "--task", "bottle-handoff", "--policy", served,
+            "--trials", "1", "--ticks", str(ticks), "--policy-timeout-secs", "60",
+            "--json", "--out", str(out),
+        ],
+        # An error is its message, not a backtrace.
+        capture_output=True, text=True, env={**os.environ, "RUST_BACKTRACE": "0"},
+    )
+    assert evaluated.returncode == 0, evaluated.stderr[-4000:]
+    report = json.loads(evaluated.stdout)
+    trial = report["results"][0]
+    assert trial["outcome"] == "completed", report
+    # The recording holds the ticks the policy drove: every state after the first applied a
+    # fresh command of the focal robot's.
+    recording = next((out / "trials").glob("*.mcap"))
+    focal = 1  # bottle-handoff's second robot plays the focal role (sim-scenes/bottle-handoff.toml)
+    fresh = 0
+    with open(recording, "rb") as f:
+        for schema, _c, _m, state in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if schema.name == "mate.v1.RobotState" and state.robot_index == focal and 1 <= state.tick <= ticks:
+                fresh += state.command_status == 1
+    assert fresh == ticks, f"{fresh} of {ticks} ticks applied a fresh command of the policy's"
