@@ -53,12 +53,15 @@ stereo = { width_px = 96, height_px = 64, horizontal_fov_rad = 1.2, baseline_m =
 """
 
 
+def built(env: str, name: str) -> Path:
+    """A build output: `$env` when set, else `name` under the debug profile's target dir."""
+    if os.environ.get(env):
+        return Path(os.environ[env])
+    return Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target")) / "debug" / name
+
+
 def examples_dir() -> Path:
-    env = os.environ.get("MATE_EXPORT_EXAMPLES")
-    if env:
-        return Path(env)
-    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    return target / "debug" / "examples"
+    return built("MATE_EXPORT_EXAMPLES", "examples")
 
 
 def run(*args):
@@ -253,11 +256,7 @@ def test_sampler_draws_by_eais_multiplicities(work):
 
 
 def mate_binary() -> Path:
-    env = os.environ.get("MATE_BIN")
-    if env:
-        return Path(env)
-    target = Path(os.environ.get("CARGO_TARGET_DIR", REPO / "target"))
-    return target / "debug" / "mate"
+    return built("MATE_BIN", "mate")
 
 
 def test_act_trained_by_lerobot_drives_a_robot_through_the_wrapper(work):
