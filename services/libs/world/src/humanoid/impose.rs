@@ -3,9 +3,9 @@
 //!
 //! What is set, in order: the joint positions and velocities the world keeps (`q_body`,
 //! `qd_body`, `q_hands`), the base body's pose and velocity, the base colliders (forward
-//! kinematics of the legs and waist), the arm mount at the torso, every physical arm, finger and
-//! thumb joint of the arm multibody with forward kinematics from the mount (so every link body
-//! sits where the joints put it: the multibody stays consistent), and the free objects the
+//! kinematics of the legs and waist), both arm mounts at the torso, every physical arm, finger
+//! and thumb joint of each arm's multibody with forward kinematics from its mount (so every link
+//! body sits where the joints put it: the multibodies stay consistent), and the free objects the
 //! robot's hands hold, carried rigidly with their palms.
 //!
 //! Grasps: an imposed robot grasps and releases as any robot does. The grasp assist works from
