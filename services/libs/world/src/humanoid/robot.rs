@@ -116,6 +116,14 @@ pub(crate) struct Arm {
     pub close_range_rad: f64,
 }
 
+impl Arm {
+    /// This arm's multibody: each arm is its own, rooted on its mount.
+    fn multibody<'a>(&self, joints: &'a mut MultibodyJointSet) -> Option<&'a mut Multibody> {
+        let first = self.joints.first()?;
+        joints.get_mut(first.handle).map(|(mb, _)| mb)
+    }
+}
+
 /// One hand's grasp through the assist, and the contact it stands for.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Hold {
@@ -367,11 +375,7 @@ impl Robot {
         // `next_kinematic_position` to where it was, so a driven mount never moves and the arms
         // stay behind a walking base (regression test `arms_follow_a_walking_base`). The root
         // link reads the body's current pose, so the mount is put where the torso will be.
-        for handle in self.mounts {
-            if let Some(mount) = physics.bodies.get_mut(handle) {
-                mount.set_position(target, true);
-            }
-        }
+        self.place_mounts(physics, target);
     }
 
     /// Puts both arm mounts at `world_from_torso`.
@@ -384,20 +388,17 @@ impl Robot {
     }
 
     /// Caps the arms' joint speeds at [`MAX_ARM_JOINT_SPEED_RADPS`] (a non-finite speed becomes
-    /// zero), in each arm's multibody. Extreme base and
-    /// waist motion (the fuzz test's flipping commands) moves the mount a few centimetres per
-    /// substep without a velocity the multibody sees; the arm's contact and limit impulses then
-    /// fed on each other from 35 to 340 rad/s within a tick and to NaN in the next. Real arms
-    /// cannot move at those speeds, so the cap only cuts runaways.
+    /// zero), in each arm's multibody. Extreme base and waist motion (the fuzz test's flipping
+    /// commands) moves a mount a few centimetres per substep without a velocity the multibody
+    /// sees; the arm's contact and limit impulses then fed on each other from 35 to 340 rad/s
+    /// within a tick and to NaN in the next. Real arms cannot move at those speeds, so the cap
+    /// only cuts runaways.
     ///
     /// Returns false when a joint coordinate is no longer finite: the arm has diverged.
     pub fn limit_arm_speeds(&self, physics: &mut PhysicsWorld) -> bool {
         let mut finite = true;
         for arm in &self.arms {
-            let Some(first) = arm.joints.first() else {
-                continue;
-            };
-            let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) else {
+            let Some(mb) = arm.multibody(&mut physics.multibody_joints) else {
                 continue;
             };
             for v in mb.generalized_velocity_mut().iter_mut() {
@@ -489,12 +490,8 @@ impl Robot {
                 }
             }
         }
-        // Each arm is its own multibody, rooted on its mount.
         for arm in &self.arms {
-            let Some(first) = arm.joints.first() else {
-                continue;
-            };
-            if let Some((mb, _)) = physics.multibody_joints.get_mut(first.handle) {
+            if let Some(mb) = arm.multibody(&mut physics.multibody_joints) {
                 mb.forward_kinematics(&physics.bodies, true);
                 mb.update_rigid_bodies(&mut physics.bodies, true);
             }
