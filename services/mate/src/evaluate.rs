@@ -145,13 +145,10 @@ pub async fn run_trial(setup: &TrialSetup, trial: &Trial) -> anyhow::Result<Tria
     // outlasts the gateway's wait for the policy's answer, so a slow policy (a model loading, a
     // CPU inference) is waited for, and a silent one ends the trial as "policy timeout" (the
     // gateway's stop) instead of ticking on without it.
-    let authority = mate_authority::AuthorityConfig {
-        session: plan.session.clone(),
-        task: plan.task.clone(),
-        lockstep_timeout_secs: setup.policy_config.timeout_secs + AUTHORITY_WAIT_MARGIN_SECS,
-        ..mate_authority::AuthorityConfig::default()
-    };
-    let mesh = InProcessMesh::start_with(&session, &plan, authority);
+    let mesh = InProcessMesh::start_with(&session, &plan, |authority| {
+        authority.lockstep_timeout_secs =
+            setup.policy_config.timeout_secs + AUTHORITY_WAIT_MARGIN_SECS;
+    });
     let shutdown = Shutdown::new();
     let mut gateways = Vec::new();
     if let Some(partner_file) = &trial.partner {

@@ -48,24 +48,22 @@ pub struct InProcessMesh {
 impl InProcessMesh {
     /// Starts the services of `plan` on `session`.
     pub fn start(session: &mate_mesh::Session, plan: &MeshPlan) -> Self {
-        Self::start_with(
-            session,
-            plan,
-            AuthorityConfig {
-                session: plan.session.clone(),
-                task: plan.task.clone(),
-                ..AuthorityConfig::default()
-            },
-        )
+        Self::start_with(session, plan, |_| {})
     }
 
-    /// [`InProcessMesh::start`] with the authority's settings given (its session and task
-    /// should be the plan's).
+    /// [`InProcessMesh::start`] with the authority's settings changed by `tune` (its session
+    /// and task are the plan's).
     pub fn start_with(
         session: &mate_mesh::Session,
         plan: &MeshPlan,
-        authority: AuthorityConfig,
+        tune: impl FnOnce(&mut AuthorityConfig),
     ) -> Self {
+        let mut authority = AuthorityConfig {
+            session: plan.session.clone(),
+            task: plan.task.clone(),
+            ..AuthorityConfig::default()
+        };
+        tune(&mut authority);
         let shutdown = Shutdown::new();
         let mut services: Vec<(&'static str, JoinHandle<anyhow::Result<()>>)> = Vec::new();
         let (s, d) = (session.clone(), shutdown.clone());
