@@ -27,9 +27,13 @@
 //! standing offset.
 //!
 //! # Height
-//! While walking the gait asks for the pelvis [`GaitConfig::walking_crouch_m`] lower
-//! ([`GaitOutput::base_height_offset_m`]): at the G1's standing height the legs are nearly
-//! straight and a foot reaches about ±0.1 m, too little for a 0.4 m/s stride.
+//! The gait walks at the commanded pelvis height. At the G1's standing height the knee is bent
+//! 0.3 rad and a level sole reaches about ±0.1 m from under its hip, so the stride is short and
+//! quick (0.8 s, 55 % stance): a 0.4 m/s stance covers ±0.09 m. Faster walks run out of reach
+//! and their stance feet slide (0.5 m/s: 6.5 mm; 0.6 m/s: 1 cm, with a base moving exactly as
+//! commanded). A walking crouch for more reach was tried and left out: the base's descent moved
+//! the arms' kinematic mounts without a velocity their multibodies see, and the arms diverged
+//! against the scenes' fixtures (decision 0037).
 //!
 //! # Standing
 //! With an idle command the feet stay planted and the legs are the IK of the planted feet from
@@ -64,8 +68,8 @@ const WALK_START_PHASE: f64 = 0.22;
 const IK_MAX_STEP_RAD: f64 = 0.3;
 /// The knee index in a leg chain, and the least bend the IK gives it (rad). A straight knee is
 /// singular: Newton steps that reach it cannot bend it again (the leg's length does not change
-/// to first order there), and a base rising from the walking crouch then left the legs stuck
-/// straight and tilted, the feet off their targets.
+/// to first order there), and a base rising from a crouch then left the legs stuck straight
+/// and tilted, the feet off their targets.
 const KNEE: usize = 3;
 const KNEE_MIN_BEND_RAD: f64 = 0.05;
 
@@ -297,26 +301,19 @@ pub struct GaitConfig {
     /// A standing foot this far from under its hip (m), or turned by ten times this in rad, is
     /// re-placed by stepping.
     pub restep_offset_m: f64,
-    /// How far the pelvis is lowered while walking (m): the G1's standing knee is nearly
-    /// straight (0.3 rad), which leaves a foot about ±0.1 m of reach; 6 cm lower it has ±0.3 m.
-    pub walking_crouch_m: f64,
-    /// How fast the crouch comes and goes (m/s).
-    pub crouch_rate_mps: f64,
 }
 
 impl Default for GaitConfig {
     fn default() -> Self {
         Self {
-            stride_secs: 1.0,
-            stance_fraction: 0.6,
+            stride_secs: 0.8,
+            stance_fraction: 0.55,
             step_height_m: 0.06,
             idle_speed_mps: 0.02,
             idle_yaw_rate_radps: 0.05,
             max_step_m: [0.22, 0.1],
             max_step_yaw_rad: 0.4,
             restep_offset_m: 0.04,
-            walking_crouch_m: 0.06,
-            crouch_rate_mps: 0.3,
         }
     }
 }
@@ -343,8 +340,6 @@ pub struct GaitOutput {
     pub world_from_sole: [Isometry3<f64>; 2],
     /// Whether the gait is stepping (false: standing).
     pub walking: bool,
-    /// What to add to the commanded base height from now on (m, ≤ 0): the walking crouch.
-    pub base_height_offset_m: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -374,8 +369,6 @@ pub struct Gait {
     first: usize,
     /// Touchdowns made with an idle command since the last non-idle one.
     idle_touchdowns: u32,
-    /// The current crouch (m, ≥ 0).
-    crouch_m: f64,
 }
 
 impl Gait {
@@ -391,9 +384,7 @@ impl Gait {
             && config.step_height_m >= 0.0
             && config.max_step_m.iter().all(|v| *v >= 0.0)
             && config.max_step_yaw_rad >= 0.0
-            && config.restep_offset_m > 0.0
-            && config.walking_crouch_m >= 0.0
-            && config.crouch_rate_mps > 0.0;
+            && config.restep_offset_m > 0.0;
         if !valid {
             return Err(GaitError::Config(
                 "stride > 0, stance fraction in [0.5, 1), heights, steps and offsets >= 0",
@@ -420,7 +411,6 @@ impl Gait {
             phase: 0.0,
             first: 0,
             idle_touchdowns: 0,
-            crouch_m: 0.0,
         })
     }
 
@@ -580,15 +570,6 @@ impl Gait {
             let solution = self.legs[s].solve(&(base_from_world * foot.world_from_sole), &foot.q);
             foot.q = solution.q_rad;
         }
-        if dt_secs > 0.0 && dt_secs.is_finite() {
-            let crouch = if self.walking {
-                self.config.walking_crouch_m
-            } else {
-                0.0
-            };
-            let step = self.config.crouch_rate_mps * dt_secs;
-            self.crouch_m += (crouch - self.crouch_m).clamp(-step, step);
-        }
         let (l, r) = (self.feet[0].q, self.feet[1].q);
         GaitOutput {
             q_legs_rad: std::array::from_fn(|i| {
@@ -601,7 +582,6 @@ impl Gait {
             stance: [!self.feet[0].swinging, !self.feet[1].swinging],
             world_from_sole: [self.feet[0].world_from_sole, self.feet[1].world_from_sole],
             walking: self.walking,
-            base_height_offset_m: -self.crouch_m,
         }
     }
 }

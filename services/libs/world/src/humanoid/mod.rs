@@ -3,7 +3,8 @@
 //!
 //! The robot comes from `sim-scenes/robots/g1.toml` through `mate-kinematics` (the file the
 //! gateways' IK loads); [`robot`] documents how it is put into the physics world (supported
-//! base, kinematic legs, two force-limited 9-DoF multibody arms). Objects are free rigid bodies;
+//! base, kinematic legs stepping to the robot's own gait with feet on the floor, two
+//! force-limited 9-DoF multibody arms). Objects are free rigid bodies;
 //! doors are 1-DoF multibodies on a fixed hinge; carts and beds are bodies on caster spheres.
 //! Every interaction between robots, objects and fixtures goes through contacts and friction. The
 //! only assist is the grasp assist ([`grasp`]): a fixed joint created when a hand link touches a
@@ -221,6 +222,9 @@ impl ArticulatedWorld {
                 .translation(Vector::new(0.0, 0.0, -0.1))
                 .friction(0.8)
                 .collision_groups(Self::groups(GROUP_FLOOR))
+                // Named as the floor for the solver too, so that the feet can leave it out (see
+                // `robot::collider_for`).
+                .solver_groups(Self::groups(GROUP_FLOOR))
                 .user_data(tag(Entity::Floor)),
             floor,
             &mut physics.bodies,
@@ -607,6 +611,8 @@ impl World for ArticulatedWorld {
         let t1 = std::time::Instant::now();
         let model = Arc::clone(&self.model);
         for (i, robot) in self.robots.iter_mut().enumerate() {
+            // The gait reads where the physics put the base, so its stance feet stay planted.
+            robot.run_gait(&self.physics, dt_secs);
             robot.update_joints(&self.physics, &model, dt_secs);
             self.base_from_torso[i] = robot.place_base_colliders(&mut self.physics, &model);
         }

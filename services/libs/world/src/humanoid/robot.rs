@@ -1,5 +1,5 @@
-//! One articulated G1 in the rapier world: a supported base, kinematic legs and waist, and two
-//! force-limited multibody arms with reduced hands.
+//! One articulated G1 in the rapier world: a supported base, gait-driven kinematic legs, a
+//! kinematic waist, and two force-limited multibody arms with reduced hands.
 //!
 //! Layout of a robot in the physics world:
 //! - **base**: one dynamic body (pelvis frame) carrying the colliders of the pelvis, legs, waist
@@ -7,7 +7,17 @@
 //!   pitch are locked and gravity is off for it: a force-limited virtual wrench holds the
 //!   commanded height and tracks the commanded planar velocity and yaw rate (the balance
 //!   controller's job), so contacts still slow, stop and push it.
-//! - **legs and waist**: rate-limited kinematic servos (no load); their colliders move with them.
+//! - **legs**: driven by the robot's own gait ([`mate_kinematics::gait`], the lower body of a
+//!   whole-body controller): every tick, after the physics, the gait turns the applied base
+//!   velocity and yaw rate into stepping leg joints, holding each stance foot where it was put
+//!   down in the world (leg IK from the base's actual pose) and swinging the other to its
+//!   Raibert touchdown; an idle command stands on the standing posture. The gait's joints are the
+//!   leg targets of the applied command (an operator's leg targets are replaced) and their change
+//!   over the tick its leg velocities. Legs are rate-limited kinematic servos (no load) on those
+//!   targets and their colliders move with them. The feet (the sole links)
+//!   touch the floor (contacts in the physics) without floor impulses: the support above
+//!   carries the robot, and a foot's collider rides the base within a tick.
+//! - **waist**: a rate-limited kinematic servo; its colliders move with it.
 //! - **mounts**: two kinematic bodies at the torso frame, following the base every substep; each
 //!   arm is a multibody rooted on its own mount (9 DoF: 7 arm joints, a coupled finger joint, a
 //!   thumb joint). A kinematic root passes no force between the arms, so one shared mount made
@@ -30,8 +40,10 @@ use super::convert::{iso_to_pose, shape_of};
 use super::{
     Entity, GROUP_FLOOR, GROUP_STATIC, robot_arm_group, robot_base_group, robot_group, tag,
 };
+use mate_kinematics::gait::{Gait, GaitCommand, GaitConfig};
 use mate_kinematics::{JointSlot, RobotModel};
 use mate_proto::domain::BodyCommand;
+use mate_proto::layout::LEGS;
 use mate_proto::{BODY_JOINTS, HAND_JOINTS};
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
@@ -167,6 +179,8 @@ pub(crate) struct Robot {
     pub released: Vec<(Entity, u32)>,
     /// Height at which the base is considered fallen (m).
     pub fall_height_m: f64,
+    /// The legs' gait (none for a model without sole frames: its legs follow the command).
+    pub gait: Option<Gait>,
 }
 
 fn is_arm_joint(slot: JointSlot) -> bool {
@@ -185,8 +199,21 @@ fn arm_links(model: &RobotModel) -> Vec<bool> {
     on_arm
 }
 
+/// Which collision rules a robot collider follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// Pelvis, waist, torso.
+    Base,
+    /// A leg link above the sole.
+    Leg,
+    /// A sole link.
+    Foot,
+    /// Arm and hand links.
+    Arm,
+}
+
 /// A collider of robot `r`'s link. Base colliders (pelvis, legs, torso) touch everything but
-/// the floor and the robot itself; arm colliders (`on_arm`) touch objects, articulations and
+/// the floor and the robot itself; the feet touch the floor too; arm colliders ([`Part::Arm`]) touch objects, articulations and
 /// other robots only. Arms hang from a mount that is placed, not driven (see
 /// [`Robot::follow_mount`]), so a fast torso can sweep a hand deep into a table or the floor
 /// within a substep; those contacts' impulses drove the arm multibody to NaN in the fuzz test.
@@ -197,25 +224,46 @@ fn collider_for(
     shape_index: usize,
     body_from_shape: &Isometry3<f64>,
     r: usize,
-    on_arm: bool,
+    part: Part,
 ) -> ColliderBuilder {
     let c = &model.links()[link].collisions[shape_index];
     let (shape, shape_fix) = shape_of(&c.shape);
-    let filter = if on_arm {
-        Group::ALL ^ robot_group(r) ^ GROUP_FLOOR ^ GROUP_STATIC
+    let filter = match part {
+        Part::Arm => Group::ALL ^ robot_group(r) ^ GROUP_FLOOR ^ GROUP_STATIC,
+        Part::Base => Group::ALL ^ robot_group(r) ^ GROUP_FLOOR,
+        // The scenes' tables are solid boxes down to the floor where a real table leaves toe
+        // space: stepping legs reach 0.25 m ahead of the pelvis and would stop (and, off
+        // centre, spin) a robot walking up to a table that its pelvis and torso still meet.
+        Part::Leg => Group::ALL ^ robot_group(r) ^ GROUP_FLOOR ^ GROUP_STATIC,
+        Part::Foot => Group::ALL ^ robot_group(r) ^ GROUP_STATIC,
+    };
+    let on_arm = part == Part::Arm;
+    // The feet touch the floor, but the solver leaves those contacts alone: the base support
+    // carries the robot, and a foot's collider rides the base within a tick (it is re-placed
+    // after the physics), so floor impulses on it would brake a planted foot's base and, through
+    // the base's tilted principal frame with roll and pitch locked, spin it about z (measured:
+    // a commanded -0.3 rad/s turned at +1.9 rad/s).
+    let solver_filter = if part == Part::Foot {
+        filter ^ GROUP_FLOOR
     } else {
-        Group::ALL ^ robot_group(r) ^ GROUP_FLOOR
+        filter
+    };
+    let member = if on_arm {
+        robot_arm_group(r)
+    } else {
+        robot_base_group(r)
     };
     ColliderBuilder::new(shape)
         .position(iso_to_pose(&(body_from_shape * shape_fix)))
         .density(0.0)
         .friction(1.0)
+        .solver_groups(InteractionGroups::new(
+            member,
+            solver_filter,
+            InteractionTestMode::And,
+        ))
         .collision_groups(InteractionGroups::new(
-            if on_arm {
-                robot_arm_group(r)
-            } else {
-                robot_base_group(r)
-            },
+            member,
             filter,
             InteractionTestMode::And,
         ))
@@ -274,11 +322,25 @@ impl Robot {
                 .additional_mass_properties(base_props)
                 .can_sleep(false),
         );
+        let feet: Vec<usize> = ["left_sole", "right_sole"]
+            .iter()
+            .filter_map(|f| model.frame_id(f).map(|id| model.link_of(id)))
+            .collect();
+        let legs: Vec<usize> = LEGS
+            .filter_map(|i| model.body_joint(i).map(|j| j.child_link))
+            .collect();
         let mut base_colliders = Vec::new();
         for &link in &base_links {
+            let part = if feet.contains(&link) {
+                Part::Foot
+            } else if legs.contains(&link) {
+                Part::Leg
+            } else {
+                Part::Base
+            };
             for (k, c) in model.links()[link].collisions.iter().enumerate() {
                 let base_from_shape = poses.base_from_links()[link] * c.link_from_shape;
-                let builder = collider_for(model, link, k, &base_from_shape, r, false);
+                let builder = collider_for(model, link, k, &base_from_shape, r, part);
                 let h = physics
                     .colliders
                     .insert_with_parent(builder, base, &mut physics.bodies);
@@ -322,6 +384,28 @@ impl Robot {
             grasps: [None, None],
             released: Vec::new(),
             fall_height_m,
+            gait: Gait::new(model, GaitConfig::default(), &world_from_base).ok(),
+        }
+    }
+
+    /// Runs the gait for the tick of `dt_secs` that just ended: from the base's pose after it and
+    /// the applied base twist, the gait's leg joints become the command's leg targets, and their
+    /// change over the tick its leg velocities.
+    pub fn run_gait(&mut self, physics: &PhysicsWorld, dt_secs: f64) {
+        let Some(gait) = self.gait.as_mut() else {
+            return;
+        };
+        let world_from_base = super::body_iso(physics, self.base);
+        let cmd = GaitCommand {
+            vx_mps: self.command.base_vx_mps,
+            vy_mps: self.command.base_vy_mps,
+            yaw_rate_radps: self.command.base_yaw_rate_radps,
+        };
+        let out = gait.step(dt_secs, &world_from_base, &cmd);
+        for (k, i) in LEGS.enumerate() {
+            let before = self.q_body[i];
+            self.command.body_target_rad[i] = out.q_legs_rad[k];
+            self.command.body_velocity_radps[i] = (out.q_legs_rad[k] - before) / dt_secs;
         }
     }
 
@@ -508,10 +592,22 @@ impl Robot {
             let Some(joint) = model.body_joint(i) else {
                 continue;
             };
-            let target = (self.command.body_target_rad[i]
-                + self.command.body_velocity_radps[i] * dt_secs)
+            // A gait's leg target is already where the leg is due at the end of the tick (its
+            // velocity is the step there), so it gets no velocity feed-forward on top.
+            // Its trajectory is smooth, so the servo may run at the joint's rated speed; other
+            // targets (an operator's waist) are capped at 6 rad/s.
+            let gait_leg = self.gait.is_some() && LEGS.contains(&i);
+            let (feed_forward, speed_radps) = if gait_leg {
+                (0.0, joint.velocity_rad_per_sec)
+            } else {
+                (
+                    self.command.body_velocity_radps[i] * dt_secs,
+                    joint.velocity_rad_per_sec.min(6.0),
+                )
+            };
+            let target = (self.command.body_target_rad[i] + feed_forward)
                 .clamp(joint.lower_rad, joint.upper_rad);
-            let step = joint.velocity_rad_per_sec.min(6.0) * dt_secs;
+            let step = speed_radps * dt_secs;
             *q += (target - *q).clamp(-step, step);
         }
         let mut fingers = [0.0; 2];
@@ -732,7 +828,7 @@ fn arm_body(
                 k,
                 &(body_from_link * c.link_from_shape),
                 r,
-                true,
+                Part::Arm,
             );
             physics
                 .colliders

@@ -313,3 +313,196 @@ fn a_resting_bottle_presses_on_its_table_with_its_weight_at_the_table_top() {
         );
     }
 }
+
+/// Both soles of robot `r` in the world, from the model's FK of its reported joints and base.
+fn soles_from_state(w: &ArticulatedWorld, r: usize) -> [nalgebra::Vector3<f64>; 2] {
+    let rs = w.robot_state(r).unwrap();
+    let q_body: [f64; mate_proto::BODY_JOINTS] =
+        rs.body_joint_position_rad.as_slice().try_into().unwrap();
+    let q_hands: [f64; mate_proto::HAND_JOINTS] =
+        rs.hand_joint_position_rad.as_slice().try_into().unwrap();
+    let base = rs.world_from_base.unwrap();
+    let (p, q) = (base.position_m.unwrap(), base.orientation.unwrap());
+    let world_from_base = Isometry3::from_parts(
+        Translation3::new(p.x, p.y, p.z),
+        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
+    );
+    let poses = w.model.forward(&q_body, &q_hands);
+    ["left_sole", "right_sole"].map(|n| {
+        (world_from_base * poses.base_from_name(n).unwrap())
+            .translation
+            .vector
+    })
+}
+
+/// Whether robot `r`'s sole link `side` touches the floor in the physics (floor contacts are not
+/// published in `WorldState.contacts`).
+fn foot_on_floor(w: &ArticulatedWorld, r: usize, side: usize) -> bool {
+    let sole = ["left_sole", "right_sole"][side];
+    let link = w.model.link_of(w.model.frame_id(sole).unwrap());
+    w.physics.narrow_phase.contact_pairs().any(|pair| {
+        let of = |h| w.physics.colliders.get(h).and_then(|c| untag(c.user_data));
+        let pair_of = (of(pair.collider1), of(pair.collider2));
+        pair.has_any_active_contact()
+            && (pair_of == (Some(Entity::Robot(r, link)), Some(Entity::Floor))
+                || pair_of == (Some(Entity::Floor), Some(Entity::Robot(r, link))))
+    })
+}
+
+/// The leg joints of robot `r`'s reported state and of its applied command.
+fn legs(w: &ArticulatedWorld, r: usize) -> (Vec<f64>, Vec<f64>) {
+    let rs = w.robot_state(r).unwrap();
+    let applied = rs.applied_command.unwrap();
+    (
+        rs.body_joint_position_rad[..12].to_vec(),
+        applied.body_joint_target_rad[..12].to_vec(),
+    )
+}
+
+/// The gait (issue 19): a robot commanded 0.4 m/s forward for 3 s steps, each stance foot stays
+/// where it was put down (< 2 cm, measured from the FK of the published state and base pose),
+/// the feet are on the floor, the applied command's leg targets are the gait's, and standing
+/// still (before and after) keeps the legs constant at the standing posture.
+#[test]
+fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
+    let mut scene = load_scene("bottle-handoff").unwrap();
+    // Robot 0 turned away from its table: 1.2 m of open floor ahead.
+    scene.robots[0].spawn_yaw_rad = std::f64::consts::PI;
+    let mut w = ArticulatedWorld::open(scene, 1).unwrap();
+    let model = Arc::clone(&w.model);
+    let stand = BodyCommand {
+        base_height_m: model.standing_base_height_m(),
+        body_target_rad: model.default_body(),
+        hand_target_rad: model.default_hands(),
+        ..BodyCommand::default()
+    };
+    let walk = BodyCommand {
+        base_vx_mps: 0.4,
+        ..stand.clone()
+    };
+    let start = w
+        .robot_state(0)
+        .unwrap()
+        .world_from_base
+        .unwrap()
+        .position_m
+        .unwrap();
+    // Standing: the legs stay at the standing posture.
+    for _ in 0..25 {
+        w.apply(0, &stand).unwrap();
+        w.step(DEFAULT_PERIOD_SECS);
+        let (q, applied) = legs(&w, 0);
+        for (i, v) in q.iter().chain(&applied).enumerate() {
+            let off = (v - model.default_body()[i % 12]).abs();
+            assert!(off < 1e-6, "leg joint {i} at {v}");
+        }
+    }
+    let mut trace = Vec::new();
+    for _ in 0..150 {
+        w.apply(0, &walk).unwrap();
+        w.step(DEFAULT_PERIOD_SECS);
+        let (q, applied) = legs(&w, 0);
+        let on_floor = [foot_on_floor(&w, 0, 0), foot_on_floor(&w, 0, 1)];
+        trace.push((soles_from_state(&w, 0), q, applied, on_floor));
+    }
+    let end = w
+        .robot_state(0)
+        .unwrap()
+        .world_from_base
+        .unwrap()
+        .position_m
+        .unwrap();
+    let walked = (end.x - start.x).hypot(end.y - start.y);
+    assert!(walked > 1.1, "the base walked {walked} m in 3 s at 0.4 m/s");
+    for side in 0..2 {
+        // Down: the sole within a millimetre of the floor (z = 0); each stance interval's
+        // largest distance from where the foot came down is its slide.
+        let (mut stances, mut swings, mut apex) = (0, 0, 0.0f64);
+        let mut worst_slide = 0.0f64;
+        let mut anchor: Option<nalgebra::Vector3<f64>> = None;
+        for (soles, _, _, on_floor) in &trace {
+            let p = soles[side];
+            if p.z < 1e-3 {
+                assert!(p.z > -0.01, "sole {side} {} m into the floor", -p.z);
+                assert!(
+                    on_floor[side],
+                    "sole {side} down but not touching the floor"
+                );
+                let a = *anchor.get_or_insert_with(|| {
+                    stances += 1;
+                    p
+                });
+                worst_slide = worst_slide.max((p - a).norm());
+            } else {
+                if anchor.take().is_some() || swings == 0 {
+                    swings += 1;
+                }
+                apex = apex.max(p.z);
+            }
+        }
+        eprintln!(
+            "sole {side}: {stances} stances, {swings} swings, apex {apex:.3} m, worst slide \
+             {worst_slide:.2e} m"
+        );
+        assert!(
+            stances >= 3 && swings >= 2,
+            "sole {side}: {stances} stances, {swings} swings"
+        );
+        assert!(
+            worst_slide < 0.02,
+            "sole {side} slid {worst_slide} m in a stance"
+        );
+        assert!(apex > 0.04, "sole {side} cleared only {apex} m");
+    }
+    // The legs step: hip pitch and knee sweep, and the applied command's leg targets are the
+    // legs the gait put there (the servo follows them).
+    for i in [0, 3, 6, 9] {
+        let (lo, hi) = trace.iter().fold((f64::MAX, f64::MIN), |(lo, hi), t| {
+            (lo.min(t.1[i]), hi.max(t.1[i]))
+        });
+        assert!(
+            hi - lo > 0.2,
+            "leg joint {i} moved over only {} rad",
+            hi - lo
+        );
+    }
+    let lag = trace
+        .iter()
+        .flat_map(|t| t.1.iter().zip(&t.2).map(|(q, a)| (q - a).abs()))
+        .fold(0.0f64, f64::max);
+    // The servo's 6 rad/s limit can hold a fast (the shortened first) swing back a little.
+    eprintln!("largest lag of the reported legs behind the applied targets: {lag:.3} rad");
+    assert!(
+        lag < 0.1,
+        "reported legs {lag} rad from the applied targets"
+    );
+    // Stopping: within two strides the robot stands still again on constant legs.
+    let mut last = Vec::new();
+    for t in 0..150 {
+        w.apply(0, &stand).unwrap();
+        w.step(DEFAULT_PERIOD_SECS);
+        let (q, _) = legs(&w, 0);
+        if t >= 120 {
+            if let Some(before) = last.last() {
+                let change = q
+                    .iter()
+                    .zip(before)
+                    .map(|(a, b): (&f64, &f64)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                // Still settling from the walk (measured up to 1.8e-4 rad a tick 2.4 s after the stop);
+                // the standing block above holds the posture to 1e-6.
+                assert!(
+                    change < 1e-3,
+                    "standing legs changed {change} rad in a tick"
+                );
+            }
+            last.push(q);
+        }
+    }
+    for (i, v) in last[0].iter().enumerate() {
+        assert!(
+            (v - model.default_body()[i]).abs() < 0.02,
+            "leg joint {i} at {v}"
+        );
+    }
+}
