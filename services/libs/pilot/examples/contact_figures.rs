@@ -5,9 +5,9 @@
 //! `cargo run -p mate-pilot --example contact_figures -- [seed]` (default seed 5).
 
 use mate_kinematics::RobotModel;
-use mate_pilot::{Observation, TaskPilot};
-use mate_proto::{DEFAULT_PERIOD_SECS, DEFAULT_TICK_HZ};
-use mate_world::{ArticulatedWorld, World};
+use mate_pilot::run_lockstep;
+use mate_proto::DEFAULT_TICK_HZ;
+use mate_world::World;
 use std::sync::Arc;
 
 /// The EAIS worker's rule for a hand or wrist link (spec section 1).
@@ -32,36 +32,17 @@ fn hand_on<'a>(mut pairs: impl Iterator<Item = (&'a str, &'a str)>, r: usize, bo
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seed: u64 = std::env::args().nth(1).map_or(Ok(5), |s| s.parse())?;
-    let model = Arc::new(RobotModel::load(
-        mate_scene::scene_dir().join("robots").join("g1.toml"),
-    )?);
+    let model = Arc::new(RobotModel::builtin_g1()?);
     println!(
         "seed {seed}: task, robot, body: held ticks, with solver contact (before), published (after)"
     );
     for task in mate_pilot::tasks::TASKS {
         let scene = mate_scene::load_scene(task)?;
-        let mut world = ArticulatedWorld::new(scene.clone(), Arc::clone(&model), seed);
-        let mut pilots = (0..world.robot_count())
-            .map(|r| TaskPilot::new(&scene, Arc::clone(&model), r, seed))
-            .collect::<Result<Vec<_>, _>>()?;
         // (robot, body) -> [held, solver, published]
         let mut counts: std::collections::BTreeMap<(usize, String), [u64; 3]> =
             std::collections::BTreeMap::new();
         let ticks = (scene.scene.duration_secs * DEFAULT_TICK_HZ) as u64;
-        for tick in 0..ticks {
-            let state = world.world_state();
-            for (r, pilot) in pilots.iter_mut().enumerate() {
-                let robot = world.robot_state(r)?;
-                let command = pilot.command(
-                    tick + 1,
-                    &Observation {
-                        robot: &robot,
-                        world: &state,
-                    },
-                );
-                world.apply(r, &command)?;
-            }
-            world.step(DEFAULT_PERIOD_SECS);
+        let (world, _) = run_lockstep(&scene, Arc::clone(&model), seed, ticks, |_, world| {
             let state = world.world_state();
             let solver = world.solver_contacts();
             let held: std::collections::BTreeSet<(usize, &str)> = state
@@ -87,10 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     c[2] += 1;
                 }
             }
-            if world.outcome().is_some() {
-                break;
-            }
-        }
+        })?;
         for ((r, body), [held, solver, published]) in &counts {
             println!("{task}, robot {r}, {body}: {held}, {solver}, {published}");
         }

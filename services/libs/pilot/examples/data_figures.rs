@@ -1,17 +1,18 @@
 //! What a training set learns from, per task and robot: how many of the 46 state dimensions
 //! (`mate_proto::layout::state46_of`) and of the 78 action dimensions (`action78` of the
-//! applied command) change during an episode, and, for a robot whose hand holds a cart or bed
-//! and is commanded to move, its measured planar base speed over its commanded one (1.000: the
-//! load does not slow it). Both roles scripted, the authority's lockstep loop without the mesh.
+//! applied command) change during an episode, and, for a robot whose hand holds an articulation
+//! (cart, bed, door) and is commanded to move, its measured planar base speed over its commanded
+//! one (1.000: the load does not slow it). Both roles scripted, the authority's lockstep loop
+//! without the mesh.
 //!
 //! `cargo run -p mate-pilot --example data_figures -- [seed]` (default seed 5).
 
 use mate_kinematics::RobotModel;
-use mate_pilot::{Observation, TaskPilot};
+use mate_pilot::run_lockstep;
+use mate_proto::DEFAULT_TICK_HZ;
 use mate_proto::domain::BodyCommand;
 use mate_proto::layout::{ACTION_DIM, STATE_DIM, action78, state46_of};
-use mate_proto::{DEFAULT_PERIOD_SECS, DEFAULT_TICK_HZ};
-use mate_world::{ArticulatedWorld, World};
+use mate_world::World;
 use std::sync::Arc;
 
 /// Per dimension, the smallest and largest value seen.
@@ -40,12 +41,10 @@ const MOVING_MPS: f64 = 0.05;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seed: u64 = std::env::args().nth(1).map_or(Ok(5), |s| s.parse())?;
-    let model = Arc::new(RobotModel::load(
-        mate_scene::scene_dir().join("robots").join("g1.toml"),
-    )?);
+    let model = Arc::new(RobotModel::builtin_g1()?);
     println!(
         "seed {seed}: task, robot: varying state dims / {STATE_DIM}, varying action dims / \
-         {ACTION_DIM}; while holding a cart or bed and commanded to move: ticks, measured \
+         {ACTION_DIM}; while holding an articulation and commanded to move: ticks, measured \
          speed / commanded speed"
     );
     for task in mate_pilot::tasks::TASKS {
@@ -55,38 +54,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .iter()
             .map(|a| a.name.as_str())
             .collect();
-        let mut world = ArticulatedWorld::new(scene.clone(), Arc::clone(&model), seed);
-        let robots = world.robot_count();
-        let mut pilots = (0..robots)
-            .map(|r| TaskPilot::new(&scene, Arc::clone(&model), r, seed))
-            .collect::<Result<Vec<_>, _>>()?;
+        let robots = scene.robots.len();
         let mut state_span: Vec<Span> = (0..robots).map(|_| Span::new(STATE_DIM)).collect();
         let mut action_span: Vec<Span> = (0..robots).map(|_| Span::new(ACTION_DIM)).collect();
         // Per robot: pushing ticks, summed measured and commanded planar speed.
         let mut push = vec![(0u64, 0.0f64, 0.0f64); robots];
         let ticks = (scene.scene.duration_secs * DEFAULT_TICK_HZ) as u64;
-        for tick in 0..ticks {
-            let state = world.world_state();
-            for (r, pilot) in pilots.iter_mut().enumerate() {
-                let robot = world.robot_state(r)?;
-                let command = pilot.command(
-                    tick + 1,
-                    &Observation {
-                        robot: &robot,
-                        world: &state,
-                    },
-                );
-                world.apply(r, &command)?;
-            }
-            world.step(DEFAULT_PERIOD_SECS);
+        let (world, _) = run_lockstep(&scene, Arc::clone(&model), seed, ticks, |_, world| {
             let state = world.world_state();
             for r in 0..robots {
-                let robot = world.robot_state(r)?;
-                state_span[r].add(&state46_of(&robot)?);
-                let Some(applied) = robot.applied_command.as_ref() else {
+                let Ok(robot) = world.robot_state(r) else {
                     continue;
                 };
-                let applied = BodyCommand::try_from(applied)?;
+                if let Ok(s) = state46_of(&robot) {
+                    state_span[r].add(&s);
+                }
+                let Some(Ok(applied)) = robot.applied_command.as_ref().map(BodyCommand::try_from)
+                else {
+                    continue;
+                };
                 action_span[r].add(&action78(&applied));
                 let commanded = applied.base_vx_mps.hypot(applied.base_vy_mps);
                 let holds_load = state
@@ -103,10 +89,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     push[r].2 += commanded;
                 }
             }
-            if world.outcome().is_some() {
-                break;
-            }
-        }
+        })?;
         for r in 0..robots {
             let (n, measured, commanded) = push[r];
             let ratio = if n > 0 {

@@ -33,10 +33,6 @@ pub fn simulate(
     seed: u64,
     max_ticks: u64,
 ) -> Result<SimReport, PilotError> {
-    let mut world = ArticulatedWorld::new(scene.clone(), Arc::clone(&model), seed);
-    let mut pilots = (0..world.robot_count())
-        .map(|r| TaskPilot::new(scene, Arc::clone(&model), r, seed))
-        .collect::<Result<Vec<_>, _>>()?;
     let mut report = SimReport {
         ticks: 0,
         outcome: None,
@@ -44,6 +40,37 @@ pub fn simulate(
         grasps: Vec::new(),
         steps: Vec::new(),
     };
+    let (world, pilots) = run_lockstep(scene, model, seed, max_ticks, |tick, world| {
+        report.ticks = tick;
+        for event in world.take_events() {
+            if let WorldEvent::Grasp(g) = event {
+                report
+                    .grasps
+                    .push((tick, g.robot_index, g.hand, g.body, g.attached));
+            }
+        }
+    })?;
+    report.outcome = world.outcome();
+    report.stage = world.world_state().stage;
+    report.steps = pilots.iter().map(TaskPilot::step_name).collect();
+    Ok(report)
+}
+
+/// The lockstep loop of [`simulate`]: both scripted pilots of `scene` (seed `seed`) command
+/// tick n + 1 from the states of tick n, the world steps, and `after_step` sees the world after
+/// tick n + 1 (its argument); at most `max_ticks` ticks, fewer when the episode ends. Returns
+/// the world and the pilots as they ended.
+pub fn run_lockstep(
+    scene: &Scene,
+    model: Arc<RobotModel>,
+    seed: u64,
+    max_ticks: u64,
+    mut after_step: impl FnMut(u64, &mut ArticulatedWorld),
+) -> Result<(ArticulatedWorld, Vec<TaskPilot>), PilotError> {
+    let mut world = ArticulatedWorld::new(scene.clone(), Arc::clone(&model), seed);
+    let mut pilots = (0..world.robot_count())
+        .map(|r| TaskPilot::new(scene, Arc::clone(&model), r, seed))
+        .collect::<Result<Vec<_>, _>>()?;
     for tick in 0..max_ticks {
         let state = world.world_state();
         for (r, pilot) in pilots.iter_mut().enumerate() {
@@ -60,20 +87,10 @@ pub fn simulate(
             let _ = world.apply(r, &command);
         }
         world.step(DEFAULT_PERIOD_SECS);
-        report.ticks = tick + 1;
-        for event in world.take_events() {
-            if let WorldEvent::Grasp(g) = event {
-                report
-                    .grasps
-                    .push((tick + 1, g.robot_index, g.hand, g.body, g.attached));
-            }
-        }
-        if let Some(outcome) = world.outcome() {
-            report.outcome = Some(outcome);
+        after_step(tick + 1, &mut world);
+        if world.outcome().is_some() {
             break;
         }
     }
-    report.stage = world.world_state().stage;
-    report.steps = pilots.iter().map(TaskPilot::step_name).collect();
-    Ok(report)
+    Ok((world, pilots))
 }

@@ -27,7 +27,7 @@ pub mod open_floor;
 mod script;
 pub mod tasks;
 
-pub use harness::{SimReport, simulate};
+pub use harness::{SimReport, run_lockstep, simulate};
 pub use obs::Observation;
 
 use body::Body;

@@ -12,6 +12,26 @@ fn body<'a>(s: &'a v1::WorldState, name: &str) -> &'a v1::BodyState {
     s.bodies.iter().find(|b| b.name == name).unwrap()
 }
 
+/// A command to stand at the robot file's standing height on the default posture.
+fn stand(model: &RobotModel) -> BodyCommand {
+    BodyCommand {
+        base_height_m: model.standing_base_height_m(),
+        body_target_rad: model.default_body(),
+        hand_target_rad: model.default_hands(),
+        ..BodyCommand::default()
+    }
+}
+
+/// Where robot `r`'s base is.
+fn base_position(w: &ArticulatedWorld, r: usize) -> v1::Vec3 {
+    w.robot_state(r)
+        .unwrap()
+        .world_from_base
+        .unwrap()
+        .position_m
+        .unwrap()
+}
+
 fn pos(b: &v1::BodyState) -> [f64; 3] {
     let p = b.world_from_body.unwrap().position_m.unwrap();
     [p.x, p.y, p.z]
@@ -21,12 +41,7 @@ fn pos(b: &v1::BodyState) -> [f64; 3] {
 fn robots_stand_and_arms_reach_their_default_posture() {
     let mut w = world("bottle-handoff", 1);
     let model = Arc::clone(&w.model);
-    let cmd = BodyCommand {
-        base_height_m: model.standing_base_height_m(),
-        body_target_rad: model.default_body(),
-        hand_target_rad: model.default_hands(),
-        ..BodyCommand::default()
-    };
+    let cmd = stand(&model);
     for _ in 0..100 {
         w.apply(0, &cmd).unwrap();
         w.apply(1, &cmd).unwrap();
@@ -142,12 +157,7 @@ fn arm_targets_flipping_between_joint_limits_keep_the_multibody_finite() {
     let mut max_speed = 0.0f32;
     for t in 0..300 {
         for r in 0..w.robot_count() {
-            let mut c = BodyCommand {
-                base_height_m: model.standing_base_height_m(),
-                body_target_rad: model.default_body(),
-                hand_target_rad: model.default_hands(),
-                ..BodyCommand::default()
-            };
+            let mut c = stand(&model);
             // Every arm joint and finger alternates between its two limits, out of phase.
             for (k, q) in c.body_target_rad[15..]
                 .iter_mut()
@@ -198,10 +208,7 @@ fn arms_follow_a_walking_base() {
         let c = BodyCommand {
             base_vx_mps: vx,
             base_yaw_rate_radps: wz,
-            base_height_m: model.standing_base_height_m(),
-            body_target_rad: model.default_body(),
-            hand_target_rad: model.default_hands(),
-            ..BodyCommand::default()
+            ..stand(&model)
         };
         for _ in 0..100 {
             w.apply(1, &c).unwrap();
@@ -245,10 +252,7 @@ fn yaw_rate_follows_the_command() {
         let c = BodyCommand {
             base_vx_mps: 0.2,
             base_yaw_rate_radps: wz,
-            base_height_m: model.standing_base_height_m(),
-            body_target_rad: model.default_body(),
-            hand_target_rad: model.default_hands(),
-            ..BodyCommand::default()
+            ..stand(&model)
         };
         for _ in 0..50 {
             w.apply(1, &c).unwrap();
@@ -274,12 +278,7 @@ fn yaw_rate_follows_the_command() {
 fn a_resting_bottle_presses_on_its_table_with_its_weight_at_the_table_top() {
     let mut w = world("bottle-handoff", 1);
     let model = Arc::clone(&w.model);
-    let stand = BodyCommand {
-        base_height_m: model.standing_base_height_m(),
-        body_target_rad: model.default_body(),
-        hand_target_rad: model.default_hands(),
-        ..BodyCommand::default()
-    };
+    let stand = stand(&model);
     for _ in 0..50 {
         w.apply(0, &stand).unwrap();
         w.apply(1, &stand).unwrap();
@@ -370,23 +369,12 @@ fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
     scene.robots[0].spawn_yaw_rad = std::f64::consts::PI;
     let mut w = ArticulatedWorld::open(scene, 1).unwrap();
     let model = Arc::clone(&w.model);
-    let stand = BodyCommand {
-        base_height_m: model.standing_base_height_m(),
-        body_target_rad: model.default_body(),
-        hand_target_rad: model.default_hands(),
-        ..BodyCommand::default()
-    };
+    let stand = stand(&model);
     let walk = BodyCommand {
         base_vx_mps: 0.4,
         ..stand.clone()
     };
-    let start = w
-        .robot_state(0)
-        .unwrap()
-        .world_from_base
-        .unwrap()
-        .position_m
-        .unwrap();
+    let start = base_position(&w, 0);
     // Standing: the legs stay at the standing posture.
     for _ in 0..25 {
         w.apply(0, &stand).unwrap();
@@ -405,13 +393,7 @@ fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
         let on_floor = [foot_on_floor(&w, 0, 0), foot_on_floor(&w, 0, 1)];
         trace.push((soles_from_state(&w, 0), q, applied, on_floor));
     }
-    let end = w
-        .robot_state(0)
-        .unwrap()
-        .world_from_base
-        .unwrap()
-        .position_m
-        .unwrap();
+    let end = base_position(&w, 0);
     let walked = (end.x - start.x).hypot(end.y - start.y);
     assert!(walked > 1.1, "the base walked {walked} m in 3 s at 0.4 m/s");
     for side in 0..2 {
