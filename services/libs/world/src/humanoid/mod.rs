@@ -12,6 +12,7 @@
 //! Task stages, success and failure are evaluated after every step ([`task`]). A robot's state
 //! can also be imposed instead of simulated (kinematic replay, [`impose`]).
 
+mod arm_build;
 mod convert;
 mod grasp;
 mod impose;
