@@ -414,6 +414,27 @@ impl Gait {
         })
     }
 
+    /// Plants both feet, standing, where the legs at `q_legs_rad` (left leg then right, body
+    /// joint order) put them under a base at `world_from_base`: an imposed state's legs become
+    /// the stance the gait holds from there.
+    pub fn replant(&mut self, world_from_base: &Isometry3<f64>, q_legs_rad: &[f64; 12]) {
+        for (s, foot) in self.feet.iter_mut().enumerate() {
+            let mut q = [0.0; LEG_JOINTS];
+            q.copy_from_slice(&q_legs_rad[s * LEG_JOINTS..(s + 1) * LEG_JOINTS]);
+            let sole = world_from_base * self.legs[s].forward(&q);
+            *foot = Foot {
+                world_from_sole: sole,
+                liftoff: sole,
+                swing_from: 0.0,
+                swinging: false,
+                q,
+            };
+        }
+        self.walking = false;
+        self.phase = 0.0;
+        self.idle_touchdowns = 0;
+    }
+
     /// The configuration.
     pub fn config(&self) -> &GaitConfig {
         &self.config

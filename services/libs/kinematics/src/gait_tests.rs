@@ -300,3 +300,25 @@ fn a_standing_foot_pushed_from_under_its_hip_is_re_placed() {
         assert!((q - d).abs() < 1e-4);
     }
 }
+
+/// An imposed state moves the base: replanted there, the gait stands on the imposed legs under
+/// the new base instead of reaching back to its old footholds a metre away.
+#[test]
+fn a_replanted_gait_stands_on_the_replanted_legs() {
+    let m = model();
+    let base = base_at_standing(&m);
+    let mut gait = Gait::new(&m, GaitConfig::default(), &base).unwrap();
+    let legs = gait.standing_legs_rad();
+    let moved = Isometry3::translation(1.0, -0.5, 0.0) * base;
+    gait.replant(&moved, &legs);
+    let out = gait.step(0.02, &moved, &GaitCommand::default());
+    for (k, (got, want)) in out.q_legs_rad.iter().zip(&legs).enumerate() {
+        assert!((got - want).abs() < 1e-6, "leg joint {k}: {got} vs {want}");
+    }
+    for side in [Side::Left, Side::Right] {
+        let planted = moved * model_sole(&m, side, &legs_of(&legs, side));
+        let d = (out.world_from_sole[side.index()].translation.vector - planted.translation.vector)
+            .norm();
+        assert!(d < 1e-6, "{side:?} sole {d} m from where the legs put it");
+    }
+}
