@@ -22,7 +22,7 @@ mod humanoid;
 mod props;
 mod servo;
 
-pub use humanoid::ArticulatedWorld;
+pub use humanoid::{ArticulatedWorld, SupportModel};
 pub use servo::ServoWorld;
 
 use mate_proto::domain::{BodyCommand, KinematicState};

@@ -19,11 +19,12 @@
 //! every value that had to move is counted.
 
 use super::convert::iso_to_pose;
-use super::{ArticulatedWorld, Entity, body_iso};
+use super::{ArticulatedWorld, Entity, SupportModel, body_iso};
 use crate::WorldError;
 use crate::clamp::clamp_count;
 use mate_kinematics::RobotModel;
 use mate_proto::domain::KinematicState;
+use mate_proto::layout::LEGS;
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 use std::sync::Arc;
@@ -37,13 +38,23 @@ pub(crate) const IMPOSED_HEIGHT_RANGE_M: (f64, f64) = (0.0, 2.0);
 pub(crate) const MAX_IMPOSED_SPEED_MPS: f64 = 5.0;
 /// Largest imposed yaw rate (rad/s).
 pub(crate) const MAX_IMPOSED_YAW_RATE_RADPS: f64 = 10.0;
-/// Largest roll and pitch rates of an imposed base (rad/s): a level base's are round-off (a
-/// recorded one's are ~1e-7 rad/s).
-pub(crate) const MAX_IMPOSED_ROLL_PITCH_RATE_RADPS: f64 = 1e-3;
-/// Largest tilt of an imposed base orientation kept as given (rad). The world's base is level
-/// (roll and pitch are locked: the balance controller's job); a tilted orientation keeps only
-/// its yaw, and counts as clamped.
-pub(crate) const MAX_IMPOSED_TILT_RAD: f64 = 1e-3;
+/// Largest roll and pitch rates of an imposed base (rad/s), per support model: a level base's
+/// are round-off (a recorded one's are ~1e-7 rad/s); a balancing one's as the yaw rate's.
+pub(crate) const fn max_imposed_roll_pitch_rate_radps(support: SupportModel) -> f64 {
+    match support {
+        SupportModel::Level => 1e-3,
+        SupportModel::Balancing => MAX_IMPOSED_YAW_RATE_RADPS,
+    }
+}
+/// Largest tilt of an imposed base orientation kept as given (rad), per support model: a level
+/// base is level (roll and pitch are locked), a balancing one may lean past its fall (0.6 rad,
+/// `RobotFell`). A more tilted orientation keeps only its yaw, and counts as clamped.
+pub(crate) const fn max_imposed_tilt_rad(support: SupportModel) -> f64 {
+    match support {
+        SupportModel::Level => 1e-3,
+        SupportModel::Balancing => 1.0,
+    }
+}
 /// How far from 1 the f32 norm of an imposed orientation may be before it is normalized. A
 /// recorded orientation (rapier's own, already normalized) is kept bit for bit, so that imposing
 /// a recorded imposed state again lands on the same bits (`mate replay --check`).
@@ -60,7 +71,11 @@ fn yaw_and_tilt(q: [f64; 4]) -> (f64, f64) {
 /// `state` within the robot's and the world's limits, and how many values had to move: joint
 /// positions within the joint limits, joint velocities within the velocity limits, the base over
 /// the floor, level, and within [`MAX_IMPOSED_SPEED_MPS`] and [`MAX_IMPOSED_YAW_RATE_RADPS`].
-pub(crate) fn clamp_state(model: &RobotModel, state: &KinematicState) -> (KinematicState, usize) {
+pub(crate) fn clamp_state(
+    model: &RobotModel,
+    support: SupportModel,
+    state: &KinematicState,
+) -> (KinematicState, usize) {
     let mut n = 0;
     let mut s = state.clone();
     let f = FLOOR_HALF_EXTENT_M;
@@ -74,7 +89,7 @@ pub(crate) fn clamp_state(model: &RobotModel, state: &KinematicState) -> (Kinema
         &mut n,
     );
     let (yaw, tilt) = yaw_and_tilt(s.base_orientation_xyzw);
-    if tilt > MAX_IMPOSED_TILT_RAD {
+    if tilt > max_imposed_tilt_rad(support) {
         n += 1;
         let (sin, cos) = (0.5 * yaw).sin_cos();
         s.base_orientation_xyzw = [0.0, 0.0, sin, cos];
@@ -87,8 +102,8 @@ pub(crate) fn clamp_state(model: &RobotModel, state: &KinematicState) -> (Kinema
         // A level base's roll and pitch rates are the solver's round-off at most.
         *w = clamp_count(
             *w,
-            -MAX_IMPOSED_ROLL_PITCH_RATE_RADPS,
-            MAX_IMPOSED_ROLL_PITCH_RATE_RADPS,
+            -max_imposed_roll_pitch_rate_radps(support),
+            max_imposed_roll_pitch_rate_radps(support),
             &mut n,
         );
     }
@@ -141,7 +156,7 @@ impl ArticulatedWorld {
             return Err(WorldError::NoSuchRobot { robot: r, count });
         }
         let model = Arc::clone(&self.model);
-        let (s, clamped) = clamp_state(&model, state);
+        let (s, clamped) = clamp_state(&model, self.support, state);
         if self.diverged {
             // A diverged world is frozen at its last finite state (see `diverge`).
             return Ok(clamped);
@@ -158,6 +173,13 @@ impl ArticulatedWorld {
             base.set_linvel(Vector::new(vx, vy, vz), true);
             let [wx, wy, wz] = s.base_angular_velocity_radps.map(|v| v as f32);
             base.set_angvel(Vector::new(wx, wy, wz), true);
+        }
+        if let Some(gait) = robot.gait.as_mut() {
+            let mut legs = [0.0; 12];
+            for (k, i) in LEGS.enumerate() {
+                legs[k] = s.body_position_rad[i];
+            }
+            gait.replant(&super::convert::pose_to_iso(&world_from_base), &legs);
         }
         let base_from_torso = robot.place_base_colliders(&mut self.physics, &model);
         self.base_from_torso[r] = base_from_torso;

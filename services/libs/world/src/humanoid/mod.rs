@@ -18,6 +18,7 @@ mod grasp;
 mod impose;
 mod robot;
 mod state;
+mod support;
 mod task;
 
 use crate::{World, WorldError, WorldEvent};
@@ -31,6 +32,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use rapier3d::prelude::*;
 use robot::Robot;
 use std::sync::Arc;
+pub use support::SupportModel;
 
 /// Physics substeps per control tick (10 ms at 50 Hz). Measured with `physics_bench`: 4 × 5 ms
 /// cost 5.9 ms a tick for two robots and 21.5 ms for eight, 2 × 10 ms 3.1 ms and 11.7 ms, with
@@ -119,6 +121,10 @@ pub struct ArticulatedWorld {
     physics: PhysicsWorld,
     robots: Vec<Robot>,
     base_from_torso: Vec<Pose>,
+    /// Which model links are on an arm (their loads reach the base through [`support`]).
+    on_arm: Vec<bool>,
+    /// How the robots' bases are supported.
+    support: SupportModel,
     objects: Vec<RigidBodyHandle>,
     artics: Vec<Artic>,
     /// The touching pairs of the last tick, grasps' contacts included.
@@ -138,11 +144,25 @@ pub struct ArticulatedWorld {
 }
 
 impl ArticulatedWorld {
-    /// Builds the world of `scene` with robots of `model` at its initial state for `seed`.
+    /// Builds the world of `scene` with robots of `model` at its initial state for `seed`, on
+    /// the default support model ([`SupportModel::Level`]).
     pub fn new(scene: Scene, model: Arc<RobotModel>, seed: u64) -> Self {
+        Self::with_support(scene, model, seed, SupportModel::default())
+    }
+
+    /// As [`Self::new`], with the robots' bases on `support` (see [`SupportModel`]).
+    pub fn with_support(
+        scene: Scene,
+        model: Arc<RobotModel>,
+        seed: u64,
+        support: SupportModel,
+    ) -> Self {
+        let on_arm = robot::arm_links(&model);
         let mut world = Self {
             scene,
             model,
+            on_arm,
+            support,
             physics: PhysicsWorld::new(),
             robots: Vec::new(),
             base_from_torso: Vec::new(),
@@ -266,7 +286,7 @@ impl ArticulatedWorld {
                 ),
                 UnitQuaternion::from_euler_angles(0.0, 0.0, r.spawn_yaw_rad),
             );
-            let robot = Robot::build(&mut physics, &self.model, i, world_from_base);
+            let robot = Robot::build(&mut physics, &self.model, i, world_from_base, self.support);
             let torso = robot.place_base_colliders(&mut physics, &self.model);
             self.base_from_torso.push(torso);
             self.robots.push(robot);
@@ -582,8 +602,13 @@ impl World for ArticulatedWorld {
         self.clear_grasp_impulses();
         self.last_dt_secs = dt_secs;
         for k in 0..SUBSTEPS {
-            for (robot, torso) in self.robots.iter().zip(&self.base_from_torso) {
-                robot.drive_base(&mut self.physics, sub_dt);
+            for (r, (robot, torso)) in self
+                .robots
+                .iter_mut()
+                .zip(&self.base_from_torso)
+                .enumerate()
+            {
+                robot.drive_base(&mut self.physics, sub_dt, self.task.fallen(r));
                 robot.follow_mount(&mut self.physics, torso, sub_dt);
             }
             // rapier panics (a NaN reaching a motor constraint's clamp) rather than returning an
@@ -604,6 +629,14 @@ impl World for ArticulatedWorld {
                 return;
             }
             self.add_grasp_impulses();
+            if self.support == SupportModel::Balancing {
+                let gravity = self.physics.gravity;
+                let loads =
+                    support::measure(&self.physics, &self.robots, &self.on_arm, gravity, sub_dt);
+                for (robot, load) in self.robots.iter_mut().zip(&loads) {
+                    robot.filter_loads(load, sub_dt);
+                }
+            }
             if k + 1 < SUBSTEPS {
                 let substep = crate::props::touching(&self.physics, untag, Entity::Floor, false);
                 crate::props::add_impulses(&mut self.substep_impulses, &substep);
@@ -651,6 +684,9 @@ pub(crate) fn body_iso(physics: &PhysicsWorld, h: RigidBodyHandle) -> Isometry3<
         .map_or_else(Isometry3::identity, |b| convert::pose_to_iso(b.position()))
 }
 
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod support_tests;
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests;

@@ -3,10 +3,11 @@
 //!
 //! Layout of a robot in the physics world:
 //! - **base**: one dynamic body (pelvis frame) carrying the colliders of the pelvis, legs, waist
-//!   and torso, placed by forward kinematics of the current leg and waist positions. Roll and
-//!   pitch are locked and gravity is off for it: a force-limited virtual wrench holds the
-//!   commanded height and tracks the commanded planar velocity and yaw rate (the balance
-//!   controller's job), so contacts still slow, stop and push it.
+//!   and torso, placed by forward kinematics of the current leg and waist positions, gravity
+//!   off. Its support ([`super::support`]) is one of two models: `Level` (the default) locks roll
+//!   and pitch, and a force-limited virtual wrench holds the commanded height and tracks the
+//!   commanded planar velocity and yaw rate, so contacts still slow, stop and push it;
+//!   `Balancing` feels the arms' measured loads, leans, and falls.
 //! - **legs**: driven by the robot's own gait ([`mate_kinematics::gait`], the lower body of a
 //!   whole-body controller): every tick, after the physics, the gait turns the applied base
 //!   velocity and yaw rate into stepping leg joints, holding each stance foot where it was put
@@ -49,11 +50,6 @@ use mate_proto::{BODY_JOINTS, HAND_JOINTS};
 use nalgebra::Isometry3;
 use rapier3d::prelude::*;
 
-/// Horizontal and vertical force limits of the base support (N).
-const MAX_BASE_FORCE_N: f32 = 500.0;
-const MAX_LIFT_FORCE_N: f32 = 800.0;
-/// Largest yaw acceleration of the base support (rad/s²).
-const MAX_YAW_ACCEL_RADPS2: f32 = 6.0;
 /// Smallest principal moment given to a physics link (kg·m²).
 const INERTIA_FLOOR_KG_M2: f32 = 2e-4;
 /// Largest slew rate of an arm motor's setpoint (rad/s). A commanded target may jump across a
@@ -168,6 +164,13 @@ pub(crate) struct Robot {
     pub mounts: [RigidBodyHandle; 2],
     pub arms: [Arm; 2],
     pub base_mass_kg: f32,
+    /// The whole robot's mass, arms included (kg).
+    pub total_mass_kg: f32,
+    /// The sole boxes' colliders (the support region's corners).
+    pub foot_colliders: Vec<ColliderHandle>,
+    /// The base support's last loads and balance moment.
+    pub support: super::support::SupportState,
+    pub support_model: super::SupportModel,
     /// Colliders on the base: (handle, model link, link_from_shape).
     pub base_colliders: Vec<(ColliderHandle, usize, Isometry3<f64>)>,
     pub command: BodyCommand,
@@ -189,7 +192,7 @@ fn is_arm_joint(slot: JointSlot) -> bool {
 }
 
 /// Links carried by the arms (arm joints' children and every hand link).
-fn arm_links(model: &RobotModel) -> Vec<bool> {
+pub(super) fn arm_links(model: &RobotModel) -> Vec<bool> {
     let mut on_arm = vec![false; model.links().len()];
     // Joints are parent-before-child in the file, so one pass propagates down the chains.
     for j in model.joints() {
@@ -301,6 +304,7 @@ impl Robot {
         model: &RobotModel,
         r: usize,
         world_from_base: Isometry3<f64>,
+        support_model: super::SupportModel,
     ) -> Self {
         let q_body = model.default_body();
         let q_hands = model.default_hands();
@@ -318,7 +322,12 @@ impl Robot {
         let base = physics.insert_body(
             RigidBodyBuilder::dynamic()
                 .pose(iso_to_pose(&world_from_base))
-                .locked_axes(LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y)
+                .locked_axes(match support_model {
+                    super::SupportModel::Level => {
+                        LockedAxes::ROTATION_LOCKED_X | LockedAxes::ROTATION_LOCKED_Y
+                    }
+                    super::SupportModel::Balancing => LockedAxes::empty(),
+                })
                 .gravity_scale(0.0)
                 .additional_mass_properties(base_props)
                 .can_sleep(false),
@@ -331,6 +340,7 @@ impl Robot {
             .filter_map(|i| model.body_joint(i).map(|j| j.child_link))
             .collect();
         let mut base_colliders = Vec::new();
+        let mut foot_colliders = Vec::new();
         for &link in &base_links {
             let part = if feet.contains(&link) {
                 Part::Foot
@@ -346,6 +356,9 @@ impl Robot {
                     .colliders
                     .insert_with_parent(builder, base, &mut physics.bodies);
                 base_colliders.push((h, link, c.link_from_shape * shape_of(&c.shape).1));
+                if part == Part::Foot {
+                    foot_colliders.push(h);
+                }
             }
         }
         let torso = model.link_index("torso_link").unwrap_or(model.base_link());
@@ -372,6 +385,10 @@ impl Robot {
             mounts,
             arms,
             base_mass_kg,
+            total_mass_kg: model.total_mass_kg() as f32,
+            foot_colliders,
+            support: super::support::SupportState::default(),
+            support_model,
             base_colliders,
             command: BodyCommand {
                 base_height_m: model.standing_base_height_m(),
@@ -407,42 +424,6 @@ impl Robot {
             let before = self.q_body[i];
             self.command.body_target_rad[i] = out.q_legs_rad[k];
             self.command.body_velocity_radps[i] = (out.q_legs_rad[k] - before) / dt_secs;
-        }
-    }
-
-    /// Applies the base support wrench for one substep of `dt` seconds.
-    pub fn drive_base(&self, physics: &mut PhysicsWorld, dt: f32) {
-        let Some(body) = physics.bodies.get_mut(self.base) else {
-            return;
-        };
-        let (yaw, tilt) = super::convert::yaw_and_tilt(body.rotation());
-        let (s, c) = yaw.sin_cos();
-        let cmd = &self.command;
-        let vx = (c * cmd.base_vx_mps - s * cmd.base_vy_mps) as f32;
-        let vy = (s * cmd.base_vx_mps + c * cmd.base_vy_mps) as f32;
-        let v = body.linvel();
-        let m = self.base_mass_kg;
-        let max_h = MAX_BASE_FORCE_N * dt;
-        let ix = (m * (vx - v.x)).clamp(-max_h, max_h);
-        let iy = (m * (vy - v.y)).clamp(-max_h, max_h);
-        // Height: a velocity servo towards the commanded height, force-limited.
-        let z = body.translation().z;
-        let vz_target = (4.0 * (cmd.base_height_m as f32 - z)).clamp(-0.5, 0.5);
-        let max_v = MAX_LIFT_FORCE_N * dt;
-        let iz = (m * (vz_target - v.z)).clamp(-max_v, max_v);
-        body.apply_impulse(Vector::new(ix, iy, iz), true);
-        // Yaw: a velocity servo limited in angular acceleration. Roll and pitch stay zero: the
-        // balance controller keeps the pelvis level. (A torque impulse scaled by the principal
-        // moment about z was wrong here: the base's principal frame is not aligned with z, and
-        // with roll and pitch locked the yaw response had the opposite sign and 7× the size of
-        // the command, spinning and tipping walking robots. Regression test
-        // `yaw_rate_follows_the_command`.)
-        let w = body.angvel();
-        let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
-        let wz = w.z + (cmd.base_yaw_rate_radps as f32 - w.z).clamp(-max_dw, max_dw);
-        body.set_angvel(Vector::new(0.0, 0.0, wz), true);
-        if tilt > 1e-6 {
-            body.set_rotation(Rotation::from_rotation_z(yaw as f32), true);
         }
     }
 

@@ -92,11 +92,26 @@ impl ArticulatedWorld {
             body_joint_position_rad: slot.q_body.iter().map(|v| finite(*v)).collect(),
             body_joint_velocity_radps: slot.qd_body.iter().map(|v| finite(*v)).collect(),
             hand_joint_position_rad: slot.q_hands.iter().map(|v| finite(*v)).collect(),
-            // Roll and pitch of the base are held by the support model: gravity is straight down.
-            projected_gravity: Some(vec3(0.0, 0.0, -1.0)),
+            projected_gravity: Some(self.projected_gravity(slot)),
             applied_command: Some(v1::WholeBodyCommand::from(&slot.command)),
             ..Default::default()
         }
+    }
+
+    /// Gravity's direction in the base frame (the IMU's projected gravity), unit length.
+    fn projected_gravity(&self, slot: &Robot) -> v1::Vec3 {
+        let g = self
+            .physics
+            .bodies
+            .get(slot.base)
+            .map_or(Vector::new(0.0, 0.0, -1.0), |b| {
+                b.rotation().inverse() * Vector::new(0.0, 0.0, -1.0)
+            });
+        vec3(
+            finite_or_zero(g.x),
+            finite_or_zero(g.y),
+            finite_or_zero(g.z),
+        )
     }
 
     pub(crate) fn build_world_state(&self) -> v1::WorldState {

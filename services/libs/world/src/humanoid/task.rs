@@ -22,6 +22,11 @@ pub(crate) struct TaskState {
 }
 
 impl TaskState {
+    /// Whether robot `r` has fallen in this episode.
+    pub(super) fn fallen(&self, r: usize) -> bool {
+        self.fallen.get(r).copied().unwrap_or(false)
+    }
+
     pub fn new(scene: &Scene) -> Self {
         Self {
             missing_contact_secs: vec![0.0; scene.failures.len()],
