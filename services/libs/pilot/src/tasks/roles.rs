@@ -453,7 +453,9 @@ pub(super) fn bed_focal(half: Vector3<f64>, goal_x_m: f64, speed_mps: f64) -> Ve
             "approach-bed",
             move |c, _| {
                 let bed = c.view.pos("bed");
-                [bed.x - half.x - 0.33, bed.y, 0.0]
+                // 0.31 m: the base leans back ~0.03 rad against its outstretched arms'
+                // weight and takes the hands ~2 cm back (at 0.33 m they stopped short).
+                [bed.x - half.x - 0.31, bed.y, 0.0]
             },
             0.3,
             0.02,
