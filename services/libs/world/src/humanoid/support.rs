@@ -9,7 +9,8 @@
 //!   links' weight. Summed to a force at the base's centre of mass and a moment about it, they
 //!   reach the base through a first-order filter of [`LOAD_FILTER_SECS`]: applied one substep
 //!   late and unfiltered, a held body heavier than the base (the 60 kg bed against a 27 kg base)
-//!   makes the exchange grow by the mass ratio every substep.
+//!   makes the exchange grow by the mass ratio every substep. The contact and grasp part is
+//!   capped at what two arms can hold ([`ARM_MAX_FORCE_N`] each).
 //! - **reaction at the feet**: the horizontal part of those loads and of the contacts on the base
 //!   itself (a partner's push) is held at the feet, so the feet's reaction adds its moment about
 //!   the centre of mass (height × force): a push at the hands tips the robot about its feet, not
@@ -25,7 +26,9 @@
 //!   from the centre of mass displaced by the lean (height × the tilt of the body's up axis): an
 //!   inverted pendulum, so a robot tilted past the region's edge cannot come back, and the
 //!   moment tips it further until the fall check (tilt past 0.6 rad) ends the episode.
-//! - **yaw**: a velocity servo limited in angular acceleration, as before.
+//! - **yaw**: a velocity servo limited in angular acceleration, as before, from the yaw rate
+//!   before the substep's torques (the base's inertia is not diagonal in the world frame, so a
+//!   roll or pitch torque also turns it about z).
 //!
 //! A fallen robot is held where it fell: the episode has ended (`RobotFell`), and its support
 //! stops, its base kept still.
@@ -50,6 +53,13 @@ pub enum SupportModel {
 /// Horizontal force limit of the level support (N).
 const LEVEL_MAX_BASE_FORCE_N: f32 = 500.0;
 
+/// Largest force one arm passes to the base (N), about the G1 arm's rated payload (3 kg). The
+/// arms hang from placed mounts, so nothing bounds what their contacts and grasps measure the way
+/// a real arm's joints yield: a hand started inside a latched door measured 47 N, a carried
+/// bottle dragged along a table 60 N, and the spikes more. At 50 N the handoff's carrier still
+/// fell on 1 of 10 seeds.
+const ARM_MAX_FORCE_N: f32 = 30.0;
+
 /// Time constant of the arm-load filter (s).
 pub(super) const LOAD_FILTER_SECS: f32 = 0.1;
 /// Friction coefficient of the feet on the floor: the support's horizontal force limit as a
@@ -62,7 +72,7 @@ const MAX_YAW_ACCEL_RADPS2: f32 = 6.0;
 /// Rate at which the balance servo turns the base towards its target lean (1/s).
 const UPRIGHT_RATE_PER_SEC: f32 = 8.0;
 /// Largest lean the balance controller takes into a load (rad).
-const MAX_LEAN_RAD: f32 = 0.25;
+const MAX_LEAN_RAD: f32 = 0.12;
 const GRAVITY_MPS2: f32 = 9.81;
 
 /// A load on the base: a force at its centre of mass and a moment about it, world frame.
@@ -94,12 +104,30 @@ pub(super) struct Measured {
     moment: Vector,
     held_at_feet: Vector,
     base_moment: Vector,
+    /// The arms' contact and grasp impulses (their weight apart), before the arm cap.
+    arm_impulse: Vector,
+    arm_moment: Vector,
 }
 
 impl Measured {
     fn add(&mut self, impulse: Vector, at: Vector, com: Vector) {
         self.impulse += impulse;
         self.moment += (at - com).cross(impulse);
+    }
+
+    fn add_arm(&mut self, impulse: Vector, at: Vector, com: Vector) {
+        self.arm_impulse += impulse;
+        self.arm_moment += (at - com).cross(impulse);
+    }
+
+    /// Adds the arms' contact and grasp impulses, at most what two arms can hold over `dt`.
+    fn close(&mut self, dt: f32) {
+        let cap = 2.0 * ARM_MAX_FORCE_N * dt;
+        let len = self.arm_impulse.length();
+        let k = if len > cap { cap / len } else { 1.0 };
+        self.impulse += self.arm_impulse * k;
+        self.moment += self.arm_moment * k;
+        self.held_at_feet += Vector::new(self.arm_impulse.x, self.arm_impulse.y, 0.0) * k;
     }
 }
 
@@ -156,13 +184,13 @@ pub(super) fn measure(
                     .sum::<Vector>()
                     / n;
                 if on_arm.get(link).copied().unwrap_or(false) {
-                    m.add(impulse, at, com[r]);
+                    m.add_arm(impulse, at, com[r]);
                 } else {
-                    // On the base: the solver applied it already.
+                    // On the base: the solver applied it already; the feet hold its
+                    // horizontal part.
                     m.base_moment += (at - com[r]).cross(impulse);
+                    m.held_at_feet += Vector::new(impulse.x, impulse.y, 0.0);
                 }
-                // The feet hold its horizontal part.
-                m.held_at_feet += Vector::new(impulse.x, impulse.y, 0.0);
             }
         }
     }
@@ -181,9 +209,8 @@ pub(super) fn measure(
                 * Vector::new(joint.impulses[0], joint.impulses[1], joint.impulses[2]);
             let ang = frame.rotation
                 * Vector::new(joint.impulses[3], joint.impulses[4], joint.impulses[5]);
-            m.add(lin, frame.translation, com[r]);
-            m.moment += ang;
-            m.held_at_feet += Vector::new(lin.x, lin.y, 0.0);
+            m.add_arm(lin, frame.translation, com[r]);
+            m.arm_moment += ang;
         }
         for arm in &robot.arms {
             for j in &arm.joints {
@@ -192,6 +219,7 @@ pub(super) fn measure(
                 }
             }
         }
+        m.close(dt);
     }
     out
 }
@@ -343,12 +371,14 @@ impl Robot {
         self.support.balance_n_m = balance;
         self.support.saturated = saturated;
 
-        // Yaw: a velocity servo limited in angular acceleration; roll and pitch keep what the
+        // Yaw: a velocity servo limited in angular acceleration, from the yaw rate before this
+        // substep's torques (through the base's off-diagonal inertia they would also turn it
+        // about z: a robot leaning into a handover turned 1 rad); roll and pitch keep what the
         // impulses above gave them.
-        let w = body.angvel();
         let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
         let wz = w.z + (cmd.base_yaw_rate_radps as f32 - w.z).clamp(-max_dw, max_dw);
-        body.set_angvel(Vector::new(w.x, w.y, wz), true);
+        let now = body.angvel();
+        body.set_angvel(Vector::new(now.x, now.y, wz), true);
     }
 
     /// The level support for one substep of `dt` seconds ([`SupportModel::Level`]).

@@ -1,5 +1,6 @@
 //! Tests of the base support: loads tilt the base, a push past the feet's hold fells it.
 
+use super::tests::stand;
 use super::*;
 use mate_scene::load_scene;
 
@@ -11,15 +12,6 @@ fn world(task: &str, seed: u64) -> ArticulatedWorld {
         seed,
         SupportModel::Balancing,
     )
-}
-
-fn stand(model: &RobotModel) -> BodyCommand {
-    BodyCommand {
-        base_height_m: model.standing_base_height_m(),
-        body_target_rad: model.default_body(),
-        hand_target_rad: model.default_hands(),
-        ..BodyCommand::default()
-    }
 }
 
 /// The tilt of robot `r`'s base from its published projected gravity (rad).

@@ -13,7 +13,7 @@ fn body<'a>(s: &'a v1::WorldState, name: &str) -> &'a v1::BodyState {
 }
 
 /// A command to stand at the robot file's standing height on the default posture.
-fn stand(model: &RobotModel) -> BodyCommand {
+pub(super) fn stand(model: &RobotModel) -> BodyCommand {
     BodyCommand {
         base_height_m: model.standing_base_height_m(),
         body_target_rad: model.default_body(),
