@@ -104,6 +104,27 @@ pub(crate) fn reach(
     })
 }
 
+/// As [`reach`], with hand `side` already closing: the grasp assist then catches `object` at the
+/// first touch (a cart or bed on casters rolls away from an open hand's touch), and the step
+/// also ends when the world reports that grasp.
+pub(crate) fn reach_closing(
+    name: &'static str,
+    side: usize,
+    object: &'static str,
+    target: impl Fn(&Ctx<'_>, &Memory) -> Vector3<f64> + Send + 'static,
+    tol_m: f64,
+    timeout_secs: f64,
+) -> Step {
+    let mut inner = reach(name, side, target, tol_m, timeout_secs);
+    step(name, move |body, ctx, mem| {
+        body.closed[side] = true;
+        if ctx.view.held_with(ctx.me, side, object) {
+            return Flow::Next;
+        }
+        (inner.run)(body, ctx, mem)
+    })
+}
+
 /// Closes hand `side` on `object`; done when the world reports the grasp. After
 /// `timeout_secs` without it the hand opens and the script goes back to `retry`.
 pub(crate) fn grip(

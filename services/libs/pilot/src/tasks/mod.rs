@@ -9,7 +9,7 @@ use crate::PilotError;
 use crate::body::BaseGoal;
 use crate::script::{
     Ctx, Flow, Memory, READY_LIFT_M, Step, grasp_key, grip, hold_arm_in_base, hold_grip, reach,
-    ready, release, rest_arm, step, stop, wait_secs, wait_until, walk,
+    reach_closing, ready, release, rest_arm, step, stop, wait_secs, wait_until, walk,
 };
 use mate_rng::SplitMix64;
 use mate_scene::Scene;

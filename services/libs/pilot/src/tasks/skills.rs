@@ -256,16 +256,18 @@ pub(super) fn grip_both(
             0.03,
             2.0,
         ),
-        reach(
+        reach_closing(
             "touch-left",
             LEFT,
+            fixture,
             move |c, _| point(c, LEFT) + v(0.015, 0.0, 0.0),
             0.01,
             1.0,
         ),
-        reach(
+        reach_closing(
             "touch-right",
             RIGHT,
+            fixture,
             move |c, _| point(c, RIGHT) + v(0.015, 0.0, 0.0),
             0.01,
             1.0,

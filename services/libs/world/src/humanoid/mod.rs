@@ -145,7 +145,7 @@ pub struct ArticulatedWorld {
 
 impl ArticulatedWorld {
     /// Builds the world of `scene` with robots of `model` at its initial state for `seed`, on
-    /// the default support model ([`SupportModel::Level`]).
+    /// the default support model ([`SupportModel::Balancing`]).
     pub fn new(scene: Scene, model: Arc<RobotModel>, seed: u64) -> Self {
         Self::with_support(scene, model, seed, SupportModel::default())
     }
@@ -382,8 +382,12 @@ impl ArticulatedWorld {
                         .angular_damping(a.linear_damping_per_sec as f32)
                         .can_sleep(false),
                 );
+                // The body rides on its casters: its box stops a caster's radius above the floor.
+                // Down to the floor, the box carried most of the weight and the cart slid on the
+                // box's friction (195 N of its 245 N on the box, a pushed cart measured).
                 physics.colliders.insert_with_parent(
-                    ColliderBuilder::cuboid(hx, hy, hz)
+                    ColliderBuilder::cuboid(hx, hy, hz - 0.5 * CASTER_RADIUS_M)
+                        .translation(Vector::new(0.0, 0.0, 0.5 * CASTER_RADIUS_M))
                         .mass(a.mass_kg as f32)
                         .friction(a.friction as f32)
                         .collision_groups(groups)
