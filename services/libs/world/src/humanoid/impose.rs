@@ -435,7 +435,7 @@ mod tests {
         let h = std::f64::consts::FRAC_1_SQRT_2;
         bad.base_orientation_xyzw = [h, 0.0, 0.0, h];
         bad.base_linear_velocity_mps = [1e9, 0.0, 0.0];
-        bad.base_angular_velocity_radps = [1.0, 0.0, 1e9];
+        bad.base_angular_velocity_radps = [100.0, 0.0, 1e9];
         bad.body_position_rad[3] = 1e300;
         bad.body_position_rad[20] = -1e300;
         bad.body_velocity_radps[4] = 1e12;

@@ -4,10 +4,10 @@
 //! Layout of a robot in the physics world:
 //! - **base**: one dynamic body (pelvis frame) carrying the colliders of the pelvis, legs, waist
 //!   and torso, placed by forward kinematics of the current leg and waist positions, gravity
-//!   off. Its support ([`super::support`]) is one of two models: `Level` (the default) locks roll
-//!   and pitch, and a force-limited virtual wrench holds the commanded height and tracks the
-//!   commanded planar velocity and yaw rate, so contacts still slow, stop and push it;
-//!   `Balancing` feels the arms' measured loads, leans, and falls.
+//!   off. Its support ([`super::support`]) is one of two models: `Balancing` (the default) feels
+//!   the arms' measured loads, leans within what the feet hold and falls past it; `Level` locks
+//!   roll and pitch, and a force-limited virtual wrench holds the commanded height and tracks the
+//!   commanded planar velocity and yaw rate.
 //! - **legs**: driven by the robot's own gait ([`mate_kinematics::gait`], the lower body of a
 //!   whole-body controller): every tick, after the physics, the gait turns the applied base
 //!   velocity and yaw rate into stepping leg joints, holding each stance foot where it was put

@@ -42,11 +42,11 @@ use rapier3d::prelude::*;
 pub enum SupportModel {
     /// The base is held level (roll and pitch locked) by a virtual wrench towards the commanded
     /// height, planar velocity and yaw rate, up to 500 N; the arms' loads end at their mounts.
-    /// Robots cannot tilt or fall. The task pilots are tuned on it: the default.
-    #[default]
+    /// Robots cannot tilt or fall (the world before decision 0043, kept as a baseline).
     Level,
     /// The base feels its loads, tilts and falls (the module documentation above): what the
-    /// feet can hold, not a wrench.
+    /// feet can hold, not a wrench. The default.
+    #[default]
     Balancing,
 }
 

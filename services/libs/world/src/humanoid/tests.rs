@@ -265,12 +265,13 @@ fn yaw_rate_follows_the_command() {
             "commanded {wz}, turning at {}",
             measured.z
         );
+        // Roll and pitch are free: the walking base sways a little, and it leans under its arms.
         assert!(
-            measured.x.abs() < 1e-3 && measured.y.abs() < 1e-3,
+            measured.x.abs() < 0.05 && measured.y.abs() < 0.05,
             "{measured:?}"
         );
         let g = rs.projected_gravity.unwrap();
-        assert!(g.z < -0.999, "base tilted: gravity in base {g:?}");
+        assert!(g.z < -0.998, "base tilted: gravity in base {g:?}");
     }
 }
 
@@ -375,14 +376,17 @@ fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
         ..stand.clone()
     };
     let start = base_position(&w, 0);
-    // Standing: the legs stay at the standing posture.
+    // Standing: the legs stay near the standing posture. They keep the soles planted under a
+    // base that settles into a ~0.02 rad lean under its arms' weight in its first 0.3 s (the
+    // balancing support), and the pelvis moves ~2 mm while it does: the nearly straight knee
+    // turns 0.05 rad for it.
     for _ in 0..25 {
         w.apply(0, &stand).unwrap();
         w.step(DEFAULT_PERIOD_SECS);
         let (q, applied) = legs(&w, 0);
         for (i, v) in q.iter().chain(&applied).enumerate() {
             let off = (v - model.default_body()[i % 12]).abs();
-            assert!(off < 1e-6, "leg joint {i} at {v}");
+            assert!(off < 0.1, "leg joint {i} at {v}");
         }
     }
     let mut trace = Vec::new();
@@ -472,7 +476,7 @@ fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
                     .map(|(a, b): (&f64, &f64)| (a - b).abs())
                     .fold(0.0, f64::max);
                 // Still settling from the walk (measured up to 1.8e-4 rad a tick 2.4 s after the stop);
-                // the standing block above holds the posture to 1e-6.
+                // the standing block above holds the posture while the base settles into its lean.
                 assert!(
                     change < 1e-3,
                     "standing legs changed {change} rad in a tick"
@@ -481,9 +485,11 @@ fn a_robot_commanded_forward_steps_with_planted_stance_feet_on_the_floor() {
             last.push(q);
         }
     }
+    // Within the lean's share of the standing posture (the base leans ~0.02 rad, the hips and
+    // ankles take it up, measured 0.031 rad at most).
     for (i, v) in last[0].iter().enumerate() {
         assert!(
-            (v - model.default_body()[i]).abs() < 0.02,
+            (v - model.default_body()[i]).abs() < 0.05,
             "leg joint {i} at {v}"
         );
     }
