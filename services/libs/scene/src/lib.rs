@@ -20,8 +20,8 @@ pub mod task;
 pub use describe::Description;
 pub use robot::RobotFile;
 pub use scene::{
-    Scene, SceneError, SceneHeader, SceneObject, SceneRobot, SceneStatic, load_scene, scene_names,
-    scene_sha256,
+    BaseSupport, Scene, SceneError, SceneHeader, SceneObject, SceneRobot, SceneStatic, load_scene,
+    scene_names, scene_sha256,
 };
 pub use source::{list_scene_files, read_scene_file, scene_dir};
 pub use task::{

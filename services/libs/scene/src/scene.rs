@@ -5,6 +5,7 @@
 //! name = "open-floor"          # must equal the file stem
 //! description = "..."
 //! duration_secs = 20.0         # episode timeout
+//! base_support = "balancing"   # how the robots stand: "balancing" (default) or "level"
 //!
 //! [[static]]                   # fixed geometry (axis-aligned boxes)
 //! name = "table"
@@ -113,6 +114,21 @@ pub struct SceneHeader {
     pub description: String,
     /// Episode timeout (s).
     pub duration_secs: f64,
+    /// How the robots' bases are supported (mate-world's `SupportModel`).
+    #[serde(default)]
+    pub base_support: BaseSupport,
+}
+
+/// How a scene's robots stand: on a balancing support that feels its loads, leans and can fall,
+/// or on a level one held by a virtual wrench.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BaseSupport {
+    /// The base feels its loads, leans within what its feet hold and can fall.
+    #[default]
+    Balancing,
+    /// The base is held level by a virtual wrench and cannot fall.
+    Level,
 }
 
 /// A fixed axis-aligned box.

@@ -145,9 +145,13 @@ pub struct ArticulatedWorld {
 
 impl ArticulatedWorld {
     /// Builds the world of `scene` with robots of `model` at its initial state for `seed`, on
-    /// the default support model ([`SupportModel::Balancing`]).
+    /// the support model the scene names (`base_support`, balancing by default).
     pub fn new(scene: Scene, model: Arc<RobotModel>, seed: u64) -> Self {
-        Self::with_support(scene, model, seed, SupportModel::default())
+        let support = match scene.scene.base_support {
+            mate_scene::BaseSupport::Balancing => SupportModel::Balancing,
+            mate_scene::BaseSupport::Level => SupportModel::Level,
+        };
+        Self::with_support(scene, model, seed, support)
     }
 
     /// As [`Self::new`], with the robots' bases on `support` (see [`SupportModel`]).

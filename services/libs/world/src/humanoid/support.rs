@@ -85,6 +85,12 @@ pub(crate) struct Load {
     /// The moment about the centre of mass of the contacts on the base itself (N·m): the solver
     /// applies them, the balance controller leans against them.
     pub base_torque_n_m: Vector,
+    /// The horizontal force of the last substep's contacts on the base itself (N), unfiltered:
+    /// the solver applied their moment about the centre of mass at once, so the feet's reaction
+    /// to them follows one substep later, not through the arms' filter (filtered, a gait foot
+    /// kicking a crate tipped its robot: the solver's moment came at once, the reaction 0.1 s
+    /// later).
+    pub base_held_n: Vector,
 }
 
 /// What the support saw and did in the last substep, for tests and figures.
@@ -104,6 +110,7 @@ pub(super) struct Measured {
     moment: Vector,
     held_at_feet: Vector,
     base_moment: Vector,
+    base_held: Vector,
     /// The arms' contact and grasp impulses (their weight apart), before the arm cap.
     arm_impulse: Vector,
     arm_moment: Vector,
@@ -189,7 +196,7 @@ pub(super) fn measure(
                     // On the base: the solver applied it already; the feet hold its
                     // horizontal part.
                     m.base_moment += (at - com[r]).cross(impulse);
-                    m.held_at_feet += Vector::new(impulse.x, impulse.y, 0.0);
+                    m.base_held += Vector::new(impulse.x, impulse.y, 0.0);
                 }
             }
         }
@@ -233,6 +240,7 @@ impl Robot {
         load.torque_n_m += (measured.moment / dt - load.torque_n_m) * a;
         load.held_at_feet_n += (measured.held_at_feet / dt - load.held_at_feet_n) * a;
         load.base_torque_n_m += (measured.base_moment / dt - load.base_torque_n_m) * a;
+        load.base_held_n = measured.base_held / dt;
     }
 
     /// The support's forces on the base for one substep of `dt` seconds (see the module
@@ -294,7 +302,7 @@ impl Robot {
         } else {
             0.05
         };
-        let held = load.held_at_feet_n;
+        let held = load.held_at_feet_n + load.base_held_n;
         let held_len = held.length();
         let held = if held_len > TRACTION_FRICTION * weight_n {
             held * (TRACTION_FRICTION * weight_n / held_len)
