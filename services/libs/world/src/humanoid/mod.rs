@@ -610,13 +610,8 @@ impl World for ArticulatedWorld {
         self.clear_grasp_impulses();
         self.last_dt_secs = dt_secs;
         for k in 0..SUBSTEPS {
-            for (r, (robot, torso)) in self
-                .robots
-                .iter_mut()
-                .zip(&self.base_from_torso)
-                .enumerate()
-            {
-                robot.drive_base(&mut self.physics, sub_dt, self.task.fallen(r));
+            for (r, (robot, torso)) in self.robots.iter().zip(&self.base_from_torso).enumerate() {
+                robot.drive_base(&mut self.physics, sub_dt, self.support, self.task.fallen(r));
                 robot.follow_mount(&mut self.physics, torso, sub_dt);
             }
             // rapier panics (a NaN reaching a motor constraint's clamp) rather than returning an

@@ -168,9 +168,8 @@ pub(crate) struct Robot {
     pub total_mass_kg: f32,
     /// The sole boxes' colliders (the support region's corners).
     pub foot_colliders: Vec<ColliderHandle>,
-    /// The base support's last loads and balance moment.
-    pub support: super::support::SupportState,
-    pub support_model: super::SupportModel,
+    /// The filtered loads the base support carries.
+    pub support_load: super::support::Load,
     /// Colliders on the base: (handle, model link, link_from_shape).
     pub base_colliders: Vec<(ColliderHandle, usize, Isometry3<f64>)>,
     pub command: BodyCommand,
@@ -387,8 +386,7 @@ impl Robot {
             base_mass_kg,
             total_mass_kg: model.total_mass_kg() as f32,
             foot_colliders,
-            support: super::support::SupportState::default(),
-            support_model,
+            support_load: super::support::Load::default(),
             base_colliders,
             command: BodyCommand {
                 base_height_m: model.standing_base_height_m(),

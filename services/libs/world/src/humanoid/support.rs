@@ -93,14 +93,27 @@ pub(crate) struct Load {
     pub base_held_n: Vector,
 }
 
-/// What the support saw and did in the last substep, for tests and figures.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct SupportState {
-    /// The filtered load on the base.
-    pub load: Load,
-    /// The balance moment the feet gave (N·m) and whether it was at the support's limit.
-    pub balance_n_m: Vector,
-    pub saturated: bool,
+/// The lift's impulse over `dt` seconds for a base of `mass_kg` at height `z_m` rising at
+/// `vz_mps`: a velocity servo towards `height_m`, carrying `carried_n_s` of load impulse on top,
+/// force-limited (both support models).
+fn lift_impulse(
+    mass_kg: f32,
+    height_m: f64,
+    z_m: f32,
+    vz_mps: f32,
+    carried_n_s: f32,
+    dt: f32,
+) -> f32 {
+    let vz_target = (4.0 * (height_m as f32 - z_m)).clamp(-0.5, 0.5);
+    let max = MAX_LIFT_FORCE_N * dt;
+    (mass_kg * (vz_target - vz_mps) - carried_n_s).clamp(-max, max)
+}
+
+/// The yaw rate after a substep of `dt` seconds from `wz_radps` towards `command_radps`,
+/// limited in angular acceleration (both support models).
+fn yaw_rate_after(wz_radps: f32, command_radps: f64, dt: f32) -> f32 {
+    let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
+    wz_radps + (command_radps as f32 - wz_radps).clamp(-max_dw, max_dw)
 }
 
 /// One substep's measured loads per robot: impulses (N·s) and their moments (N·m·s).
@@ -235,7 +248,7 @@ impl Robot {
     /// Feeds one substep's measured loads (over `dt` seconds) into the load filter.
     pub(super) fn filter_loads(&mut self, measured: &Measured, dt: f32) {
         let a = dt / (LOAD_FILTER_SECS + dt);
-        let load = &mut self.support.load;
+        let load = &mut self.support_load;
         load.force_n += (measured.impulse / dt - load.force_n) * a;
         load.torque_n_m += (measured.moment / dt - load.torque_n_m) * a;
         load.held_at_feet_n += (measured.held_at_feet / dt - load.held_at_feet_n) * a;
@@ -244,9 +257,15 @@ impl Robot {
     }
 
     /// The support's forces on the base for one substep of `dt` seconds (see the module
-    /// documentation); `fallen`: the robot has fallen and is held where it is.
-    pub(super) fn drive_base(&mut self, physics: &mut PhysicsWorld, dt: f32, fallen: bool) {
-        if self.support_model == SupportModel::Level {
+    /// documentation) on `support`; `fallen`: the robot has fallen and is held where it is.
+    pub(super) fn drive_base(
+        &self,
+        physics: &mut PhysicsWorld,
+        dt: f32,
+        support: SupportModel,
+        fallen: bool,
+    ) {
+        if support == SupportModel::Level {
             self.drive_level(physics, dt);
             return;
         }
@@ -266,7 +285,7 @@ impl Robot {
         let (s, c) = (yaw as f32).sin_cos();
         let to_heading = |v: Vector| Vector::new(c * v.x + s * v.y, -s * v.x + c * v.y, v.z);
         let from_heading = |v: Vector| Vector::new(c * v.x - s * v.y, s * v.x + c * v.y, v.z);
-        let load = self.support.load;
+        let load = self.support_load;
         // The velocities before this substep's impulses: the servos below feed the loads forward.
         let v = body.linvel();
         let w = body.angvel();
@@ -289,10 +308,14 @@ impl Robot {
         }
         // Lift: a velocity servo towards the commanded height that also carries the vertical
         // loads, force-limited.
-        let z = body.translation().z;
-        let vz_target = (4.0 * (cmd.base_height_m as f32 - z)).clamp(-0.5, 0.5);
-        let max_lift = MAX_LIFT_FORCE_N * dt;
-        let lift = (m * (vz_target - v.z) - load.force_n.z * dt).clamp(-max_lift, max_lift);
+        let lift = lift_impulse(
+            m,
+            cmd.base_height_m,
+            body.translation().z,
+            v.z,
+            load.force_n.z * dt,
+            dt,
+        );
         body.apply_impulse(Vector::new(planar.x, planar.y, lift), true);
 
         // The feet's reaction to the horizontal loads they hold, about the centre of mass.
@@ -365,26 +388,24 @@ impl Robot {
         let lean = to_heading(Vector::new(up.x, up.y, 0.0)) * height_m;
         let (lo, hi) = (lo - lean, hi - lean);
         let wanted_h = to_heading(wanted);
-        let (bx, by, saturated) = if region {
+        let (bx, by) = if region {
             let (x_lo, x_hi) = (weight_n * lo.y, weight_n * hi.y);
             let (y_lo, y_hi) = (-weight_n * hi.x, -weight_n * lo.x);
-            let bx = wanted_h.x.max(x_lo).min(x_hi);
-            let by = wanted_h.y.max(y_lo).min(y_hi);
-            (bx, by, bx != wanted_h.x || by != wanted_h.y)
+            (
+                wanted_h.x.max(x_lo).min(x_hi),
+                wanted_h.y.max(y_lo).min(y_hi),
+            )
         } else {
-            (0.0, 0.0, true)
+            (0.0, 0.0)
         };
         let balance = from_heading(Vector::new(bx, by, 0.0));
         body.apply_torque_impulse(balance * dt, true);
-        self.support.balance_n_m = balance;
-        self.support.saturated = saturated;
 
         // Yaw: a velocity servo limited in angular acceleration, from the yaw rate before this
         // substep's torques (through the base's off-diagonal inertia they would also turn it
         // about z: a robot leaning into a handover turned 1 rad); roll and pitch keep what the
         // impulses above gave them.
-        let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
-        let wz = w.z + (cmd.base_yaw_rate_radps as f32 - w.z).clamp(-max_dw, max_dw);
+        let wz = yaw_rate_after(w.z, cmd.base_yaw_rate_radps, dt);
         let now = body.angvel();
         body.set_angvel(Vector::new(now.x, now.y, wz), true);
     }
@@ -405,10 +426,7 @@ impl Robot {
         let ix = (m * (vx - v.x)).clamp(-max_h, max_h);
         let iy = (m * (vy - v.y)).clamp(-max_h, max_h);
         // Height: a velocity servo towards the commanded height, force-limited.
-        let z = body.translation().z;
-        let vz_target = (4.0 * (cmd.base_height_m as f32 - z)).clamp(-0.5, 0.5);
-        let max_v = MAX_LIFT_FORCE_N * dt;
-        let iz = (m * (vz_target - v.z)).clamp(-max_v, max_v);
+        let iz = lift_impulse(m, cmd.base_height_m, body.translation().z, v.z, 0.0, dt);
         body.apply_impulse(Vector::new(ix, iy, iz), true);
         // Yaw: a velocity servo limited in angular acceleration. Roll and pitch stay zero: the
         // balance controller keeps the pelvis level. (A torque impulse scaled by the principal
@@ -416,9 +434,7 @@ impl Robot {
         // with roll and pitch locked the yaw response had the opposite sign and 7× the size of
         // the command, spinning and tipping walking robots. Regression test
         // `yaw_rate_follows_the_command`.)
-        let w = body.angvel();
-        let max_dw = MAX_YAW_ACCEL_RADPS2 * dt;
-        let wz = w.z + (cmd.base_yaw_rate_radps as f32 - w.z).clamp(-max_dw, max_dw);
+        let wz = yaw_rate_after(body.angvel().z, cmd.base_yaw_rate_radps, dt);
         body.set_angvel(Vector::new(0.0, 0.0, wz), true);
         if tilt > 1e-6 {
             body.set_rotation(Rotation::from_rotation_z(yaw as f32), true);

@@ -1,6 +1,6 @@
 //! Tests of the base support: loads tilt the base, a push past the feet's hold fells it.
 
-use super::tests::stand;
+use super::tests::{stand, stand_all};
 use super::*;
 use mate_scene::load_scene;
 
@@ -29,17 +29,7 @@ fn tilt_rad(w: &ArticulatedWorld, r: usize) -> f64 {
 /// contact events; the support measures its push like any other contact on the base.
 fn push(force_n: f32, secs: f64) -> (f64, f64, bool) {
     let mut w = world("bottle-handoff", 1);
-    let model = Arc::clone(&w.model);
-    let cmd = stand(&model);
-    let settle = |w: &mut ArticulatedWorld| {
-        for r in 0..w.robot_count() {
-            w.apply(r, &cmd).unwrap();
-        }
-        w.step(DEFAULT_PERIOD_SECS);
-    };
-    for _ in 0..50 {
-        settle(&mut w);
-    }
+    stand_all(&mut w, 50);
     let base = w.robots[0].base;
     let (start, forward) = {
         let b = w.physics.bodies.get(base).unwrap();
@@ -79,7 +69,7 @@ fn push(force_n: f32, secs: f64) -> (f64, f64, bool) {
             let ramp = (k as f32 * DEFAULT_PERIOD_SECS as f32 / 0.2).min(1.0);
             p.add_force(-forward * (force_n * ramp), true);
         }
-        settle(&mut w);
+        stand_all(&mut w, 1);
         max_tilt = max_tilt.max(tilt_rad(&w, 0));
         fell |= w
             .take_events()
@@ -119,18 +109,12 @@ fn a_push_the_feet_can_hold_tilts_the_base_and_a_harder_one_fells_it() {
 #[test]
 fn a_standing_robot_leans_into_its_arms_weight_and_projected_gravity_shows_it() {
     let mut w = world("bottle-handoff", 1);
-    let model = Arc::clone(&w.model);
-    let cmd = stand(&model);
-    for _ in 0..100 {
-        w.apply(0, &cmd).unwrap();
-        w.apply(1, &cmd).unwrap();
-        w.step(DEFAULT_PERIOD_SECS);
-    }
+    stand_all(&mut w, 100);
     for r in 0..2 {
         let t = tilt_rad(&w, r);
         eprintln!(
-            "robot {r}: tilt {t:.2e} rad, support {:?}",
-            w.robots[r].support
+            "robot {r}: tilt {t:.2e} rad, support load {:?}",
+            w.robots[r].support_load
         );
         // The arms' 7.9 kg hang ahead of the pelvis: the base leans ~0.02 rad, not more.
         assert!(t > 1e-3 && t < 0.05, "robot {r} tilts {t} rad standing");

@@ -22,6 +22,17 @@ pub(super) fn stand(model: &RobotModel) -> BodyCommand {
     }
 }
 
+/// Steps `w` for `ticks` ticks with every robot commanded to stand.
+pub(super) fn stand_all(w: &mut ArticulatedWorld, ticks: usize) {
+    let cmd = stand(&w.model);
+    for _ in 0..ticks {
+        for r in 0..w.robot_count() {
+            w.apply(r, &cmd).unwrap();
+        }
+        w.step(DEFAULT_PERIOD_SECS);
+    }
+}
+
 /// Where robot `r`'s base is.
 fn base_position(w: &ArticulatedWorld, r: usize) -> v1::Vec3 {
     w.robot_state(r)
@@ -41,12 +52,7 @@ fn pos(b: &v1::BodyState) -> [f64; 3] {
 fn robots_stand_and_arms_reach_their_default_posture() {
     let mut w = world("bottle-handoff", 1);
     let model = Arc::clone(&w.model);
-    let cmd = stand(&model);
-    for _ in 0..100 {
-        w.apply(0, &cmd).unwrap();
-        w.apply(1, &cmd).unwrap();
-        w.step(DEFAULT_PERIOD_SECS);
-    }
+    stand_all(&mut w, 100);
     let s = w.world_state();
     let base = pos(body(&s, "robot0/pelvis"));
     assert!(
